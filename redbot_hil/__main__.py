@@ -1,0 +1,3 @@
+from redbot_hil.cli import main
+
+raise SystemExit(main())

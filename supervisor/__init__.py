@@ -1,0 +1,1 @@
+"""Supervisor: timestamps all traffic and reports jitter, latency, gaps and deadline misses."""
