@@ -29,8 +29,8 @@ class ServoCalibration(_Model):
     centre_us: float = Field(1500.0, ge=500.0, le=2500.0)
     us_per_deg: float = Field(10.0, gt=0.0, le=50.0)
     sign: Literal[-1, 1] = 1
-    min_us: float = Field(1000.0, ge=500.0, le=2500.0)
-    max_us: float = Field(2000.0, ge=500.0, le=2500.0)
+    min_us: float = Field(700.0, ge=500.0, le=2500.0)
+    max_us: float = Field(2300.0, ge=500.0, le=2500.0)
 
     @model_validator(mode="after")
     def _limits_ordered(self) -> "ServoCalibration":
@@ -42,7 +42,8 @@ class ServoCalibration(_Model):
 
 
 def _default_servos() -> tuple[ServoCalibration, ...]:
-    # RedBot: hips and knees. Range 1000-2000 us = +-50 deg about centre at 10 us/deg.
+    # RedBot: hips and knees. 700-2300 us = +-80 deg about the straight leg at 10 us/deg, so the
+    # human knee profile (0..68 deg flexion) and hip profile (-1..39 deg) fit with margin.
     return tuple(ServoCalibration(name=n) for n in ("left_hip", "right_hip", "left_knee", "right_knee"))
 
 
