@@ -1,0 +1,219 @@
+"""The one transport interface (send a RawFrame, receive with a timeout, close) and its factory.
+
+Shaped like python-can's `BusABC`: `send(frame)`, `recv(timeout_s) -> RawFrame | None`, `close()`
+(idempotent, returns within 1 s), a context manager. Subclasses implement `_send`, `_recv`,
+`_close`; this base counts, records (optional `record_to` recorder) and stamps arrival times with
+`bus.clock.now_ns`, so the two implementations cannot differ in those rules.
+
+What a receiver gets is chosen by *topic* (`bus.ids.TOPIC`: "servo/cmd", "servo/state",
+"status", plus OTHER_TOPIC for identifiers of unknown function) and robot id: Zenoh turns that
+into key expressions, CAN into acceptance filters. `subscribe=None` means every topic of the
+robot. Neither transport delivers a process's own sends back to it (CAN: no own messages;
+Zenoh: remote-only locality), which is what keeps the bridge free of loops.
+
+`open_transport(cfg, role)` picks the implementation from `cfg.transport.kind`; nothing above
+bus/ needs to know which one is in use.
+"""
+from __future__ import annotations
+
+import threading
+from abc import ABC, abstractmethod
+from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING, Iterable, Protocol
+
+from bus.clock import now_ns
+from bus.ids import MAX_ROBOT_ID, TOPIC, Function, split_id
+from bus.raw import MAX_DLC, MAX_STD_ID, RawFrame
+
+if TYPE_CHECKING:
+    from bus.config import Config
+
+OTHER_TOPIC = "other"  # identifiers whose function code bus.ids does not know
+ALL_TOPICS: tuple[str, ...] = tuple(dict.fromkeys(TOPIC.values())) + (OTHER_TOPIC,)
+
+# Default subscriptions per role (a role may pass subscribe= explicitly). Unknown roles get all.
+ROLE_TOPICS: dict[str, tuple[str, ...] | None] = {
+    "controller": ("servo/state", "status"),
+    "plant": ("servo/cmd",),
+    "supervisor": None,
+    "bridge": None,
+    "dump": None,
+    "record": None,
+    "replay": (),
+}
+
+
+class TransportError(RuntimeError):
+    """The transport cannot be opened or used (endpoint, interface, closed); the message says what to do."""
+
+
+class TransportClosed(TransportError):
+    """send() on a transport that was closed."""
+
+
+class FrameSink(Protocol):
+    """Anything that takes frames for recording (bus.recording.Recorder)."""
+
+    def write(self, frame: RawFrame, *, is_rx: bool = True) -> None: ...
+
+
+@dataclass
+class Counters:
+    """What a transport did; read any time, e.g. for a status frame."""
+
+    sent: int = 0
+    received: int = 0
+    dropped: int = 0       # arrived but thrown away because the receive queue was full
+    wire_errors: int = 0   # not a classic 11-bit CAN frame / undecodable payload
+    send_errors: int = 0   # send failed (transmit buffer full, congestion drop reported)
+
+    def as_dict(self) -> dict[str, int]:
+        return asdict(self)
+
+
+def check_frame(frame: RawFrame) -> None:
+    """Raise ValueError unless `frame` is a classic CAN frame (11-bit id, 0..8 bytes)."""
+    if not 0 <= frame.can_id <= MAX_STD_ID:
+        raise ValueError(f"can_id 0x{frame.can_id:X} must be an 11-bit identifier (0..0x{MAX_STD_ID:X})")
+    if len(frame.data) > MAX_DLC:
+        raise ValueError(f"frame 0x{frame.can_id:03X} has {len(frame.data)} data bytes: at most {MAX_DLC}")
+
+
+def topic_of(can_id: int) -> str:
+    """The topic a frame travels on, from its identifier's function code."""
+    function, _ = split_id(can_id)
+    try:
+        return TOPIC[Function(function)]
+    except ValueError:
+        return OTHER_TOPIC
+
+
+def functions_of(topics: Iterable[str]) -> list[Function]:
+    """Known function codes whose frames travel on any of `topics`."""
+    wanted = set(topics)
+    return [f for f in Function if TOPIC[f] in wanted]
+
+
+def check_topics(topics: Iterable[str] | None) -> tuple[str, ...] | None:
+    if topics is None:
+        return None
+    topics = tuple(topics)
+    for t in topics:
+        if t not in ALL_TOPICS:
+            raise ValueError(f"unknown topic {t!r}; allowed: {', '.join(ALL_TOPICS)}")
+    return topics
+
+
+def check_robot_id(robot_id: int) -> int:
+    if not 1 <= robot_id <= MAX_ROBOT_ID:
+        raise ValueError(f"robot_id {robot_id} must be in 1..{MAX_ROBOT_ID}")
+    return robot_id
+
+
+class Transport(ABC):
+    """Send and receive RawFrames. Thread-safe for one sender thread and one receiver thread."""
+
+    kind: str = "?"
+
+    def __init__(self, record_to: FrameSink | None = None):
+        self.counters = Counters()
+        self.recorder = record_to
+        self._closed = False
+        self._close_lock = threading.Lock()
+
+    # -- public interface -------------------------------------------------------------------
+    def send(self, frame: RawFrame) -> None:
+        """Put one frame on the bus. Raises ValueError for a frame that cannot be a classic CAN
+        frame, TransportClosed after close(), TransportError if the bus itself is unusable."""
+        if self._closed:
+            raise TransportClosed(f"{self.kind} transport is closed")
+        check_frame(frame)
+        self._send(frame)
+        self.counters.sent += 1
+        if self.recorder is not None:
+            self.recorder.write(RawFrame(frame.can_id, frame.data, frame.timestamp_ns or now_ns()), is_rx=False)
+
+    def recv(self, timeout_s: float | None = None) -> RawFrame | None:
+        """Next frame (timestamp_ns = arrival, bus.clock.now_ns), or None after `timeout_s`
+        (None: wait until a frame arrives or the transport is closed). Never raises for bad
+        frames on the wire: they are counted in `counters.wire_errors` and skipped."""
+        if self._closed:
+            return None
+        frame = self._recv(timeout_s)
+        if frame is None:
+            return None
+        self.counters.received += 1
+        if self.recorder is not None:
+            self.recorder.write(frame, is_rx=True)
+        return frame
+
+    def wait_matched(self, can_ids: Iterable[int], timeout_s: float) -> bool:
+        """Wait until someone receives frames with these identifiers (Zenoh: a matching
+        subscriber exists; CAN: always true). Returns False on timeout."""
+        return True
+
+    def close(self) -> None:
+        """Release the bus; idempotent; returns within about 1 s even if the peer has gone."""
+        with self._close_lock:
+            if self._closed:
+                return
+            self._closed = True
+        self._close()
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def __enter__(self) -> "Transport":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- implementation ---------------------------------------------------------------------
+    @abstractmethod
+    def _send(self, frame: RawFrame) -> None: ...
+
+    @abstractmethod
+    def _recv(self, timeout_s: float | None) -> RawFrame | None: ...
+
+    @abstractmethod
+    def _close(self) -> None: ...
+
+
+_DEFAULT = object()
+
+
+def open_transport(
+    cfg: "Config",
+    role: str,
+    *,
+    subscribe: Iterable[str] | None | object = _DEFAULT,
+    any_robot: bool = False,
+    queue_size: int = 4096,
+    record_to: FrameSink | None = None,
+) -> Transport:
+    """Open the transport `cfg.transport.kind` for `role` (a label; it sets the default
+    subscription, ROLE_TOPICS). `subscribe`: topics to receive (None = all of this robot,
+    () = send only). `any_robot`: receive every robot's frames (dump, record of a shared bus)."""
+    topics = ROLE_TOPICS.get(role) if subscribe is _DEFAULT else subscribe
+    topics = check_topics(topics)  # type: ignore[arg-type]
+    kind = cfg.transport.kind
+    if kind == "zenoh":
+        from bus.zenoh_transport import ZenohTransport
+
+        z = cfg.transport.zenoh
+        return ZenohTransport(
+            robot_id=cfg.robot_id, mode=z.mode, connect=z.connect, listen=z.listen,
+            multicast_scouting=z.multicast_scouting, subscribe=topics, any_robot=any_robot,
+            queue_size=queue_size, record_to=record_to,
+        )
+    if kind == "can":
+        from bus.can_transport import CanTransport
+
+        c = cfg.transport.can
+        return CanTransport(
+            robot_id=cfg.robot_id, channel=c.channel, interface=c.interface, subscribe=topics,
+            any_robot=any_robot, record_to=record_to,
+        )
+    raise TransportError(f"transport.kind {kind!r}: allowed: zenoh, can")

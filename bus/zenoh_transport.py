@@ -1,0 +1,256 @@
+"""Zenoh implementation of bus.transport.Transport.
+
+Session: peer mode by default, multicast scouting OFF, explicit endpoints (`listen` and/or
+`connect`, e.g. tcp/127.0.0.1:PORT); client mode to a router. Key expression of a frame:
+`redbot/<robot id of its identifier>/<topic of its function>` (bus.ids, bus.transport.topic_of);
+payload: bus.raw.to_wire (2-byte LE identifier + the CAN data bytes), so a bridge is a copy.
+
+Publisher QoS and receive path were chosen by measurement (bench/bench_bus.py, two processes on
+one host, 8-byte command frames, one-way latency by the shared CLOCK_MONOTONIC; see
+docs/transports.md for the full table):
+
+- express=True: a put leaves at once instead of waiting for the batching window. (figures below)
+- priority=REAL_TIME for servo/cmd and ESTOP frames, INTERACTIVE_HIGH for feedback, DATA for
+  status: on an idle loopback priority changes nothing measurable (its own lane only matters
+  when a link is congested), so it encodes the intent that commands overtake status.
+- congestion_control=DROP: a full transmit queue never blocks the control loop (a dead or stuck
+  peer cannot stall the sender); the frame is lost, which for a periodic command is the right
+  failure (the next one supersedes it). Reliability stays RELIABLE (TCP, in order).
+- receive path: a callback that appends to a bounded queue.SimpleQueue, read with
+  `get(timeout)`. Zenoh's own channels cannot give this: FifoChannel blocks the Zenoh thread
+  when full (back-pressure up to the sender), RingChannel drops the oldest without telling
+  anyone, and neither has a receive with timeout (only a blocking recv and a try_recv to poll).
+  The callback counts a drop when the queue holds `queue_size` frames.
+
+A process never receives its own puts (publisher allowed_destination and subscriber
+allowed_origin are REMOTE), as a CAN socket does not, so a bridge cannot loop.
+A peer that disappears leaves a session that keeps running (recv times out, puts go nowhere);
+close() returns within 1 s.
+"""
+from __future__ import annotations
+
+import json
+import queue
+import threading
+from typing import Iterable
+
+import zenoh
+
+from bus.clock import now_ns
+from bus.ids import Function, key_expr, split_id
+from bus.raw import RawFrame, from_wire, to_wire
+from bus.transport import (
+    ALL_TOPICS,
+    FrameSink,
+    Transport,
+    TransportError,
+    check_robot_id,
+    check_topics,
+    topic_of,
+)
+
+KEY_PREFIX = "redbot"
+
+_PRIORITY_BY_TOPIC = {
+    "servo/cmd": zenoh.Priority.REAL_TIME,
+    "servo/state": zenoh.Priority.INTERACTIVE_HIGH,
+    "status": zenoh.Priority.DATA,
+}
+
+_STOP = object()  # queued by close() to wake a blocked recv
+
+
+def frame_key(can_id: int) -> str:
+    """Key expression a frame is published on, e.g. redbot/1/servo/cmd."""
+    _, robot_id = split_id(can_id)
+    return key_expr(robot_id, topic_of(can_id))
+
+
+def subscription_keys(robot_id: int, topics: Iterable[str] | None, any_robot: bool = False) -> list[str]:
+    """Key expressions a receiver of `topics` (None: all) declares subscribers on."""
+    who = "*" if any_robot else str(robot_id)
+    if topics is None:
+        return [f"{KEY_PREFIX}/{who}/**"]
+    return [f"{KEY_PREFIX}/{who}/{t}" for t in dict.fromkeys(topics)]
+
+
+def session_config(mode: str = "peer", connect: Iterable[str] = (), listen: Iterable[str] = (),
+                   multicast_scouting: bool = False) -> zenoh.Config:
+    """Zenoh config with explicit endpoints only (no multicast scouting unless asked for)."""
+    if mode not in ("peer", "client", "router"):
+        raise TransportError(f"zenoh mode {mode!r}: allowed: peer, client, router")
+    connect, listen = list(connect), list(listen)
+    if mode == "client" and not connect:
+        raise TransportError("zenoh client mode needs a router endpoint: --connect tcp/127.0.0.1:7447")
+    cfg = zenoh.Config()
+    cfg.insert_json5("mode", json.dumps(mode))
+    cfg.insert_json5("scouting/multicast/enabled", json.dumps(bool(multicast_scouting)))
+    cfg.insert_json5("connect/endpoints", json.dumps(connect))
+    cfg.insert_json5("listen/endpoints", json.dumps(listen))
+    return cfg
+
+
+class ZenohTransport(Transport):
+    """RawFrames over a Zenoh session; see the module docstring for QoS and receive path."""
+
+    kind = "zenoh"
+
+    def __init__(
+        self,
+        robot_id: int,
+        *,
+        mode: str = "peer",
+        connect: Iterable[str] = (),
+        listen: Iterable[str] = (),
+        multicast_scouting: bool = False,
+        subscribe: Iterable[str] | None = None,
+        any_robot: bool = False,
+        queue_size: int = 4096,
+        record_to: FrameSink | None = None,
+        express: bool = True,
+        congestion_control: zenoh.CongestionControl = zenoh.CongestionControl.DROP,
+        priority: zenoh.Priority | None = None,
+        receive_path: str = "callback",
+    ):
+        super().__init__(record_to)
+        self.robot_id = check_robot_id(robot_id)
+        self.topics = check_topics(subscribe)
+        if queue_size < 1:
+            raise ValueError(f"queue_size {queue_size} must be >= 1")
+        if receive_path not in ("callback", "fifo", "ring"):
+            raise ValueError(f"receive_path {receive_path!r}: allowed: callback, fifo, ring")
+        self.queue_size = queue_size
+        self.receive_path = receive_path
+        self._express = express
+        self._congestion = congestion_control
+        self._priority = priority
+        self.config = session_config(mode, connect, listen, multicast_scouting)
+        self.endpoints = {"mode": mode, "connect": list(connect), "listen": list(listen)}
+        try:
+            self.session = zenoh.open(self.config)
+        except zenoh.ZError as e:
+            raise TransportError(f"cannot open zenoh {mode} session (connect={list(connect)}, listen={list(listen)}): {e}") from None
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._pub_lock = threading.Lock()
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._handlers: list = []  # fifo/ring handlers, polled by _recv
+        self._subscribers = []
+        keys = [] if self.topics == () else subscription_keys(self.robot_id, self.topics, any_robot)
+        try:
+            for key in keys:
+                if receive_path == "callback":
+                    sub = self.session.declare_subscriber(key, self._on_sample, allowed_origin=zenoh.Locality.REMOTE)
+                else:
+                    channel = zenoh.handlers.FifoChannel(queue_size) if receive_path == "fifo" else zenoh.handlers.RingChannel(queue_size)
+                    sub = self.session.declare_subscriber(key, channel, allowed_origin=zenoh.Locality.REMOTE)
+                    self._handlers.append(sub)
+                self._subscribers.append(sub)
+        except zenoh.ZError as e:
+            self.session.close()
+            raise TransportError(f"cannot subscribe to {keys}: {e}") from None
+
+    # -- receive ---------------------------------------------------------------------------
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        """Zenoh callback: decode the payload and queue the frame, or count why not."""
+        t = now_ns()
+        try:
+            frame = from_wire(sample.payload.to_bytes(), t)
+        except ValueError:
+            self.counters.wire_errors += 1
+            return
+        if self._queue.qsize() >= self.queue_size:
+            self.counters.dropped += 1
+            return
+        self._queue.put(frame)
+
+    def _recv(self, timeout_s: float | None) -> RawFrame | None:
+        if self._handlers:
+            return self._recv_polled(timeout_s)
+        try:
+            item = self._queue.get(timeout=timeout_s) if timeout_s is None or timeout_s > 0 else self._queue.get_nowait()
+        except queue.Empty:
+            return None
+        return None if item is _STOP else item
+
+    def _recv_polled(self, timeout_s: float | None) -> RawFrame | None:
+        """FIFO/ring channel path (kept for the benchmark): single subscriber blocking recv, else poll."""
+        deadline = None if timeout_s is None else now_ns() + int(timeout_s * 1e9)
+        while not self._closed:
+            if len(self._handlers) == 1 and self.receive_path == "fifo" and timeout_s is None:
+                try:
+                    sample = self._handlers[0].recv()
+                except zenoh.ZError:
+                    return None
+            else:
+                sample = None
+                for h in self._handlers:
+                    sample = h.try_recv()
+                    if sample is not None:
+                        break
+            if sample is not None:
+                try:
+                    return from_wire(sample.payload.to_bytes(), now_ns())
+                except ValueError:
+                    self.counters.wire_errors += 1
+                    continue
+            if deadline is not None and now_ns() >= deadline:
+                return None
+        return None
+
+    # -- send ------------------------------------------------------------------------------
+    def _publisher(self, key: str) -> zenoh.Publisher:
+        pub = self._publishers.get(key)
+        if pub is None:
+            with self._pub_lock:
+                pub = self._publishers.get(key)
+                if pub is None:
+                    topic = key.split("/", 2)[2]
+                    prio = self._priority or _PRIORITY_BY_TOPIC.get(topic, zenoh.Priority.DATA)
+                    pub = self.session.declare_publisher(
+                        key, express=self._express, priority=prio, congestion_control=self._congestion,
+                        reliability=zenoh.Reliability.RELIABLE, allowed_destination=zenoh.Locality.REMOTE,
+                    )
+                    self._publishers[key] = pub
+        return pub
+
+    def _send(self, frame: RawFrame) -> None:
+        try:
+            self._publisher(frame_key(frame.can_id)).put(to_wire(frame))
+        except zenoh.ZError as e:
+            self.counters.send_errors += 1
+            raise TransportError(f"zenoh put of frame 0x{frame.can_id:03X} failed: {e}") from None
+
+    def wait_matched(self, can_ids: Iterable[int], timeout_s: float) -> bool:
+        """True once every key the identifiers publish on has a matching remote subscriber."""
+        pubs = [self._publisher(k) for k in dict.fromkeys(frame_key(i) for i in can_ids)]
+        deadline = now_ns() + int(timeout_s * 1e9)
+        stop = threading.Event()
+        while not self._closed:
+            if all(p.matching_status for p in pubs):
+                return True
+            if now_ns() >= deadline:
+                return False
+            stop.wait(0.005)
+        return False
+
+    def peers(self) -> int:
+        """How many peers and routers this session is connected to now."""
+        info = self.session.info
+        return len(info.peers_zid()) + len(info.routers_zid())
+
+    # -- close -----------------------------------------------------------------------------
+    def _close(self) -> None:
+        self._queue.put(_STOP)
+        try:
+            self.session.close()
+        except zenoh.ZError:
+            pass
+
+
+def multicast_scouting_enabled(transport: ZenohTransport) -> bool:
+    """What the session config says about multicast scouting (tests check it is off)."""
+    return bool(json.loads(transport.config.get_json("scouting/multicast/enabled")))
+
+
+__all__ = ["ZenohTransport", "frame_key", "subscription_keys", "session_config", "multicast_scouting_enabled",
+           "KEY_PREFIX", "ALL_TOPICS", "Function"]
