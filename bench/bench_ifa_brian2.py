@@ -1,0 +1,370 @@
+"""Benchmark: one GA generation of RedBot IFA networks in brian2 against controller.ifa.simulate().
+
+Why: issue 2 asks the population simulation to be >= 2x faster than brian2 on the same networks. This
+script builds one population the way the GA does (trial solution + (P-1) copies with every gene scaled by
+U(0, 5)), simulates it with our simulator and with brian2 (same neurons, synapses, dt and duration),
+prints how well the spikes agree for a few networks, then the wall times and the ratio brian2 / ours.
+It prints figures and never asserts on time.
+
+brian2 model (SEED-NOTES 1.2 with controller.ifa's choices):
+
+    dv/dt = I_syn + a - b v + g_eff (d - v)       exponential Euler, like ours
+    dg/dt = -g / tau ;  g_eff = g * [t - t_last <= t_reset]   (seed A's adaptation reset)
+    ds/dt = -s / tau_s ;  I_syn = sum_j w_ji s_j   (summed variable of a Synapses object)
+    on v > v_thresh:  v <- c, g <- g [t - t_last <= t_reset] + ginc, s <- s + 1, t_last <- t
+
+The only intended difference: brian2 detects a spike at the end of the step and resets v to c there, while
+ours solves the crossing time inside the step and integrates the rest of the step from c. So spike times
+differ by up to about one dt per spike; the agreement check shows this and how it shrinks with dt.
+
+Run: .venv/bin/python bench/bench_ifa_brian2.py [--networks 200 --duration-s 5 --dt-s 1e-3 --device auto]
+"""
+from __future__ import annotations
+
+import argparse
+import importlib.abc
+import importlib.machinery
+import os
+import shutil
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from controller.ifa import DEFAULTS, Population, Spikes, simulate
+
+
+# --------------------------------------------------------------------------------------------- brian2 import
+class _PtpFixFinder(importlib.abc.MetaPathFinder):
+    """brian2 2.9.0 (the newest on PyPI) reads `np.ndarray.ptp`, which NumPy >= 2.4 removed, and fails to
+    import. Upstream fixed it (brian-team/brian2 PR #1705, not yet released); this applies the same
+    one-line fix (`np.ptp`) to brian2.units.fundamentalunits while it is imported. Nothing is written to disk."""
+
+    target = "brian2.units.fundamentalunits"
+
+    class _Loader(importlib.machinery.SourceFileLoader):
+        def get_code(self, fullname):
+            src = self.get_data(self.path).decode("utf-8").replace("np.ndarray.ptp", "np.ptp")
+            return compile(src, self.path, "exec", dont_inherit=True)
+
+    def find_spec(self, fullname, path, target=None):
+        if fullname != self.target:
+            return None
+        spec = importlib.machinery.PathFinder.find_spec(fullname, path)
+        if spec is not None and spec.origin:
+            spec.loader = self._Loader(fullname, spec.origin)
+        return spec
+
+
+def import_brian2():
+    """Import brian2 (with the NumPy >= 2.4 fix if needed); None if it is not installed."""
+    if not hasattr(np.ndarray, "ptp"):
+        sys.meta_path.insert(0, _PtpFixFinder())
+    try:
+        import brian2
+    except ImportError:
+        return None
+    return brian2
+
+
+# ------------------------------------------------------------------------------------------------ networks
+@dataclass(frozen=True)
+class Topology:
+    """Neuron names, the neuron type of each (types share genes) and the signed edges (pre, post, weight)."""
+
+    names: tuple[str, ...]
+    types: tuple[str, ...]
+    edges: tuple[tuple[int, int, str], ...]  # (pre, post, weight gene name)
+
+
+def redbot_topology(pool: int = 4) -> Topology:
+    """Seed A Fig. 2: CPG1/CPG2 half-centre, CPG3 (left knee) fed from CPG1, CPG4 (right knee) from CPG2,
+    and a convergence pool of `pool` motor neurons per joint, excited by that joint's CPG neuron."""
+    names = ["cpg1", "cpg2", "cpg3", "cpg4"]
+    types = ["hc", "hc", "knee", "knee"]
+    edges = [(0, 1, "w_hc"), (1, 0, "w_hc"), (0, 2, "w_knee"), (1, 3, "w_knee")]
+    for src, joint in enumerate(("hip_l", "hip_r", "knee_l", "knee_r")):
+        for k in range(pool):
+            names.append(f"{joint}_m{k}")
+            types.append("motor")
+            edges.append((src, len(names) - 1, "w_motor"))
+    return Topology(tuple(names), tuple(types), tuple(edges))
+
+
+# Trial solution per neuron type (SEED-NOTES 1.2 sanity check: a 1 Hz half-centre) and per weight gene.
+TRIAL_NEURON = {
+    "hc": dict(a=130.0, b=1.0, ginc=3.0, d=-1.0, tau=1.0, v_thresh=1.0, t_reset=0.5),
+    "knee": dict(a=20.0, b=1.0, ginc=0.5, d=-1.0, tau=0.5, v_thresh=1.0, t_reset=0.5),
+    "motor": dict(a=10.0, b=1.0, ginc=0.5, d=-1.0, tau=0.2, v_thresh=1.0, t_reset=0.5),
+}
+TRIAL_WEIGHT = {"w_hc": -400.0, "w_knee": 300.0, "w_motor": 200.0}
+GENES = ("a", "b", "ginc", "d", "tau", "v_thresh", "t_reset")
+
+
+def ga_generation(topo: Topology, n_networks: int, rng: np.random.Generator) -> Population:
+    """Row 0 = trial solution; rows 1.. = every gene of the trial times U(0, 5), drawn per gene (the GA's
+    initial population). Genes are shared per neuron type; c = 0 and the initial v are fixed (CPG1 starts
+    at 0.5 so the half-centre is not symmetric)."""
+    types = sorted(set(topo.types))
+    genes = [(t, g) for t in types for g in GENES] + sorted(TRIAL_WEIGHT)
+    trial = np.array([TRIAL_NEURON[t][g] for t, g in genes[: len(types) * len(GENES)]]
+                     + [TRIAL_WEIGHT[w] for w in sorted(TRIAL_WEIGHT)])
+    scale = rng.uniform(0.0, 5.0, size=(n_networks, trial.size))
+    scale[0] = 1.0
+    x = trial * scale
+    col = {gene: i for i, gene in enumerate(genes)}
+    n = len(topo.names)
+    fields = {}
+    for g in GENES:
+        fields[g] = np.stack([x[:, col[(t, g)]] for t in topo.types], axis=1)
+    v0 = np.zeros((n_networks, n))
+    v0[:, 0] = 0.5
+    pre = np.array([e[0] for e in topo.edges])
+    post = np.array([e[1] for e in topo.edges])
+    w = np.stack([x[:, col[e[2]]] for e in topo.edges], axis=1)
+    return Population(c=np.zeros((n_networks, n)), v0=v0, pre=pre, post=post, w=w, tau_s=DEFAULTS.tau_s,
+                      **fields)
+
+
+# ----------------------------------------------------------------------------------------------- brian2 run
+@dataclass
+class Brian2Result:
+    spikes: Spikes
+    device: str
+    setup_s: float     # building the brian2 objects in Python
+    codegen_s: float   # code generation (standalone) / first-run codegen + compile (runtime)
+    compile_s: float   # C++ compile (standalone only)
+    run_s: list[float]     # simulation loop only (standalone: as reported by the binary)
+    process_s: list[float]  # the whole run step (standalone: binary start, loop, writing results)
+
+
+def run_brian2(b2, pop: Population, duration_s: float, dt_s: float, device: str, repeats: int,
+               max_rate_hz: float = 600.0) -> Brian2Result:
+    """Simulate `pop` with brian2 on `device` ('cpp_standalone' or 'runtime'); spikes in Spikes layout."""
+    P, N = pop.a.shape
+    workdir = tempfile.mkdtemp(prefix="bench_brian2_")
+    b2.prefs.logging.console_log_level = "WARNING"
+    b2.prefs.logging.file_log = False
+    b2.prefs.logging.delete_log_on_exit = True
+    try:
+        if device == "cpp_standalone":
+            b2.set_device("cpp_standalone", directory=os.path.join(workdir, "project"), build_on_run=False)
+            b2.prefs.devices.cpp_standalone.openmp_threads = 0  # one thread, like ours
+        else:
+            b2.set_device("runtime")
+            b2.prefs.codegen.target = "cython"
+            b2.prefs.codegen.runtime.cython.cache_dir = os.path.join(workdir, "cython")
+        t0 = time.perf_counter()
+        b2.start_scope()
+        b2.defaultclock.dt = dt_s * b2.second
+        eqs = """
+        dv/dt = I_syn + a - b*v + g_eff*(d - v) : 1
+        dg/dt = -g/tau : Hz
+        ds/dt = -s/tau_s : 1
+        g_eff = g*int(t - t_last <= t_reset) : Hz
+        I_syn : Hz
+        a : Hz (constant)
+        b : Hz (constant)
+        ginc : Hz (constant)
+        d : 1 (constant)
+        tau : second (constant)
+        v_thresh : 1 (constant)
+        c : 1 (constant)
+        t_reset : second (constant)
+        t_last : second
+        """
+        reset = "v = c\ng = g*int(t - t_last <= t_reset) + ginc\ns += 1\nt_last = t"
+        group = b2.NeuronGroup(P * N, eqs, threshold="v > v_thresh", reset=reset, method="exponential_euler",
+                               namespace={"tau_s": pop.tau_s * b2.second})
+        group.a = pop.a.ravel() * b2.Hz
+        group.b = pop.b.ravel() * b2.Hz
+        group.ginc = pop.ginc.ravel() * b2.Hz
+        group.d = pop.d.ravel()
+        group.tau = pop.tau.ravel() * b2.second
+        group.v_thresh = pop.v_thresh.ravel()
+        group.c = pop.c.ravel()
+        group.t_reset = pop.t_reset.ravel() * b2.second
+        group.v = pop.v0.ravel()
+        syn = b2.Synapses(group, group, model="w : Hz (constant)\nI_syn_post = w*s_pre : Hz (summed)")
+        offs = (np.arange(P) * N)[:, None]
+        syn.connect(i=(offs + pop.pre[None, :]).ravel(), j=(offs + pop.post[None, :]).ravel())
+        syn.w = pop.w.ravel() * b2.Hz
+        mon = b2.SpikeMonitor(group)
+        net = b2.Network(group, syn, mon)
+        setup_s = time.perf_counter() - t0
+        run_s, process_s = [], []
+        if device == "cpp_standalone":
+            net.run(duration_s * b2.second)
+            dev = b2.get_device()
+            t0 = time.perf_counter()
+            dev.build(directory=os.path.join(workdir, "project"), compile=True, run=False, with_output=False)
+            build_s = time.perf_counter() - t0
+            compile_s = float(dev.timers["compile"]["make"] or 0.0) + float(dev.timers["compile"]["clean"] or 0.0)
+            codegen_s = build_s - compile_s
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                dev.run(with_output=False)
+                process_s.append(time.perf_counter() - t0)
+                run_s.append(float(dev._last_run_time))
+        else:
+            # The first run pays for code generation and Cython compilation; time it apart from the runs after.
+            t0 = time.perf_counter()
+            net.store("start")
+            net.run(dt_s * b2.second)
+            codegen_s = time.perf_counter() - t0
+            compile_s = 0.0
+            for _ in range(repeats):
+                net.restore("start")
+                t0 = time.perf_counter()
+                net.run(duration_s * b2.second)
+                run_s.append(time.perf_counter() - t0)
+                process_s.append(run_s[-1])
+        idx = np.asarray(mon.i[:], dtype=np.int64)
+        t_spk = np.asarray(mon.t[:] / b2.second, dtype=np.float64)
+    finally:
+        if device == "cpp_standalone":
+            b2.device.reinit()
+            b2.device.activate()
+            b2.set_device("runtime")
+        shutil.rmtree(workdir, ignore_errors=True)
+    counts = np.bincount(idx, minlength=P * N).reshape(P, N).astype(np.int64)
+    K = int(np.ceil(duration_s * max_rate_hz)) + 1
+    times = np.full((P, N, K), np.nan)
+    order = np.lexsort((t_spk, idx))
+    idx, t_spk = idx[order], t_spk[order]
+    rank = np.arange(idx.size) - np.searchsorted(idx, idx)
+    keep = rank < K
+    times[idx[keep] // N, idx[keep] % N, rank[keep]] = t_spk[keep]
+    return Brian2Result(Spikes(times, counts, duration_s), device, setup_s, codegen_s, compile_s, run_s, process_s)
+
+
+# --------------------------------------------------------------------------------------------- agreement
+def agreement(ours: Spikes, theirs: Spikes, nets: list[int], first_k: int = 10) -> tuple[float, float, float]:
+    """(relative difference of the total spike count, median and 90th percentile |time difference| of the k-th spike
+    for the first `first_k` spikes of every neuron) over the networks `nets`. Spikes are paired by rank
+    because small per-spike offsets accumulate over a train, so pairing late spikes by rank would mostly
+    measure the drift."""
+    n_ours = n_theirs = 0
+    diffs = []
+    for p in nets:
+        for i in range(ours.counts.shape[1]):
+            a, b = ours.train(p, i), theirs.train(p, i)
+            n_ours += a.size
+            n_theirs += b.size
+            k = min(first_k, a.size, b.size)
+            diffs.extend(np.abs(a[:k] - b[:k]).tolist())
+    rel = abs(n_theirs - n_ours) / max(n_ours, 1)
+    if not diffs:
+        return rel, float("nan"), float("nan")
+    return rel, float(np.median(diffs)), float(np.percentile(diffs, 90))
+
+
+def print_agreement(label: str, ours: Spikes, theirs: Spikes, nets: list[int]) -> None:
+    print(f"  {label}")
+    print(f"    {'net':>4} {'spikes ours':>11} {'brian2':>7} {'count diff':>10} "
+          f"{'first 10 spikes/neuron: median |t diff| ms':>43} {'p90':>8}")
+    for p in nets:
+        rel, med, mx = agreement(ours, theirs, [p])
+        print(f"    {p:>4} {int(ours.counts[p].sum()):>11} {int(theirs.counts[p].sum()):>7} {rel:>10.1%} "
+              f"{med * 1e3:>43.3f} {mx * 1e3:>8.3f}")
+    rel, med, mx = agreement(ours, theirs, nets)
+    print(f"    all  count diff {rel:.1%}, first-10-spike |t diff| median {med * 1e3:.3f} ms, p90 {mx * 1e3:.3f} ms")
+
+
+# -------------------------------------------------------------------------------------------------- main
+def time_ours(pop: Population, duration_s: float, dt_s: float, backend: str, repeats: int) -> tuple[float, list, Spikes]:
+    t0 = time.perf_counter()
+    spikes = simulate(pop, duration_s, dt_s, backend=backend)
+    first = time.perf_counter() - t0
+    runs = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        spikes = simulate(pop, duration_s, dt_s, backend=backend)
+        runs.append(time.perf_counter() - t0)
+    return first, runs, spikes
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--networks", type=int, default=200, help="networks in the population (GA: 200)")
+    ap.add_argument("--duration-s", type=float, default=5.0, help="simulated time per network, s")
+    ap.add_argument("--dt-s", type=float, default=DEFAULTS.dt_s, help="integration step, s")
+    ap.add_argument("--pool", type=int, default=4, help="motor neurons per joint")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--repeats", type=int, default=3, help="timed runs per simulator (the minimum is used)")
+    ap.add_argument("--device", choices=("auto", "cpp_standalone", "runtime"), default="auto",
+                    help="brian2 device; auto = C++ standalone if it builds, else the runtime (Cython)")
+    ap.add_argument("--check-networks", type=int, default=4, help="networks compared spike by spike")
+    ap.add_argument("--fine-dt-s", type=float, default=1e-4,
+                    help="also compare the checked networks at this dt (0 to skip)")
+    args = ap.parse_args(argv)
+    if args.networks < 1 or args.duration_s <= 0 or not 0 < args.dt_s <= 0.01 or args.repeats < 1:
+        ap.error("need --networks >= 1, --duration-s > 0, 0 < --dt-s <= 0.01, --repeats >= 1")
+
+    b2 = import_brian2()
+    if b2 is None:
+        print("brian2 is not installed: pip install -e '.[bench]'")
+        return 2
+    topo = redbot_topology(args.pool)
+    pop = ga_generation(topo, args.networks, np.random.default_rng(args.seed))
+    print(f"population: {pop.n_networks} RedBot networks x {pop.n_neurons} neurons, {pop.pre.size} synapses each; "
+          f"{args.duration_s} s at dt {args.dt_s * 1e3:g} ms ({int(round(args.duration_s / args.dt_s))} steps)")
+    print(f"brian2 {b2.__version__}, numpy {np.__version__}, one thread each")
+
+    first, ours_runs, ours = time_ours(pop, args.duration_s, args.dt_s, "numba", args.repeats)
+    np_first, _, ours_np = time_ours(pop, args.duration_s, args.dt_s, "numpy", 0)
+    same_net = np.array([np.array_equal(ours.counts[p], ours_np.counts[p]) and np.allclose(
+        ours.times[p], ours_np.times[p], rtol=0, atol=1e-9, equal_nan=True) for p in range(pop.n_networks)])
+
+    devices = ["cpp_standalone", "runtime"] if args.device == "auto" else [args.device]
+    res = None
+    for dev in devices:
+        try:
+            res = run_brian2(b2, pop, args.duration_s, args.dt_s, dev, args.repeats)
+            break
+        except Exception as exc:  # a failed C++ build falls back to the runtime device
+            print(f"brian2 device {dev} failed ({type(exc).__name__}: {str(exc).splitlines()[0][:200]})")
+    if res is None:
+        return 1
+
+    nets = list(range(min(args.check_networks, args.networks)))
+    print("\nagreement (spike trains of every neuron; brian2 time = start of the step in which v crossed):")
+    print_agreement(f"dt {args.dt_s * 1e3:g} ms (the benchmark)", ours, res.spikes, nets)
+    if args.fine_dt_s > 0:
+        sub = pop.take(nets)
+        fine_ours = simulate(sub, args.duration_s, args.fine_dt_s)
+        fine_b2 = run_brian2(b2, sub, args.duration_s, args.fine_dt_s, res.device, 1)
+        print_agreement(f"dt {args.fine_dt_s * 1e3:g} ms (same networks, finer step)", fine_ours, fine_b2.spikes,
+                        list(range(len(nets))))
+    total = int(ours.counts.sum())
+    print(f"  whole population: {total} spikes ours, {int(res.spikes.counts.sum())} brian2")
+    print(f"  ours, numba vs numpy path: identical spike trains in {int(same_net.sum())}/{same_net.size} networks"
+          + ("" if same_net.all() else f" (first differing: {np.flatnonzero(~same_net)[:8].tolist()})"))
+
+    ours_s = min(ours_runs)
+    b2_run = min(res.run_s)
+    b2_proc = min(res.process_s)
+    print(f"\nwall times (min of {args.repeats}):")
+    print(f"  ours (numba)          {ours_s * 1e3:9.1f} ms   (first call incl. JIT/cache load {first * 1e3:.1f} ms)")
+    print(f"  ours (numpy path)     {np_first * 1e3:9.1f} ms   (one run)")
+    print(f"  brian2 [{res.device}]")
+    print(f"    python setup        {res.setup_s * 1e3:9.1f} ms")
+    if res.device == "cpp_standalone":
+        print(f"    code generation     {res.codegen_s * 1e3:9.1f} ms")
+        print(f"    C++ compile (make)  {res.compile_s * 1e3:9.1f} ms")
+        print(f"    simulation loop     {b2_run * 1e3:9.1f} ms   (as reported by the binary)")
+        print(f"    binary run          {b2_proc * 1e3:9.1f} ms   (process start, loop, writing spikes)")
+    else:
+        print(f"    codegen + compile   {res.codegen_s * 1e3:9.1f} ms   (first run of one step)")
+        print(f"    simulation run      {b2_run * 1e3:9.1f} ms")
+    print(f"\nratio brian2 / ours (simulation loop): {b2_run / ours_s:.2f}x")
+    if res.device == "cpp_standalone":
+        print(f"ratio brian2 / ours (binary run):      {b2_proc / ours_s:.2f}x")
+    print(f"ratio brian2 / ours (numpy path):      {b2_run / np_first:.2f}x")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
