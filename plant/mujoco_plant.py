@@ -1,0 +1,129 @@
+"""The RedBot plant in MuJoCo: servo model (plant/servo.py) feeding position actuators, stepped at physics_dt_s.
+
+Same inputs in the same order give bit-identical trajectories (single thread, no randomness).
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Sequence
+
+import mujoco
+import numpy as np
+
+from bus.config import Config, ServoCalibration
+from plant.base import Plant, PlantState, steps_for
+from plant.model import FOOT_GEOMS, MODEL_PATH, Root, Variant, load_model
+from plant.servo import ServoArray, ServoParams
+
+
+def servo_params_from_config(config: Config) -> ServoParams:
+    """Servo-model parameters from the config: PWM rate, safe state, timeout = watchdog_periods command periods."""
+    return ServoParams(
+        pwm_hz=config.plant.pwm_hz,
+        safe_state=config.plant.safe_state,
+        timeout_s=config.plant.watchdog_periods / config.controller.command_hz,
+    )
+
+
+class MujocoPlant(Plant):
+    """MuJoCo RedBot. Servos are ordered as the given calibrations; model servos without one get the default."""
+
+    def __init__(
+        self,
+        root: Root = "boom",
+        ankles_driven: bool = False,
+        physics_dt_s: float = 0.001,
+        calibrations: Sequence[ServoCalibration] = (),
+        servo_params: ServoParams = ServoParams(),
+        model_path: Path = MODEL_PATH,
+    ):
+        self.variant = Variant(root=root, ankles_driven=ankles_driven, physics_dt_s=physics_dt_s)
+        self.physics_dt_s = physics_dt_s
+        self.model = m = load_model(self.variant, model_path)
+        self.data = mujoco.MjData(m)
+        model_servos = self.variant.servo_joints
+        unknown = [c.name for c in calibrations if c.name not in model_servos]
+        if unknown:
+            raise ValueError(f"servos {unknown} are not in the model (variant {root}, ankles_driven={ankles_driven}); it has {list(model_servos)}")
+        given = {c.name for c in calibrations}
+        cals = list(calibrations) + [ServoCalibration(name=n) for n in model_servos if n not in given]
+        self.servo_names = tuple(c.name for c in cals)
+        self.servos = ServoArray(cals, servo_params)
+        self._act = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in self.servo_names])
+        joints = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in self.servo_names]
+        self._qadr = m.jnt_qposadr[joints].copy()
+        self._dadr = m.jnt_dofadr[joints].copy()
+        self._bit = (1 << m.actuator_group[self._act]).astype(np.int64)
+        self._torso = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "torso")
+        self._hip_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "hip")
+        self._floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+        self._feet = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in FOOT_GEOMS]
+        self.reset()
+
+    @classmethod
+    def from_config(cls, config: Config, ankles_driven: bool = False, model_path: Path = MODEL_PATH) -> "MujocoPlant":
+        return cls(
+            root=config.plant.root,
+            ankles_driven=ankles_driven,
+            physics_dt_s=config.plant.physics_dt_s,
+            calibrations=config.servos,
+            servo_params=servo_params_from_config(config),
+            model_path=model_path,
+        )
+
+    @property
+    def time_s(self) -> float:
+        return self._steps * self.physics_dt_s
+
+    def reset(self) -> PlantState:
+        mujoco.mj_resetData(self.model, self.data)
+        mujoco.mj_forward(self.model, self.data)
+        self._steps = 0
+        self._x0_m = float(self.data.site_xpos[self._hip_site, 0])
+        self.servos.reset(self.data.qpos[self._qadr])
+        self.data.ctrl[self._act] = self.servos.setpoint_rad
+        self._set_power(self.servos.status != 1)
+        return self.state()
+
+    def apply_pulses(self, pulses_us: np.ndarray, enabled: np.ndarray | None = None, now_s: float | None = None) -> np.ndarray:
+        t = self.time_s if now_s is None else float(now_s)
+        if not math.isfinite(t):
+            raise ValueError(f"now_s = {now_s!r}: must be a finite time")
+        return self.servos.apply(pulses_us, t, enabled)
+
+    def advance(self, dt_s: float) -> PlantState:
+        n = steps_for(dt_s, self.physics_dt_s)
+        m, d, servos, pdt = self.model, self.data, self.servos, self.physics_dt_s
+        for _ in range(n):
+            setpoint, powered = servos.step(pdt, self._steps * pdt, d.qpos[self._qadr])
+            d.ctrl[self._act] = setpoint
+            self._set_power(powered)
+            mujoco.mj_step(m, d)
+            self._steps += 1
+        return self.state()
+
+    def _set_power(self, powered: np.ndarray) -> None:
+        self.model.opt.disableactuator = int(self._bit[~powered].sum())
+
+    def state(self) -> PlantState:
+        d = self.data
+        contacts = np.zeros(2, dtype=bool)
+        if d.ncon:
+            g = d.contact.geom[: d.ncon]
+            for i, foot in enumerate(self._feet):
+                contacts[i] = bool((((g[:, 0] == foot) & (g[:, 1] == self._floor)) | ((g[:, 1] == foot) & (g[:, 0] == self._floor))).any())
+        r = d.xmat[self._torso].reshape(3, 3)
+        hip = d.site_xpos[self._hip_site]
+        return PlantState(
+            time_s=self.time_s,
+            joint_names=self.servo_names,
+            joint_angles_rad=d.qpos[self._qadr].copy(),
+            joint_velocities_rad_s=d.qvel[self._dadr].copy(),
+            foot_contacts=contacts,
+            torso_height_m=float(hip[2]),
+            torso_pitch_rad=float(math.atan2(r[0, 2], r[2, 2])),
+            x_m=float(hip[0]) - self._x0_m,
+            servo_status=self.servos.status_names(),
+            pulses_rejected=int(self.servos.rejected.sum()),
+        )
