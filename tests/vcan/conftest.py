@@ -22,7 +22,10 @@ def scenario(name: str, timeout_s: float = 120.0, *extra: str) -> uml.Scenario:
     return uml.Scenario(name, (sys.executable, str(HERE / "scenarios.py"), name, *extra), timeout_s)
 
 
-SCENARIOS = [scenario("exchange")]
+CAN_UTILS = ("candump", "cansend")
+NEEDS_CAN_UTILS = ("candump_cantools", "cansend_inject")
+HAVE_CAN_UTILS = all(shutil.which(t, path=uml.PATH) for t in CAN_UTILS)
+SCENARIOS = [scenario("exchange")] + ([scenario(n) for n in NEEDS_CAN_UTILS] if HAVE_CAN_UTILS else [])
 
 
 @pytest.fixture(scope="session")
@@ -46,6 +49,8 @@ def scenario_result(vcan_run: uml.GuestRun):
     """`scenario_result(name)`: the JSON of a scenario that ran to a clean exit, else a failure that explains."""
 
     def get(name: str) -> dict:
+        if name in NEEDS_CAN_UTILS and not HAVE_CAN_UTILS:
+            pytest.skip("Debian package can-utils (candump, cansend) is not installed")
         r = vcan_run.results[name]
         if vcan_run.init_failure:
             pytest.fail(f"guest init failed: {vcan_run.init_failure}\n{r.explain()}")

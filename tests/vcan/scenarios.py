@@ -1,29 +1,53 @@
 """Scenario drivers run on vcan0 (natively or inside the user-mode guest), one JSON result each.
 
 `python scenarios.py NAME --channel CH --out FILE.json --workdir DIR`: starts the scenario's
-processes (tests/vcan/roles.py, can-utils, the bridge), waits for them, ends every one it
-started, and writes what each observed; the host-side test decides pass or fail from that.
+processes (tests/vcan/roles.py, Debian's can-utils, the bridge), waits for them, ends every one
+it started, and writes what each observed; the host-side test decides pass or fail from that.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import re
+import shutil
+import signal
+import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
-ROLES = str(Path(__file__).with_name("roles.py"))
+import can
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parents[1]
+ROLES = str(HERE / "roles.py")
 PY = sys.executable
+DBC = REPO / "bus" / "redbot.dbc"
+CANTOOLS = [PY, "-m", "cantools"]
+SYNC_ID = 0x7F2  # unknown function of robot 2: nobody's frame; marks "capture is running"
+EXCHANGE_TICKS = 500   # x 2 frames (4 servos) = 1000 frames
+CANDUMP_TICKS = 30
+BRIDGE_TICKS = 50
+
+# Injected with cansend (bytes made by cantools from the DBC, not by our codec):
+GOOD = [
+    ("SERVO_CMD_0", {"pulse0_us": 1234, "enable0": 1, "pulse1_us": 1800, "enable1": 0, "seq": 77, "stamp_us": 123456}),
+    ("SERVO_CMD_1", {"pulse2_us": 700, "enable2": 1, "pulse3_us": 2300, "enable3": 1, "seq": 78, "stamp_us": 16777215}),
+]
+BAD_PULSE = ("SERVO_CMD_0", {"pulse0_us": 4000, "enable0": 1, "pulse1_us": 1500, "enable1": 1, "seq": 79, "stamp_us": 1})
+BAD_SHORT = "011#DEADBE"            # servo command of robot 1 with 3 data bytes
+BAD_UNKNOWN = "7F1#0102030405060708"  # robot 1, function code 0x7F: not a RedBot frame
 
 
 class Procs:
-    """Processes of one scenario; every one is killed and reaped on exit."""
+    """Processes of one scenario; every one still running is killed and all are reaped on exit."""
 
     def __init__(self) -> None:
         self.procs: list[subprocess.Popen] = []
 
     def start(self, argv: list[str], **kw) -> subprocess.Popen:
-        p = subprocess.Popen(argv, **kw)
+        p = subprocess.Popen(argv, stdin=subprocess.DEVNULL, **kw)
         self.procs.append(p)
         return p
 
@@ -37,34 +61,133 @@ class Procs:
             p.wait()
 
 
-def wait_ready(p: subprocess.Popen, timeout_note: str) -> None:
-    """Block until the role prints READY (it has bound its socket); raise if it exits first."""
+def wait_line(p: subprocess.Popen, word: str, who: str) -> None:
+    """Block until process p prints `word` on a line; raise if it exits first."""
     assert p.stdout is not None
     for line in p.stdout:
-        if line.strip() == "READY":
+        if line.strip() == word:
             return
-    raise RuntimeError(f"{timeout_note} exited with {p.wait()} before READY")
+    raise RuntimeError(f"{who} exited with code {p.wait()} before printing {word}")
 
 
 def load(path: Path) -> dict:
     return json.loads(path.read_text()) if path.exists() else {}
 
 
+def receiver(ps: Procs, a, out: Path, count: int) -> subprocess.Popen:
+    rx = ps.start([PY, ROLES, "receive", "--channel", a.channel, "--count", str(count), "--out", str(out)],
+                  stdout=subprocess.PIPE, text=True)
+    wait_line(rx, "READY", "receiver")
+    return rx
+
+
+def sender(ps: Procs, a, out: Path, ticks: int) -> subprocess.Popen:
+    return ps.start([PY, ROLES, "send", "--channel", a.channel, "--ticks", str(ticks), "--out", str(out)])
+
+
+def sync_until(channel: str, marker: int, seen, what: str, attempts: int = 200) -> None:
+    """Send SYNC_ID frames with data byte `marker` until seen() is true (the capture has them)."""
+    with can.Bus(interface="socketcan", channel=channel) as bus:
+        for _ in range(attempts):
+            bus.send(can.Message(arbitration_id=SYNC_ID, data=bytes([marker]), is_extended_id=False))
+            time.sleep(0.05)
+            if seen():
+                return
+    raise RuntimeError(f"{what} did not see a sync frame after {attempts} tries")
+
+
+# ---------------------------------------------------------------------------------------------
+
+
 def exchange(a: argparse.Namespace) -> dict:
-    """A sender process and a receiver process: N command frames over the channel."""
+    """A sender process and a receiver process: 1000 command frames over the channel."""
     w = Path(a.workdir)
-    rx_out, tx_out = w / "rx.json", w / "tx.json"
     with Procs() as ps:
-        rx = ps.start([PY, ROLES, "receive", "--channel", a.channel, "--count", str(a.count), "--out", str(rx_out)],
-                      stdout=subprocess.PIPE, text=True)
-        wait_ready(rx, "receiver")
-        tx = ps.start([PY, ROLES, "send", "--channel", a.channel, "--count", str(a.count), "--out", str(tx_out)])
-        tx_rc = tx.wait()
+        rx = receiver(ps, a, w / "rx.json", 2 * EXCHANGE_TICKS)
+        tx = sender(ps, a, w / "tx.json", EXCHANGE_TICKS)
+        rcs = {"tx_rc": tx.wait(), "rx_rc": rx.wait()}
+    return {"ticks": EXCHANGE_TICKS, **rcs, **load(w / "tx.json"), **load(w / "rx.json")}
+
+
+def parse_candump_log(text: str) -> list[list]:
+    """[[can_id, hex]] of `candump -L` lines '(time) chan ID#HEX'."""
+    out = []
+    for line in text.splitlines():
+        m = re.match(r"\(\d+\.\d+\)\s+\S+\s+([0-9A-Fa-f]+)#([0-9A-Fa-f]*)", line)
+        if m:
+            out.append([int(m.group(1), 16), m.group(2).lower()])
+    return out
+
+
+_DECODED = re.compile(r"::\s*(\w+)\((.*)\)\s*$")
+
+
+def parse_cantools_decode(text: str) -> list[dict | str]:
+    """One entry per `cantools decode --single-line -c` line: {name, signals} or the error text."""
+    out: list[dict | str] = []
+    for line in text.splitlines():
+        m = _DECODED.search(line)
+        if not m:
+            out.append(line.split("::", 1)[-1].strip())
+            continue
+        sig = {}
+        for part in m.group(2).split(","):
+            k, v = part.split(":", 1)
+            num = v.strip().split()[0]
+            sig[k.strip()] = float(num) if "." in num else int(num)
+        out.append({"name": m.group(1), "signals": sig})
+    return out
+
+
+def candump_cantools(a: argparse.Namespace) -> dict:
+    """Our sender's frames captured by Debian's candump and decoded by `cantools decode` and our codec."""
+    from bus.codec import decode, signals
+    from bus.raw import RawFrame
+
+    w = Path(a.workdir)
+    log = w / "candump.log"
+    with Procs() as ps:
+        with open(log, "w") as f:
+            dump = ps.start(["candump", "-L", a.channel], stdout=f)
+            # start marker: candump is capturing; end marker (after the sender is done): it has
+            # written everything before it (one socket queue, in order)
+            sync_until(a.channel, 0, lambda: f"{SYNC_ID:03X}#00" in log.read_text(), "candump (start)")
+            tx_rc = sender(ps, a, w / "tx.json", CANDUMP_TICKS).wait()
+            sync_until(a.channel, 1, lambda: f"{SYNC_ID:03X}#01" in log.read_text(), "candump (end)")
+            dump.send_signal(signal.SIGINT)
+            dump_rc = dump.wait(timeout=10)
+    frames = [fr for fr in parse_candump_log(log.read_text()) if fr[0] != SYNC_ID]
+    text = "\n".join(f"(0.000000) {a.channel} {i:03X}#{h.upper()}" for i, h in frames) + "\n"
+    dec = subprocess.run([*CANTOOLS, "decode", "--single-line", "-c", str(DBC)], input=text,
+                         capture_output=True, text=True, timeout=60)
+    codec = [{"can_id": i, "signals": signals(decode(RawFrame(i, bytes.fromhex(h))))} for i, h in frames]
+    return {"tx_rc": tx_rc, "candump_rc": dump_rc, "cantools_rc": dec.returncode, "cantools_stderr": dec.stderr,
+            "candump": frames, "cantools": parse_cantools_decode(dec.stdout), "codec": codec,
+            **load(w / "tx.json")}
+
+
+def cansend_inject(a: argparse.Namespace) -> dict:
+    """cansend puts well-formed (cantools-encoded) and malformed frames; our receiver decodes/counts."""
+    import cantools
+
+    db = cantools.database.load_file(str(DBC))
+
+    def frame(name: str, values: dict) -> str:
+        m = db.get_message_by_name(name)
+        return f"{m.frame_id:03X}#{m.encode(values).hex().upper()}"
+
+    sequence = [frame(*GOOD[0]), BAD_SHORT, frame(*BAD_PULSE), BAD_UNKNOWN, frame(*GOOD[1])]
+    w = Path(a.workdir)
+    rcs = []
+    with Procs() as ps:
+        rx = receiver(ps, a, w / "rx.json", len(sequence))
+        for fr in sequence:
+            rcs.append(subprocess.run(["cansend", a.channel, fr], capture_output=True, text=True, timeout=30).returncode)
         rx_rc = rx.wait()
-    return {"count": a.count, "tx_rc": tx_rc, "rx_rc": rx_rc, **load(tx_out), **load(rx_out)}
+    return {"injected": sequence, "cansend_rcs": rcs, "rx_rc": rx_rc, **load(w / "rx.json")}
 
 
-SCENARIOS = {"exchange": exchange}
+SCENARIOS = {"exchange": exchange, "candump_cantools": candump_cantools, "cansend_inject": cansend_inject}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -73,7 +196,6 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--channel", required=True)
     p.add_argument("--out", required=True)
     p.add_argument("--workdir", required=True)
-    p.add_argument("--count", type=int, default=1000)
     a = p.parse_args(argv)
     Path(a.workdir).mkdir(parents=True, exist_ok=True)
     result = SCENARIOS[a.name](a)
@@ -82,4 +204,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
+    if str(REPO) not in sys.path:
+        sys.path.insert(0, str(REPO))
     sys.exit(main())

@@ -1,10 +1,19 @@
 """Real SocketCAN (vcan0) between separate processes: natively or inside the user-mode kernel.
 
-Correctness only: guest timing is not host timing (tests/vcan/uml.py), so nothing here is timed.
+The project's codec (bus.codec) and CAN transport (bus.can_transport) on both ends; Debian's
+can-utils and cantools as the independent other side. Correctness only: guest timing is not host
+timing (tests/vcan/uml.py), so nothing here is timed.
 """
 from __future__ import annotations
 
-from .roles import command_payload
+from bus.codec import message_name
+
+from .roles import expected_signals, servo_limits
+from .scenarios import CANDUMP_TICKS, EXCHANGE_TICKS, GOOD
+
+
+def without_stamp(signals: dict) -> dict:
+    return {k: v for k, v in signals.items() if k != "stamp_us"}
 
 
 def test_run_leaves_no_process_behind(vcan_run):
@@ -12,9 +21,37 @@ def test_run_leaves_no_process_behind(vcan_run):
     assert vcan_run.leftover_pids == [], f"processes still alive after teardown: {vcan_run.leftover_pids}"
 
 
-def test_thousand_frames_between_two_processes_all_arrive_in_order_exact(scenario_result):
+def test_thousand_command_frames_between_two_processes_arrive_all_in_order_exact(scenario_result):
     r = scenario_result("exchange")
-    expected = [[can_id, data.hex()] for can_id, data in map(command_payload, range(r["count"]))]
-    assert r["sent"] == expected
-    assert len(r["received"]) == r["count"]
-    assert r["received"] == expected
+    assert (r["tx_rc"], r["rx_rc"]) == (0, 0)
+    sent = [{"can_id": f["can_id"], "signals": f["signals"]} for f in r["sent"]]
+    # the sender sent what the test stream prescribes (recomputed here, not taken from it) ...
+    assert [{"can_id": f["can_id"], **without_stamp(f["signals"])} for f in sent] == \
+        expected_signals(EXCHANGE_TICKS, servo_limits())
+    assert len(sent) == 2 * EXCHANGE_TICKS == 1000
+    # ... and the receiver decoded exactly that, in order, time stamps included
+    assert len(r["received"]) == len(sent)
+    assert r["received"] == sent
+    assert r["decoder"]["ok"] == 1000 and r["rejected"] == 0
+
+
+def test_candump_captures_our_frames_and_cantools_decodes_the_same_values(scenario_result):
+    r = scenario_result("candump_cantools")
+    assert (r["tx_rc"], r["candump_rc"], r["cantools_rc"]) == (0, 0, 0), r["cantools_stderr"]
+    sent = r["sent"]
+    assert len(sent) == 2 * CANDUMP_TICKS
+    assert r["candump"] == [[f["can_id"], f["data"]] for f in sent]
+    assert r["cantools"] == [{"name": message_name(f["can_id"]), "signals": f["signals"]} for f in sent]
+    assert r["codec"] == [{"can_id": f["can_id"], "signals": f["signals"]} for f in sent]
+
+
+def test_cansend_frames_are_decoded_or_counted_and_dropped_by_our_receiver(scenario_result):
+    r = scenario_result("cansend_inject")
+    assert r["cansend_rcs"] == [0] * len(r["injected"])
+    assert r["rx_rc"] == 0
+    # the two well-formed frames (bytes from cantools and the DBC) decode to the values given
+    assert [(message_name(f["can_id"]), f["signals"]) for f in r["received"]] == GOOD
+    # short frame, pulse beyond the servo limit, unknown function: each counted, none crashed it
+    counts = r["decoder"]
+    assert (counts["ok"], counts["length"], counts["pulse_limit"], counts["unknown_id"]) == (2, 1, 1, 1)
+    assert r["rejected"] == 3
