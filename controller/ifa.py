@@ -208,62 +208,54 @@ def _step_neuron(v, g, t_last, I, a, b, ginc, d, vth, c, t_reset, dec_g, tau, dt
     return v, g, t_last, spike_t, rem
 
 
-def _make_jit():
-    """Compile the reference loop with numba (the step function is compiled and inlined)."""
-    step = numba.njit(cache=True)(_step_neuron)
-
-    @numba.njit(cache=True)
-    def loop(a, b, ginc, d, tau, vth, c, t_reset, v0, w, starts, order, pre, n_steps, dt, tau_s, times, counts):
-        P, N = a.shape
-        K = times.shape[2]
-        dec_s = math.exp(-dt / tau_s)
-        v = np.empty(N)
-        g = np.empty(N)
-        t_last = np.empty(N)
-        s = np.empty(N)
-        s_new = np.empty(N)
-        dec_g = np.empty(N)
-        for p in range(P):
+def _loop(a, b, ginc, d, tau, vth, c, t_reset, v0, w, starts, order, pre, n_steps, dt, tau_s, times, counts):
+    """Reference loop over networks, steps and neurons (compiled by numba); fills times and counts in place."""
+    P, N = a.shape
+    K = times.shape[2]
+    dec_s = math.exp(-dt / tau_s)
+    v = np.empty(N)
+    g = np.empty(N)
+    t_last = np.empty(N)
+    s = np.empty(N)
+    s_new = np.empty(N)
+    dec_g = np.empty(N)
+    for p in range(P):
+        for i in range(N):
+            v[i] = v0[p, i]
+            g[i] = 0.0
+            t_last[i] = 0.0
+            s[i] = 0.0
+            dec_g[i] = math.exp(-dt / tau[p, i])
+        for stp in range(n_steps):
+            t = stp * dt
             for i in range(N):
-                v[i] = v0[p, i]
-                g[i] = 0.0
-                t_last[i] = 0.0
-                s[i] = 0.0
-                dec_g[i] = math.exp(-dt / tau[p, i])
-            for stp in range(n_steps):
-                t = stp * dt
-                for i in range(N):
-                    I = 0.0
-                    for q in range(starts[i], starts[i + 1]):
-                        e = order[q]
-                        I += w[p, e] * s[pre[e]]
-                    vi, gi, tli, st, rem = step(v[i], g[i], t_last[i], I, a[p, i], b[p, i], ginc[p, i], d[p, i],
-                                                vth[p, i], c[p, i], t_reset[p, i], dec_g[i], tau[p, i], dt, t)
-                    v[i] = vi
-                    g[i] = gi
-                    t_last[i] = tli
-                    sn = s[i] * dec_s
-                    if st >= 0.0:
-                        sn += math.exp(-rem / tau_s)
-                        n = counts[p, i]
-                        if n < K:
-                            times[p, i, n] = st
-                        counts[p, i] = n + 1
-                    s_new[i] = sn
-                for i in range(N):
-                    s[i] = s_new[i]
-
-    return loop
+                I = 0.0
+                for q in range(starts[i], starts[i + 1]):
+                    e = order[q]
+                    I += w[p, e] * s[pre[e]]
+                vi, gi, tli, st, rem = _STEP(v[i], g[i], t_last[i], I, a[p, i], b[p, i], ginc[p, i], d[p, i],
+                                             vth[p, i], c[p, i], t_reset[p, i], dec_g[i], tau[p, i], dt, t)
+                v[i] = vi
+                g[i] = gi
+                t_last[i] = tli
+                sn = s[i] * dec_s
+                if st >= 0.0:
+                    sn += math.exp(-rem / tau_s)
+                    n = counts[p, i]
+                    if n < K:
+                        times[p, i, n] = st
+                    counts[p, i] = n + 1
+                s_new[i] = sn
+            for i in range(N):
+                s[i] = s_new[i]
 
 
-_JIT = None
-
-
-def _jit_loop():
-    global _JIT
-    if _JIT is None:
-        _JIT = _make_jit()
-    return _JIT
+if numba is not None:
+    _STEP = numba.njit(cache=True)(_step_neuron)
+    _LOOP = numba.njit(cache=True)(_loop)
+else:  # pragma: no cover
+    _STEP = _step_neuron
+    _LOOP = None
 
 
 def _simulate_numpy(pop: Population, n_steps: int, dt: float, times: np.ndarray, counts: np.ndarray) -> None:
@@ -328,7 +320,7 @@ def simulate(pop: Population, duration_s: float, dt_s: float = DEFAULTS.dt_s, ba
     counts = np.zeros((P, N), dtype=np.int64)
     if backend == "numba" and numba is not None:
         starts, order = _in_edges(pop.pre, pop.post, N)
-        _jit_loop()(pop.a, pop.b, pop.ginc, pop.d, pop.tau, pop.v_thresh, pop.c, pop.t_reset, pop.v0, pop.w,
+        _LOOP(pop.a, pop.b, pop.ginc, pop.d, pop.tau, pop.v_thresh, pop.c, pop.t_reset, pop.v0, pop.w,
                     starts, order, pop.pre, n_steps, dt_s, pop.tau_s, times, counts)
     elif backend in ("numpy", "numba"):
         _simulate_numpy(pop, n_steps, dt_s, times, counts)

@@ -1,0 +1,112 @@
+"""IFA population simulation: seed A's neuron, exact spike times, numba == numpy == Stepper."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controller import ifa
+from controller.ifa import DEFAULTS as D
+
+
+def single(**kw) -> ifa.Population:
+    base = dict(a=D.a, b=D.b, ginc=D.ginc, d=D.d, tau=D.tau, v_thresh=D.v_thresh, c=D.c, t_reset=D.t_reset, v0=0.0)
+    base.update(kw)
+    return ifa.Population(**{k: np.full((1, 1), float(v)) for k, v in base.items()}, pre=[], post=[],
+                          w=np.zeros((1, 0)))
+
+
+def half_centre(P: int = 1, rng=None, **kw) -> ifa.Population:
+    """SEED-NOTES 1.2 sanity network: two neurons, mutual inhibition -400, tau 1 s, ginc 3, t_reset 0.5 s."""
+    base = dict(a=130.0, b=1.0, ginc=3.0, d=-1.0, tau=1.0, v_thresh=1.0, c=0.0, t_reset=0.5)
+    base.update(kw)
+    arr = {k: np.full((P, 2), float(v)) for k, v in base.items()}
+    if rng is not None:
+        for k in ("a", "ginc", "tau"):
+            arr[k] *= rng.uniform(0.8, 1.2, (P, 1))
+    arr["v0"] = np.tile([0.0, -1.0], (P, 1))
+    return ifa.Population(**arr, pre=[0, 1], post=[1, 0], w=np.full((P, 2), -400.0))
+
+
+def test_uncoupled_default_neuron_fires_125_hz():
+    sp = ifa.simulate(single(), 3.0)
+    t = sp.train(0, 0)
+    rate = np.sum((t >= 1.0) & (t < 3.0)) / 2.0
+    assert abs(rate - 125.0) <= 5.0, rate
+
+
+def test_half_centre_alternates_at_about_1_hz():
+    sp = ifa.simulate(half_centre(), 8.0)
+    on = []
+    for n in range(2):
+        t = sp.train(0, n)
+        on.append(t[1:][np.diff(t) > 0.2])
+    period = np.diff(on[0][on[0] > 2.0]).mean()
+    assert period == pytest.approx(1.0, abs=0.03)
+    # the two neurons alternate: each CPG2 onset lies between consecutive CPG1 onsets
+    o1 = on[0][on[0] > 2.0]
+    for a, b in zip(o1[:-1], o1[1:]):
+        assert np.sum((on[1] > a) & (on[1] < b)) == 1
+
+
+def test_numba_and_numpy_give_the_same_spikes():
+    pop = half_centre(P=6, rng=np.random.default_rng(3))
+    s1 = ifa.simulate(pop, 3.0, backend="numba")
+    s2 = ifa.simulate(pop, 3.0, backend="numpy")
+    assert s1.counts.sum() > 100
+    np.testing.assert_array_equal(s1.counts, s2.counts)
+    np.testing.assert_allclose(s1.times, s2.times, atol=1e-6, equal_nan=True)
+
+
+def test_stepper_gives_the_same_spikes_as_simulate():
+    pop = half_centre(P=1)
+    sp = ifa.simulate(pop, 2.5)
+    st = ifa.Stepper(pop, D.dt_s)
+    got = [[], []]
+    for _ in range(2500):
+        for i, t in st.step():
+            got[i].append(t)
+    for n in range(2):
+        np.testing.assert_allclose(got[n], sp.train(0, n), atol=1e-9)
+
+
+def test_spike_times_are_sub_step_exact_for_constant_drive():
+    # Without adaptation the exponential-Euler path is exact, so 1 ms and 0.01 ms steps agree closely.
+    coarse = ifa.simulate(single(ginc=0.0), 0.5, dt_s=1e-3).train(0, 0)
+    fine = ifa.simulate(single(ginc=0.0), 0.5, dt_s=1e-5).train(0, 0)
+    assert coarse.size == fine.size > 50
+    np.testing.assert_allclose(coarse, fine, atol=1e-9)
+    isi_s = np.log(1.0 / (1.0 - 1.0 / D.a))  # analytic: v' = a - v charges from 0 to 1 in ln(a / (a - 1))
+    assert np.diff(coarse).mean() == pytest.approx(isi_s, rel=1e-9)
+
+
+def test_adaptation_resets_after_t_reset_of_silence():
+    # v0 above threshold: one spike at t = 0, then the drive (a < b*v_thresh) keeps the neuron silent.
+    st = ifa.Stepper(single(a=0.5, v0=2.0, ginc=2.0, tau=1.0, t_reset=0.3), 1e-3)
+    st.step()
+    g_after_spike = st.g[0]
+    assert g_after_spike > 1.5
+    for _ in range(250):
+        st.step()
+    assert 0 < st.g[0] < g_after_spike   # decaying, not yet reset
+    for _ in range(100):
+        st.step()
+    assert st.g[0] == 0.0                # silent for longer than t_reset: adaptation reset
+
+
+def test_overflow_is_flagged_not_silently_truncated():
+    sp = ifa.simulate(single(ginc=0.0), 1.0, max_rate_hz=10.0)
+    assert sp.counts[0, 0] > sp.times.shape[2]
+    assert sp.overflow[0, 0]
+
+
+@pytest.mark.parametrize("field", ["tau", "t_reset"])
+def test_non_positive_time_constants_are_rejected_by_name(field):
+    with pytest.raises(ValueError, match=field):
+        single(**{field: 0.0})
+
+
+def test_bad_backend_and_duration_are_rejected():
+    with pytest.raises(ValueError, match="backend"):
+        ifa.simulate(single(), 0.1, backend="cuda")
+    with pytest.raises(ValueError, match="duration_s"):
+        ifa.simulate(single(), float("nan"))
