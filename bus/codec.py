@@ -26,7 +26,7 @@ Errors (all subclass FrameError(ValueError); `kind` is the Decoder's counter key
 
 Layout (bits of the 64-bit little-endian data word; DBC `start|length@1`): see docs/frames.md and
 bus/redbot.dbc. The codec is pure int/bit arithmetic on `int.from_bytes(data, 'little')`: it does
-not use cantools (about 10x faster, see bench/bench_codec.py); tests check it against the DBC
+not use cantools (3x faster than cantools for encode+decode, bench/bench_codec.py); tests check it against the DBC
 through cantools.
 
 Scaled signals (angles 0.1 deg, pitch 0.01 deg) are encoded as round(value / scale) and decoded
@@ -131,7 +131,8 @@ def _scaled(v, name: str, scale: float, raw_max: int, can_id: int) -> int:
         raise SignalRangeError(f"{name} = {v!r} must be a number", can_id) from None
     if not math.isfinite(f):
         raise NonFiniteError(f"{name} = {v!r} is not finite", can_id)
-    raw = round(f / scale)
+    q = f / scale
+    raw = round(q) if abs(q) <= raw_max + 1 else q  # q may overflow to inf for a huge finite f
     if not -raw_max <= raw <= raw_max:
         raise SignalRangeError(f"{name} = {f} outside +-{raw_max * scale:g}", can_id)
     return raw
@@ -278,10 +279,47 @@ def _enc_counter_status(function: Function):
     return enc
 
 
+# Fast paths for the per-tick frames: plain ints in range are packed at once; anything else (a
+# float, a bad range, a wrong type) falls through to the checked encoder, which names the problem.
+
+_CMD_ID = (int(Function.SERVO_CMD_0) << 4, int(Function.SERVO_CMD_1) << 4, int(Function.SERVO_CMD_2) << 4)
+_FB_ID = (int(Function.FEEDBACK_0) << 4, int(Function.FEEDBACK_1) << 4, int(Function.FEEDBACK_2) << 4)
+
+
+def _enc_command_fast(f: ServoCommandFrame, limits) -> RawFrame:
+    try:
+        robot, g = f.robot_id, f.group
+        pa, pb = f.pulse_us
+        ea, eb = f.enabled
+        seq, stamp = f.seq, f.stamp_us
+        if (robot >> 4 or robot <= 0 or g >> 2 or g == 3 or pa >> 12 or pb >> 12 or ea >> 1 or eb >> 1
+                or seq >> 14 or stamp >> 24 or limits is not None or type(pa) is not int or type(pb) is not int):
+            return _enc_command(f, limits)
+        w = pa | ea << 12 | pb << 13 | eb << 25 | seq << 26 | stamp << 40
+        return RawFrame(_CMD_ID[g] | robot, w.to_bytes(8, "little"))
+    except (TypeError, ValueError, OverflowError):
+        return _enc_command(f, limits)
+
+
+def _enc_feedback_fast(f: FeedbackFrame, limits) -> RawFrame:
+    try:
+        robot, g = f.robot_id, f.group
+        aa, ab = f.angle_deg
+        ra, rb = round(aa / ANGLE_SCALE), round(ab / ANGLE_SCALE)
+        cl, cr, seq, stamp = f.contact_left, f.contact_right, f.seq, f.stamp_us
+        if (robot >> 4 or robot <= 0 or g >> 2 or g == 3 or not -ANGLE_RAW_MAX <= ra <= ANGLE_RAW_MAX
+                or not -ANGLE_RAW_MAX <= rb <= ANGLE_RAW_MAX or cl >> 1 or cr >> 1 or seq >> 14 or stamp >> 24):
+            return _enc_feedback(f, limits)
+        w = (ra & 0xFFF) | (rb & 0xFFF) << 12 | cl << 24 | cr << 25 | seq << 26 | stamp << 40
+        return RawFrame(_FB_ID[g] | robot, w.to_bytes(8, "little"))
+    except (TypeError, ValueError, OverflowError):
+        return _enc_feedback(f, limits)
+
+
 _ENCODERS = {
     EStopFrame: _enc_estop,
-    ServoCommandFrame: _enc_command,
-    FeedbackFrame: _enc_feedback,
+    ServoCommandFrame: _enc_command_fast,
+    FeedbackFrame: _enc_feedback_fast,
     BodyStateFrame: _enc_body,
     ControllerStatusFrame: _enc_controller,
     PlantStatusFrame: _enc_plant,

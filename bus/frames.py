@@ -315,10 +315,10 @@ class Feedback:
 class _GroupAssembler:
     """Collects the group frames of one seq into a vector; counts what it cannot use.
 
-    A vector is emitted as soon as all its groups are in (any order). A frame whose seq is not
-    newer than the last emitted one is `stale` (late or a duplicate of a done vector) and dropped.
-    Pending vectors older than an emitted one, or pushed out beyond `max_pending`, are counted
-    `incomplete`. A group a vector already has is a `duplicate` (the newer frame wins); a group
+    A vector is emitted as soon as all its groups are in (any order). Pending vectors older than
+    an emitted one, or pushed out beyond `max_pending`, are dropped and counted `incomplete`
+    (once per seq). A frame whose seq is not newer than the last emitted or dropped one is `stale`
+    (late, or a duplicate of a done vector) and dropped. A group a vector already has is a `duplicate` (the newer frame wins); a group
     beyond n_servos is `extra`.
     """
 
@@ -327,7 +327,7 @@ class _GroupAssembler:
         self.n_groups = n_groups(n_servos)
         self.max_pending = max(1, max_pending)
         self._pending: dict[int, dict[int, object]] = {}
-        self._last_seq: int | None = None
+        self._floor_seq: int | None = None
         self.counters = {"complete": 0, "incomplete": 0, "stale": 0, "duplicate": 0, "extra": 0}
 
     def add(self, frame):
@@ -335,7 +335,7 @@ class _GroupAssembler:
             self.counters["extra"] += 1
             return None
         seq = frame.seq
-        if self._last_seq is not None and seq_diff(seq, self._last_seq) <= 0:
+        if self._floor_seq is not None and seq_diff(seq, self._floor_seq) <= 0:
             self.counters["stale"] += 1
             return None
         parts = self._pending.get(seq)
@@ -344,6 +344,8 @@ class _GroupAssembler:
                 oldest = min(self._pending, key=lambda s: seq_diff(s, seq))
                 del self._pending[oldest]
                 self.counters["incomplete"] += 1
+                if self._floor_seq is None or seq_diff(oldest, self._floor_seq) > 0:
+                    self._floor_seq = oldest  # its late frames are stale now, not a new partial
             parts = self._pending[seq] = {}
         elif frame.group in parts:
             self.counters["duplicate"] += 1
@@ -354,7 +356,7 @@ class _GroupAssembler:
         for s in [s for s in self._pending if seq_diff(s, seq) < 0]:
             del self._pending[s]
             self.counters["incomplete"] += 1
-        self._last_seq = seq
+        self._floor_seq = seq
         self.counters["complete"] += 1
         return self._build([parts[k] for k in range(self.n_groups)])
 

@@ -281,3 +281,14 @@ def test_describe_names_signals():
     line = codec.describe(cmd())
     assert line.startswith("SERVO_CMD_0 robot=1 pulse0_us=1500 enable0=1")
     assert codec.message_name(0x7F1) == "UNKNOWN_0x7F1"
+
+
+def test_assembler_evicts_oldest_partial_beyond_max_pending():
+    asm = CommandAssembler(n_servos=4, max_pending=2)
+    vs = [command_frames(1, [1500] * 4, True, seq=s, stamp_us=0) for s in (1, 2, 3)]
+    for v in vs:
+        assert asm.add(v[0]) is None
+    assert asm.pending == 2 and asm.counters["incomplete"] == 1
+    assert asm.add(vs[0][1]) is None and asm.counters["stale"] == 1  # seq 1 was given up
+    assert asm.add(vs[2][1]).seq == 3
+    assert asm.counters["incomplete"] == 2  # seq 2, overtaken by 3
