@@ -1,0 +1,77 @@
+"""Parameter file: round trip, and every bad value is an error that names its field."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from controller.network import Network, load_topology
+from controller.params import NetworkParams, ParamsError, load_params, params_from_dict, save_params
+
+
+@pytest.fixture
+def params() -> NetworkParams:
+    net = Network(load_topology("redbot"))
+    return NetworkParams(topology=net.topology, genes=net.default_genes * 1.5, t_reset_s=0.33,
+                         target={"frequency_hz": 1.5, "phase_deg": 45.0}, achieved={"frequency_hz": 1.49},
+                         stages=[{"name": "frequency", "generations": 2, "fitness": 1e-6, "wall_s": 0.1}], seed=3)
+
+
+def test_round_trip(tmp_path, params):
+    path = tmp_path / "p.json"
+    save_params(params, path)
+    back = load_params(path)
+    np.testing.assert_array_equal(back.genes, params.genes)
+    assert back.t_reset_s == 0.33 and back.topology.name == "redbot" and back.seed == 3
+    assert back.target == params.target and back.stages == params.stages
+    assert set(back.servo_map) == {"left_hip", "right_hip", "left_knee", "right_knee"}
+
+
+def test_inline_topology_round_trip(tmp_path, params):
+    params.topology_ref = None
+    path = tmp_path / "p.json"
+    save_params(params, path)
+    assert isinstance(json.loads(path.read_text())["topology"], dict)
+    assert load_params(path).topology.neurons == params.topology.neurons
+
+
+def corrupt(params, fn) -> dict:
+    d = json.loads(json.dumps(params.to_dict()))
+    fn(d)
+    return d
+
+
+@pytest.mark.parametrize("fn, field", [
+    (lambda d: d.update(version=2), "version"),
+    (lambda d: d.update(format="other"), "format"),
+    (lambda d: d["genes"].update({"osc.tau": -1.0}), "osc.tau"),
+    (lambda d: d["genes"].update({"knee.ginc": -0.1}), "knee.ginc"),
+    (lambda d: d["genes"].update({"w.w_osc": float("inf")}), "w.w_osc"),
+    (lambda d: d["genes"].update({"osc.a": "fast"}), "osc.a"),
+    (lambda d: d["genes"].pop("gain.g_hip_m1"), "gain.g_hip_m1"),
+    (lambda d: d["genes"].update({"osc.zeta": 1.0}), "osc.zeta"),
+    (lambda d: d.update(t_reset_s=0.0), "t_reset_s"),
+    (lambda d: d.update(dt_s=1.0), "dt_s"),
+    (lambda d: d.update(topology="nonesuch"), "topology"),
+    (lambda d: d["servo_map"].update({"left_ankle": {"servo": "x"}}), "left_ankle"),
+])
+def test_bad_values_name_the_field(params, fn, field):
+    with pytest.raises(ParamsError, match=field):
+        params_from_dict(corrupt(params, fn))
+
+
+def test_inline_topology_with_unknown_node_names_it(params):
+    params.topology_ref = None
+    d = corrupt(params, lambda d: d["topology"]["edges"].append(["cpg1", "ghost_neuron", "w_osc"]))
+    with pytest.raises(ParamsError, match="ghost_neuron"):
+        params_from_dict(d)
+
+
+def test_missing_and_malformed_files(tmp_path):
+    with pytest.raises(ParamsError, match="cannot read"):
+        load_params(tmp_path / "absent.json")
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    with pytest.raises(ParamsError, match="not valid JSON"):
+        load_params(bad)
