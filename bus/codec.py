@@ -9,25 +9,29 @@ API (everything a transport, tool, controller or plant calls):
         .counters: dict[str, int]                    'ok' + one key per error kind below
         .rejected -> int, .last_error
     encode_command(robot_id, pulses_us, enabled, seq, stamp_us=None, limits=None) -> list[RawFrame]
+        one frame per group of 2 servos; pulses rounded to 1 us, seq/stamp_us reduced to their
+        wire width, stamp_us=None reads bus.clock; every problem is a FrameError
     encode_feedback(robot_id, angles_rad, contact_left, contact_right, seq, stamp_us=None) -> list[RawFrame]
+    (join received group frames with bus.frames.CommandAssembler / FeedbackAssembler)
     limits_from_servos(servos) -> tuple[(min_us, max_us), ...]   from config.servos (ServoCalibration)
     signals(frame) -> dict[str, int | float]         the frame's values under the DBC's signal names
     describe(frame) -> str                           one line: message name and signals (for `dump`)
-    frame_id(frame) -> int, message_name(can_id) -> str
+    frame_id(frame) -> int, frame_function(frame) -> Function, message_name(can_id) -> str
+    ERROR_TYPES                                      the FrameError subclasses, for counters/reports
     dbc_path() / dbc_text(robot_id=1)                the package's DBC (ids shifted for a robot id)
 
 Errors (all subclass FrameError(ValueError); `kind` is the Decoder's counter key):
     FrameLengthError   'length'         data length is not 8 bytes
     UnknownIdError     'unknown_id'     identifier > 11 bits, robot id 0, or unknown function code
-    ForeignRobotError  'foreign_robot'  a valid identifier of another robot (robot_id filter given)
+    ForeignRobotError  'foreign_robot'  another robot's frame (robot_id filter given); an UnknownIdError
     PulseLimitError    'pulse_limit'    an enabled servo's pulse outside its configured (min_us, max_us)
     NonFiniteError     'non_finite'     NaN or infinity in a frame being encoded
     SignalRangeError   'range'          a value outside its signal's range (see docs/frames.md)
 
 Layout (bits of the 64-bit little-endian data word; DBC `start|length@1`): see docs/frames.md and
 bus/redbot.dbc. The codec is pure int/bit arithmetic on `int.from_bytes(data, 'little')`: it does
-not use cantools (3x faster than cantools for encode+decode, bench/bench_codec.py); tests check it against the DBC
-through cantools.
+not use cantools (about 3x faster than cantools for encode+decode, bench/bench_codec.py); tests
+check it against the DBC through cantools.
 
 Scaled signals (angles 0.1 deg, pitch 0.01 deg) are encoded as round(value / scale) and decoded
 as raw * scale, the same arithmetic as cantools, so both give identical bytes and floats.
@@ -342,7 +346,11 @@ def encode_command(robot_id: int, pulses_us: Sequence[float], enabled: Sequence[
     for i, p in enumerate(pulses_us):
         if not math.isfinite(p):
             raise NonFiniteError(f"pulse{i}_us = {p!r} is not finite")
-    return [encode(f, limits) for f in command_frames(robot_id, pulses_us, enabled, seq, stamp_us)]
+    try:
+        frames = command_frames(robot_id, pulses_us, enabled, seq, stamp_us)
+    except ValueError as e:  # servo count or enable flags do not fit
+        raise SignalRangeError(str(e)) from None
+    return [encode(f, limits) for f in frames]
 
 
 def encode_feedback(robot_id: int, angles_rad: Sequence[float], contact_left: bool, contact_right: bool,
@@ -351,7 +359,11 @@ def encode_feedback(robot_id: int, angles_rad: Sequence[float], contact_left: bo
     for i, a in enumerate(angles_rad):
         if not math.isfinite(a):
             raise NonFiniteError(f"angle{i} = {a!r} is not finite")
-    return [encode(f) for f in feedback_frames(robot_id, angles_rad, contact_left, contact_right, seq, stamp_us)]
+    try:
+        frames = feedback_frames(robot_id, angles_rad, contact_left, contact_right, seq, stamp_us)
+    except ValueError as e:
+        raise SignalRangeError(str(e)) from None
+    return [encode(f) for f in frames]
 
 
 # ---------------------------------------------------------------------------------------------

@@ -9,6 +9,12 @@ so decode(encode(f)) == f for every decoded frame; encode rounds any other value
 `rx_ns` on a frame is the receiver's arrival time (copied from `RawFrame.timestamp_ns` by the
 decoder); it is not on the wire and is ignored by ==.
 
+API: the frame classes below; `command_frames(robot_id, pulses_us, enabled, seq, stamp_us=None)`
+and `feedback_frames(robot_id, angles_rad, contact_left, contact_right, seq, stamp_us=None)` split
+a vector into group frames; `CommandAssembler(n_servos)` / `FeedbackAssembler(n_servos)` `.add(frame)`
+join them into `Command` / `Feedback` (or None), with `.counters` and `.flush()`; `seq_diff`,
+`seq_gap`, `seq_next`, `seq_wrap`, `unwrap`, `stamp_us_from_ns`, `stamp_us_now`, `latency_ns`.
+
 Wrap-around: `seq` is 14 bits (wraps every 16384 frames: 16.4 s at 1 kHz), `stamp_us` is the
 sender's bus.clock time in microseconds modulo 2**24 (wraps every 16.78 s). `seq_diff` and
 `latency_ns` interpret differences modulo the wrap as signed, so they are right while the true
@@ -289,10 +295,6 @@ class Command:
     pulse_us: tuple[int, ...]
     enabled: tuple[bool, ...]
     rx_ns: int = 0       # arrival of the last group frame
-
-    @property
-    def pulses_us(self) -> tuple[int, ...]:
-        return self.pulse_us
 
 
 @dataclass(frozen=True, slots=True)

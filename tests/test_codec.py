@@ -292,3 +292,12 @@ def test_assembler_evicts_oldest_partial_beyond_max_pending():
     assert asm.add(vs[0][1]) is None and asm.counters["stale"] == 1  # seq 1 was given up
     assert asm.add(vs[2][1]).seq == 3
     assert asm.counters["incomplete"] == 2  # seq 2, overtaken by 3
+
+
+def test_encode_command_servo_count_and_flags_problems_are_frame_errors():
+    with pytest.raises(SignalRangeError, match="n_servos 7"):
+        encode_command(1, [1500] * 7, True, 0, 0)
+    with pytest.raises(SignalRangeError, match="enable flags"):
+        encode_command(1, [1500] * 4, [True] * 3, 0, 0)
+    with pytest.raises(UnknownIdError):
+        encode_command(0, [1500] * 4, True, 0, 0)
