@@ -36,11 +36,11 @@ def vcan_run(tmp_path_factory: pytest.TempPathFactory) -> uml.GuestRun:
     workdir = tmp_path_factory.mktemp("vcan")
     if backend == "native":
         return uml.run_native(SCENARIOS, workdir, cwd=REPO)
-    shim = uml.build_xstate_shim(workdir)
+    shim, why_no_shim = uml.build_xstate_shim(workdir)
     run = uml.run_uml(SCENARIOS, workdir, cwd=REPO, shim=shim)
     if shim is None and run.init_failure and uml.FP_REGS_FAILURE in run.init_failure:
         pytest.skip("the user-mode kernel cannot restore this CPU's FPU state without tests/vcan/xstate_shim.c, "
-                    "which needs a C compiler: install Debian package gcc")
+                    f"which could not be built: {why_no_shim}")
     return run
 
 

@@ -138,15 +138,17 @@ def backend_or_reason(channel: str = CHANNEL) -> tuple[str | None, str]:
                   + ", ".join(missing) + "; or create a native vcan0 (docs/vcan.md)")
 
 
-def build_xstate_shim(out_dir: Path) -> Path | None:
-    """Compile xstate_shim.c into out_dir; None when there is no C compiler."""
+def build_xstate_shim(out_dir: Path) -> tuple[Path | None, str]:
+    """Compile xstate_shim.c into out_dir: (path, "") or (None, why not)."""
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None:
-        return None
+        return None, "no C compiler (Debian packages gcc, libc6-dev)"
     out = out_dir / "xstate_shim.so"
-    subprocess.run([cc, "-O2", "-shared", "-fPIC", "-o", str(out), str(SHIM_SOURCE), "-ldl"],
-                   check=True, capture_output=True, text=True, timeout=60)
-    return out
+    r = subprocess.run([cc, "-O2", "-shared", "-fPIC", "-o", str(out), str(SHIM_SOURCE), "-ldl"],
+                       capture_output=True, text=True, timeout=60)
+    if r.returncode != 0:
+        return None, f"{cc} failed on {SHIM_SOURCE.name} (Debian package libc6-dev missing?): {tail(r.stderr, 5)}"
+    return out, ""
 
 
 def scenario_command(s: Scenario, channel: str, workdir: Path) -> list[str]:
@@ -280,8 +282,12 @@ def run_native(scenarios: list[Scenario], workdir: Path, channel: str = CHANNEL,
 
 
 def run_uml(scenarios: list[Scenario], workdir: Path, *, cwd: Path, mem: str = "1G",
-            boot_timeout_s: float = 60.0, shim: Path | None = None, channel: str = CHANNEL) -> GuestRun:
-    """Boot the user-mode kernel once and run all scenarios in it; hard timeout, then kill all."""
+            boot_timeout_s: float = 60.0, hard_timeout_s: float | None = None, shim: Path | None = None,
+            channel: str = CHANNEL) -> GuestRun:
+    """Boot the user-mode kernel once and run all scenarios in it; hard timeout, then kill all.
+
+    The hard timeout is `hard_timeout_s`, by default the boot allowance plus every scenario's own.
+    """
     modules_dir = uml_modules_dir()
     if modules_dir is None:
         raise RuntimeError(f"no UML module tree with {CAN_MODULES[-1]} under {UML_MODULES_ROOT}")
@@ -297,7 +303,7 @@ def run_uml(scenarios: list[Scenario], workdir: Path, *, cwd: Path, mem: str = "
     env = {"PATH": PATH, "HOME": str(workdir), "TMPDIR": str(workdir)}
     if shim is not None:
         env["LD_PRELOAD"] = str(shim)
-    timeout_s = boot_timeout_s + sum(s.timeout_s + 5 for s in scenarios)
+    timeout_s = hard_timeout_s if hard_timeout_s is not None else boot_timeout_s + sum(s.timeout_s + 5 for s in scenarios)
     timed_out = False
     rc: int | None = None
     with open(console, "wb") as log:
