@@ -14,7 +14,8 @@ import time
 import cantools
 
 from bus import codec
-from bus.frames import ServoCommandFrame
+from bus.codec import Decoder
+from bus.frames import CommandAssembler, ServoCommandFrame
 
 
 def make_frames(n: int, seed: int = 1) -> list[ServoCommandFrame]:
@@ -39,6 +40,18 @@ def run_cantools(db, frames) -> float:
     return time.perf_counter() - t0
 
 
+def run_vector_path(n: int) -> float:
+    """One RedBot command tick end to end: encode_command (2 frames) -> Decoder -> CommandAssembler."""
+    dec, asm = Decoder(robot_id=1, limits=[(700.0, 2300.0)] * 4), CommandAssembler(4)
+    pulses, enabled = [1500.0, 1520.0, 1480.0, 1510.0], [True] * 4
+    t0 = time.perf_counter()
+    for k in range(n):
+        for raw in codec.encode_command(1, pulses, enabled, k, k * 1000):
+            asm.add(dec.decode(raw))
+    assert asm.counters["complete"] == n
+    return time.perf_counter() - t0
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=20000)
@@ -55,6 +68,10 @@ def main() -> None:
     print(f"  bus.codec : {r_codec:12,.0f} frames/s  ({1e6 / r_codec:6.2f} us/frame)")
     print(f"  cantools  : {r_cant:12,.0f} frames/s  ({1e6 / r_cant:6.2f} us/frame)")
     print(f"  ratio codec/cantools: {r_codec / r_cant:.1f}x")
+    n_vec = a.frames // 2
+    t_vec = min(run_vector_path(n_vec) for _ in range(a.repeats))
+    print(f"RedBot command tick (4 servos: encode_command -> Decoder -> CommandAssembler): "
+          f"{1e6 * t_vec / n_vec:.2f} us/tick")
 
 
 if __name__ == "__main__":

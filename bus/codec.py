@@ -59,7 +59,7 @@ PITCH_SCALE = 0.01    # deg per bit, torso pitch
 ANGLE_RAW_MAX = 1800  # +-180.0 deg
 PITCH_RAW_MAX = 18000
 
-Limits = Sequence[tuple[float, float]]
+Limits = Sequence[tuple[float, float]]  # per servo (min_us, max_us); config.servos works too
 
 
 class FrameError(ValueError):
@@ -157,7 +157,8 @@ def _check_pulses(servo0: int, pulses, enabled, limits: Limits | None, can_id: i
         i = servo0 + k
         if i >= len(limits):
             raise PulseLimitError(f"servo {i} is enabled but not configured ({len(limits)} servos)", can_id)
-        lo, hi = limits[i]
+        lim = limits[i]
+        lo, hi = lim if lim.__class__ is tuple else (lim.min_us, lim.max_us) if hasattr(lim, "min_us") else lim
         if not lo <= pulses[k] <= hi:
             raise PulseLimitError(f"pulse{i}_us = {pulses[k]} outside servo limits {lo:g}..{hi:g}", can_id)
 
@@ -343,13 +344,10 @@ def encode(frame: Frame, limits: Limits | None = None) -> RawFrame:
 def encode_command(robot_id: int, pulses_us: Sequence[float], enabled: Sequence[bool] | bool, seq: int,
                    stamp_us: int | None = None, limits: Limits | None = None) -> list[RawFrame]:
     """The raw group frames of one command vector (see frames.command_frames for rounding and wrap)."""
-    for i, p in enumerate(pulses_us):
-        if not math.isfinite(p):
-            raise NonFiniteError(f"pulse{i}_us = {p!r} is not finite")
     try:
         frames = command_frames(robot_id, pulses_us, enabled, seq, stamp_us)
-    except ValueError as e:  # servo count or enable flags do not fit
-        raise SignalRangeError(str(e)) from None
+    except ValueError as e:  # a non-finite pulse, or servo count / enable flags that do not fit
+        raise (NonFiniteError if "not finite" in str(e) else SignalRangeError)(str(e)) from None
     return [encode(f, limits) for f in frames]
 
 
@@ -476,7 +474,8 @@ class Decoder:
 
     def __init__(self, robot_id: int | None = None, limits: Limits | None = None):
         self.robot_id = robot_id
-        self.limits = tuple(limits) if limits is not None else None
+        self.limits = limits_from_servos(limits) if limits is not None and hasattr(limits[0], "min_us") else (
+            tuple((float(lo), float(hi)) for lo, hi in limits) if limits is not None else None)
         self.counters: dict[str, int] = {"ok": 0, **{e.kind: 0 for e in ERROR_TYPES}}
         self.last_error: FrameError | None = None
 

@@ -249,23 +249,26 @@ def command_frames(robot_id: int, pulses_us: Sequence[float], enabled: Sequence[
 
     pulses are rounded to whole microseconds; seq and stamp_us are reduced to their wire width
     (pass a running counter and bus.clock microseconds; stamp_us=None reads the clock). An odd
-    servo count leaves the last slot disabled with pulse 0. Non-finite pulses raise ValueError.
+    servo count leaves the last slot disabled with pulse 0. Non-finite pulses, a servo count
+    outside 1..6 or a wrong number of enable flags raise ValueError.
     """
     n = len(pulses_us)
-    g = n_groups(n)
-    en = [bool(enabled)] * n if isinstance(enabled, bool) else [bool(e) for e in enabled]
+    n_groups(n)
+    try:
+        pul = [int(round(p)) for p in pulses_us]
+    except (ValueError, OverflowError):
+        bad = next(i for i, p in enumerate(pulses_us) if not math.isfinite(p))
+        raise ValueError(f"pulse{bad}_us = {pulses_us[bad]!r} is not finite") from None
+    en = [enabled] * n if enabled is True or enabled is False else [bool(e) for e in enabled]
     if len(en) != n:
         raise ValueError(f"{len(en)} enable flags for {n} pulses")
-    pul = []
-    for i, p in enumerate(pulses_us):
-        if not math.isfinite(p):
-            raise ValueError(f"pulse_us[{i}] = {p!r} is not finite")
-        pul.append(int(round(p)))
-    pul, en = _pad(pul, g, 0), _pad(en, g, False)
-    seq = seq % SEQ_MOD
+    if n & 1:
+        pul.append(0)
+        en.append(False)
+    seq %= SEQ_MOD
     stamp = stamp_us_now() if stamp_us is None else stamp_us % STAMP_MOD
-    return [ServoCommandFrame(robot_id, k, (pul[2 * k], pul[2 * k + 1]), (en[2 * k], en[2 * k + 1]), seq, stamp)
-            for k in range(g)]
+    return [ServoCommandFrame(robot_id, k >> 1, (pul[k], pul[k + 1]), (en[k], en[k + 1]), seq, stamp)
+            for k in range(0, n + (n & 1), 2)]
 
 
 def feedback_frames(robot_id: int, angles_rad: Sequence[float], contact_left: bool, contact_right: bool,
@@ -333,6 +336,7 @@ class _GroupAssembler:
         self.counters = {"complete": 0, "incomplete": 0, "stale": 0, "duplicate": 0, "extra": 0}
 
     def add(self, frame):
+        """Take one group frame; return the complete vector (Command/Feedback) it finishes, else None."""
         if frame.group >= self.n_groups:
             self.counters["extra"] += 1
             return None
@@ -380,23 +384,19 @@ class _GroupAssembler:
 class CommandAssembler(_GroupAssembler):
     """ServoCommandFrame groups -> `Command` (only the first n_servos values are kept)."""
 
-    def add(self, frame: ServoCommandFrame) -> Command | None:  # type: ignore[override]
-        return super().add(frame)
-
     def _build(self, parts: list[ServoCommandFrame]) -> Command:
         n = self.n_servos
         first = parts[0]
-        return Command(first.robot_id, first.seq, first.stamp_us,
-                       tuple(p for f in parts for p in f.pulse_us)[:n],
-                       tuple(e for f in parts for e in f.enabled)[:n],
+        pulses, enabled = [], []
+        for f in parts:
+            pulses += f.pulse_us
+            enabled += f.enabled
+        return Command(first.robot_id, first.seq, first.stamp_us, tuple(pulses[:n]), tuple(enabled[:n]),
                        max(f.rx_ns for f in parts))
 
 
 class FeedbackAssembler(_GroupAssembler):
     """FeedbackFrame groups -> `Feedback` (contacts from group 0)."""
-
-    def add(self, frame: FeedbackFrame) -> Feedback | None:  # type: ignore[override]
-        return super().add(frame)
 
     def _build(self, parts: list[FeedbackFrame]) -> Feedback:
         first = parts[0]

@@ -301,3 +301,10 @@ def test_encode_command_servo_count_and_flags_problems_are_frame_errors():
         encode_command(1, [1500] * 4, [True] * 3, 0, 0)
     with pytest.raises(UnknownIdError):
         encode_command(0, [1500] * 4, True, 0, 0)
+
+
+def test_limits_may_be_the_config_servos_themselves():
+    servos = load_config(overrides=["servos=[{name='a', min_us=1000, max_us=2000}, {name='b'}]"]).servos
+    dec = Decoder(limits=servos)
+    assert dec.decode(encode(cmd(pulse_us=(1000, 2300)))) is not None
+    assert dec.decode(encode(cmd(pulse_us=(999, 1500)))) is None and dec.counters["pulse_limit"] == 1
