@@ -39,6 +39,7 @@ as raw * scale, the same arithmetic as cantools, so both give identical bytes an
 from __future__ import annotations
 
 import math
+import numbers
 import operator
 import re
 from importlib import resources
@@ -99,7 +100,6 @@ class SignalRangeError(FrameError):
 ERROR_TYPES: tuple[type[FrameError], ...] = (
     FrameLengthError, UnknownIdError, ForeignRobotError, PulseLimitError, NonFiniteError, SignalRangeError)
 
-_KNOWN_FUNCTIONS = frozenset(int(f) for f in Function)
 _STATES = frozenset(int(s) for s in ProcessState)
 _WATCHDOG = frozenset(int(s) for s in WatchdogState)
 _REASONS = frozenset(int(r) for r in EStopReason)
@@ -129,10 +129,9 @@ def _int(v, name: str, lo: int, hi: int, can_id: int) -> int:
 
 def _scaled(v, name: str, scale: float, raw_max: int, can_id: int) -> int:
     """Raw integer of a scaled signed signal with range +-raw_max*scale."""
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        raise SignalRangeError(f"{name} = {v!r} must be a number", can_id) from None
+    if not isinstance(v, numbers.Real):
+        raise SignalRangeError(f"{name} = {v!r} must be a number", can_id)
+    f = float(v)
     if not math.isfinite(f):
         raise NonFiniteError(f"{name} = {v!r} is not finite", can_id)
     q = f / scale

@@ -322,18 +322,21 @@ class _GroupAssembler:
 
     A vector is emitted as soon as all its groups are in (any order). Pending vectors older than
     an emitted one, or pushed out beyond `max_pending`, are dropped and counted `incomplete`
-    (once per seq). A frame whose seq is not newer than the last emitted or dropped one is `stale`
-    (late, or a duplicate of a done vector) and dropped. A group a vector already has is a `duplicate` (the newer frame wins); a group
-    beyond n_servos is `extra`.
+    (once per seq). A frame whose seq is not newer than the last emitted or dropped one, by at
+    most `reorder_window`, is `stale` (late, or a duplicate of a done vector) and dropped; one
+    further behind means the sender restarted (or a long silence wrapped seq): the assembler
+    starts over (`resync`) instead of calling the next 8192 frames stale. A group a vector
+    already has is a `duplicate` (the newer frame wins); a group beyond n_servos is `extra`.
     """
 
-    def __init__(self, n_servos: int, max_pending: int = 4):
+    def __init__(self, n_servos: int, max_pending: int = 4, reorder_window: int = 64):
         self.n_servos = n_servos
         self.n_groups = n_groups(n_servos)
         self.max_pending = max(1, max_pending)
+        self.reorder_window = reorder_window
         self._pending: dict[int, dict[int, object]] = {}
         self._floor_seq: int | None = None
-        self.counters = {"complete": 0, "incomplete": 0, "stale": 0, "duplicate": 0, "extra": 0}
+        self.counters = {"complete": 0, "incomplete": 0, "stale": 0, "duplicate": 0, "extra": 0, "resync": 0}
 
     def add(self, frame):
         """Take one group frame; return the complete vector (Command/Feedback) it finishes, else None."""
@@ -341,17 +344,28 @@ class _GroupAssembler:
             self.counters["extra"] += 1
             return None
         seq = frame.seq
-        if self._floor_seq is not None and seq_diff(seq, self._floor_seq) <= 0:
-            self.counters["stale"] += 1
-            return None
+        if self._floor_seq is not None:
+            behind = -seq_diff(seq, self._floor_seq)
+            if behind >= 0:
+                if behind <= self.reorder_window:
+                    self.counters["stale"] += 1
+                    return None
+                self.counters["resync"] += 1
+                self.flush()
+                self._floor_seq = None
         parts = self._pending.get(seq)
         if parts is None:
             if len(self._pending) >= self.max_pending:
                 oldest = min(self._pending, key=lambda s: seq_diff(s, seq))
-                del self._pending[oldest]
+                if seq_diff(oldest, seq) > 0:  # the newcomer is the oldest: give it up at once
+                    oldest = seq
+                else:
+                    del self._pending[oldest]
                 self.counters["incomplete"] += 1
                 if self._floor_seq is None or seq_diff(oldest, self._floor_seq) > 0:
                     self._floor_seq = oldest  # its late frames are stale now, not a new partial
+                if oldest == seq:
+                    return None
             parts = self._pending[seq] = {}
         elif frame.group in parts:
             self.counters["duplicate"] += 1

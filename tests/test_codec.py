@@ -308,3 +308,31 @@ def test_limits_may_be_the_config_servos_themselves():
     dec = Decoder(limits=servos)
     assert dec.decode(encode(cmd(pulse_us=(1000, 2300)))) is not None
     assert dec.decode(encode(cmd(pulse_us=(999, 1500)))) is None and dec.counters["pulse_limit"] == 1
+
+
+@pytest.mark.parametrize("frame", [
+    FeedbackFrame(1, 0, ("1.5", 0.0), False, False, 0, 0), cmd(pulse_us=("1500", 1500)), cmd(pulse_us=(1500,)),
+    cmd(seq=None),
+])
+def test_wrong_types_on_encode_are_range_errors(frame):
+    with pytest.raises(SignalRangeError):
+        encode(frame)
+
+
+def test_assembler_gives_up_a_late_newcomer_older_than_all_pending():
+    asm = CommandAssembler(n_servos=4, max_pending=2)
+    vs = {s: command_frames(1, [1500] * 4, True, seq=s, stamp_us=0) for s in (5, 6, 7)}
+    asm.add(vs[6][0])
+    asm.add(vs[7][0])
+    assert asm.add(vs[5][0]) is None and asm.pending == 2 and asm.counters["incomplete"] == 1
+    assert asm.add(vs[5][1]) is None and asm.counters["stale"] == 1
+    assert asm.add(vs[6][1]).seq == 6
+
+
+def test_assembler_resyncs_when_the_sender_restarts():
+    asm = CommandAssembler(n_servos=2)
+    assert asm.add(command_frames(1, [1500, 1500], True, seq=5000, stamp_us=0)[0]).seq == 5000
+    assert asm.add(command_frames(1, [1500, 1500], True, seq=4990, stamp_us=0)[0]) is None  # late: stale
+    restarted = asm.add(command_frames(1, [1600, 1600], True, seq=0, stamp_us=0)[0])
+    assert restarted.seq == 0 and restarted.pulse_us == (1600, 1600)
+    assert asm.counters["stale"] == 1 and asm.counters["resync"] == 1

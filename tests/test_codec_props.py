@@ -114,7 +114,7 @@ def test_command_assembler_under_loss_and_reordering(seed, n_servos, seq0, loss,
         assert delivered[v.seq] == set(range(len(vecs[0][2])))
     assert all(seq_diff(b.seq, a.seq) > 0 for a, b in zip(got, got[1:]))
     assert asm.counters["complete"] == len(got)
-    assert asm.counters["duplicate"] == 0
+    assert asm.counters["duplicate"] == 0 and asm.counters["resync"] == 0
     asm.flush()
     assert asm.counters["complete"] + asm.counters["incomplete"] <= len(delivered)
     if jitter == 0 and loss == 0:
@@ -133,7 +133,7 @@ def test_command_assembler_in_vector_shuffle_loses_nothing(seed, n_servos):
         rnd.shuffle(frs)
         got += [v for f in frs if (v := asm.add(f)) is not None]
     assert [list(v.pulse_us) for v in got] == [p for p, _, _ in vecs]
-    assert asm.counters == {"complete": 30, "incomplete": 0, "stale": 0, "duplicate": 0, "extra": 0}
+    assert asm.counters == {"complete": 30, "incomplete": 0, "stale": 0, "duplicate": 0, "extra": 0, "resync": 0}
 
 
 @settings(max_examples=100)
