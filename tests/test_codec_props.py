@@ -153,3 +153,21 @@ def test_feedback_assembler_duplicates_are_counted_not_emitted_twice(seed):
 
 def test_strategies_cover_every_encoder():
     assert set(FRAME_STRATEGIES) == set(codec._ENCODERS)
+
+
+@settings(max_examples=150)
+@given(st.integers(0, SEQ_MOD - 1), st.integers(0, SEQ_MOD - 1), st.sampled_from([2, 4, 6]))
+def test_command_assembler_follows_a_restarted_sender(first, restart, n_servos):
+    asm = CommandAssembler(n_servos)
+    for s in range(first, first + 10):
+        for f in command_frames(1, [1500] * n_servos, True, s, 0):
+            asm.add(f)
+    last = (first + 9) % SEQ_MOD
+    behind = -seq_diff(restart, last)
+    vecs = _vectors(10, n_servos, restart, random.Random(first ^ restart))
+    got = [(v.seq, list(v.pulse_us)) for _, _, frs in vecs for f in frs if (v := asm.add(f)) is not None]
+    expect = [((restart + k) % SEQ_MOD, p) for k, (p, _, _) in enumerate(vecs)]
+    if behind < 0 or behind > asm.reorder_window:  # newer, or far behind = a restart: nothing lost
+        assert got == expect
+    else:  # within the reorder window: late frames until the stream passes the old seq
+        assert got == [e for e in expect if seq_diff(e[0], last) > 0]
