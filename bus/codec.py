@@ -42,6 +42,7 @@ import math
 import numbers
 import operator
 import re
+from enum import IntEnum
 from importlib import resources
 from typing import Iterable, Sequence
 
@@ -546,10 +547,14 @@ def signals(frame: Frame) -> dict[str, int | float]:
 
 
 def describe(frame: Frame) -> str:
-    """One line like candump's, with names: 'SERVO_CMD_0 robot=1 pulse0_us=1500 enable0=1 ...'."""
+    """One line with names: 'SERVO_CMD_0 robot=1 pulse0_us=1500 enable0=1 ...', enums by name."""
     parts = []
     for k, v in signals(frame).items():
-        parts.append(f"{k}={v:.2f}" if isinstance(v, float) else f"{k}={v}")
+        attr = getattr(frame, k, None)
+        if isinstance(attr, IntEnum):
+            parts.append(f"{k}={attr.name}")
+        else:
+            parts.append(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}")
     return f"{frame_function(frame).name} robot={frame.robot_id} " + " ".join(parts)
 
 

@@ -336,3 +336,10 @@ def test_assembler_resyncs_when_the_sender_restarts():
     restarted = asm.add(command_frames(1, [1600, 1600], True, seq=0, stamp_us=0)[0])
     assert restarted.seq == 0 and restarted.pulse_us == (1600, 1600)
     assert asm.counters["stale"] == 1 and asm.counters["resync"] == 1
+
+
+def test_describe_prints_enums_by_name_and_floats_short():
+    st = decode(encode(PlantStatusFrame(1, ProcessState.SAFE, WatchdogState.TRIPPED, 2, 0, 10)))
+    assert "state=SAFE watchdog=TRIPPED watchdog_events=2" in codec.describe(st)
+    fb = decode(encode(FeedbackFrame(1, 1, (57.3, -0.1), False, False, 0, 0)))
+    assert "angle2_deg=57.3 angle3_deg=-0.1" in codec.describe(fb)
