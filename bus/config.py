@@ -108,13 +108,23 @@ class PlantConfig(_Model):
         return self
 
 
+class SupervisorConfig(_Model):
+    fall_height_m: float = Field(0.08, gt=0.0, le=2.0)   # torso below this height = fallen
+    report: str | None = None                            # JSON report path
+    baseline: bool = False                               # run cyclictest in the same window
+
+
 class Config(_Model):
     """Everything a process needs to know about the robot and the bus."""
 
     robot_id: int = Field(1, ge=1, le=15)
+    # realtime: every role free-runs on the wall clock; lockstep: the plant advances exactly one
+    # command period per command and the controller waits for its feedback (deterministic).
+    mode: Literal["realtime", "lockstep"] = "realtime"
     transport: TransportConfig = TransportConfig()
     controller: ControllerConfig = ControllerConfig()
     plant: PlantConfig = PlantConfig()
+    supervisor: SupervisorConfig = SupervisorConfig()
     servos: tuple[ServoCalibration, ...] = Field(default_factory=_default_servos, min_length=1, max_length=6)
 
     @field_validator("servos")
