@@ -120,3 +120,29 @@ def profile_mse(profile_deg: np.ndarray, desired_deg: np.ndarray, shift: int | N
     mses = np.array([np.mean((np.roll(desired, -s) - profile) ** 2) for s in range(n)])
     best = int(np.argmin(mses))
     return float(mses[best]), best
+
+
+def fit_gains(rates_hz: np.ndarray, desired_deg: np.ndarray, shifts=None, ridge: float = 1e-6,
+              min_rate_hz: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Best joint gains and offset for one network by linear least squares, for each alignment shift.
+
+    The joint angle is offset + sum_k gain_k * rate_k, linear in (gains, offset), so for a given spike
+    pattern the MSE-optimal gains are solved exactly [C] (variable projection: the GA evolves the spiking
+    genes and every candidate is scored with its best gains). Columns are scaled to unit peak and a small
+    ridge keeps the solve well posed; a neuron whose filtered rate never exceeds min_rate_hz gets gain 0.
+
+    rates_hz (K, n); returns (mse (len(shifts),), coefs (len(shifts), K + 1) = gains..., offset)."""
+    K, n = rates_hz.shape
+    shifts = np.arange(n) if shifts is None else np.atleast_1d(np.asarray(shifts, dtype=np.int64))
+    Y = np.stack([np.roll(desired_deg, -int(s)) for s in shifts], axis=1)          # (n, S)
+    if not np.isfinite(rates_hz).all():
+        return np.full(shifts.size, np.inf), np.zeros((shifts.size, K + 1))
+    live = rates_hz.max(axis=1) > min_rate_hz
+    X = np.concatenate([rates_hz[live].T, np.ones((n, 1))], axis=1)
+    scale = np.abs(X).max(axis=0)
+    Xs = X / scale
+    B = np.linalg.solve(Xs.T @ Xs + ridge * np.eye(Xs.shape[1]), Xs.T @ Y)         # (k+1, S)
+    mse = ((Y - Xs @ B) ** 2).mean(axis=0)
+    coefs = np.zeros((shifts.size, K + 1))
+    coefs[:, np.concatenate([live, [True]])] = (B / scale[:, None]).T
+    return mse, coefs

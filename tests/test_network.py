@@ -98,7 +98,8 @@ def test_joint_angles_are_offset_plus_gain_times_filtered_rate():
     net = Network(load_topology("redbot"))
     g = net.default_genes.copy()
     g[net.gene("offset.hip_offset")] = 5.0
-    spikes = ifa.Spikes(times=np.full((1, 20, 1), np.nan), counts=np.zeros((1, 20), dtype=np.int64), duration_s=1.0)
+    n = len(net.topology.neurons)
+    spikes = ifa.Spikes(times=np.full((1, n, 1), np.nan), counts=np.zeros((1, n), dtype=np.int64), duration_s=1.0)
     names = list(net.topology.neurons)
     angles = net.joint_angles(g, spikes, 0, names, np.array([0.1, 0.2]))
     assert angles["left_hip"].tolist() == [5.0, 5.0]   # no spikes: the offset alone

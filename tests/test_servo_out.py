@@ -47,6 +47,7 @@ def test_network_stepper_reproduces_simulate_spikes_and_angles():
     g = net.default_genes.copy()
     for k in range(1, 5):  # drive the hip pool from the hip neuron so the joint moves
         g[net.gene(f"w.w_hip_m{k}_own_hip")] = 10.0 * k
+        g[net.gene(f"gain.g_hip_m{k}")] = 0.1
     params = NetworkParams(topology=net.topology, genes=g, t_reset_s=0.5)
     stepper = NetworkStepper(params, dt_s=1e-3)
     n_ticks = 1500
