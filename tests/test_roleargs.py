@@ -1,0 +1,36 @@
+"""The shared role flags map onto the one config model, flags winning over -o and the file."""
+from __future__ import annotations
+
+import argparse
+
+import pytest
+
+from bus.config import ConfigError
+from bus.roleargs import add_common_args, config_from_args
+
+
+def _parse(argv):
+    p = argparse.ArgumentParser()
+    add_common_args(p)
+    return config_from_args(p.parse_args(argv))
+
+
+def test_flags_override_file_and_dash_o(tmp_path):
+    f = tmp_path / "c.toml"
+    f.write_text("robot_id = 2\nmode = 'lockstep'\n")
+    cfg = _parse(["--config", str(f), "-o", "robot_id=3", "--robot-id", "4",
+                  "--listen", "tcp/127.0.0.1:7001", "--connect", "tcp/127.0.0.1:7002", "--connect", "tcp/127.0.0.1:7003"])
+    assert cfg.robot_id == 4
+    assert cfg.mode == "lockstep"
+    assert cfg.transport.zenoh.listen == ("tcp/127.0.0.1:7001",)
+    assert cfg.transport.zenoh.connect == ("tcp/127.0.0.1:7002", "tcp/127.0.0.1:7003")
+
+
+def test_defaults_without_flags():
+    cfg = _parse([])
+    assert cfg.transport.kind == "zenoh" and cfg.transport.zenoh.listen == ()
+
+
+def test_bad_flag_value_is_a_config_error():
+    with pytest.raises(ConfigError, match="robot_id"):
+        _parse(["--robot-id", "0"])
