@@ -1,0 +1,108 @@
+"""`redbot-hil evolve`: JSON output, parameter file, figures, and one-line errors with exit code 2."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from controller.gaitdata import GaitDataError, human_profile, load_gait_csv, parse_gait_csv
+from controller.params import load_params
+from redbot_hil.cli import main
+
+
+def run(args, capsys):
+    rc = main(args)
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def test_json_result_and_parameter_file(tmp_path, capsys):
+    out_file = tmp_path / "p.json"
+    rc, out, err = run(["evolve", "--freq", "2.0", "--phase", "60", "--seed", "1", "--out", str(out_file), "--json"],
+                       capsys)
+    assert rc == 0, err
+    d = json.loads(out)
+    assert [s["name"] for s in d["stages"]] == ["frequency", "gait"]
+    for s in d["stages"]:
+        assert set(s) >= {"name", "generations", "fitness", "wall_s"}
+    assert abs(d["phase_deg"] - 60.0) < 1.0 and abs(d["frequency_hz"] - 2.0) < 0.04
+    assert "mse_hip_deg2" not in d
+    p = load_params(out_file)
+    assert p.target["frequency_hz"] == 2.0 and p.achieved["phase_deg"] == pytest.approx(d["phase_deg"])
+    assert p.t_reset_s == pytest.approx(0.25)
+
+
+def test_user_profile_csv_and_mse_fields(tmp_path, capsys):
+    hp = human_profile()
+    csv = tmp_path / "mine.csv"
+    lines = ["gait_cycle_percent,hip_flexion_deg,knee_flexion_deg"]
+    lines += [f"{p:g},{h:.4f},{k:.4f}" for p, h, k in zip(hp.percent, hp.hip_deg, hp.knee_deg)]
+    csv.write_text("\n".join(lines) + "\n")
+    rc, out, err = run(["evolve", "--freq", "1.5", "--phase", "45", "--profile", str(csv), "--out",
+                        str(tmp_path / "p.json"), "--json"], capsys)
+    assert rc == 0, err
+    d = json.loads(out)
+    assert d["mse_hip_deg2"] < 7.5 and d["mse_knee_deg2"] < 7.5
+    assert [s["name"] for s in d["stages"]][2:] == ["profile_hip", "profile_knee"]
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--freq", "4.0", "--phase", "45"], "0.5..3.5 Hz"),
+    (["--freq", "0.2", "--phase", "45"], "0.5..3.5 Hz"),
+    (["--freq", "1.0", "--phase", "-10"], "1..175 deg"),
+    (["--freq", "1.0", "--phase", "45", "--profile", "/nonexistent/gait.csv"], "cannot read"),
+    (["--freq", "1.0", "--phase", "45", "--topology", "nonesuch"], "unknown topology"),
+])
+def test_bad_arguments_give_one_line_and_exit_2(tmp_path, capsys, args, words):
+    rc, out, err = run(["evolve", *args, "--out", str(tmp_path / "p.json")], capsys)
+    assert rc == 2
+    assert words in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "p.json").exists()
+
+
+@pytest.mark.parametrize("text, words", [
+    ("", "empty"),
+    ("gait_cycle_percent,hip_flexion_deg\n0,1\n", "knee_flexion_deg"),
+    ("gait_cycle_percent,hip_flexion_deg,knee_flexion_deg\n0,1,2\n50,x,3\n100,1,2\n", "line 3"),
+    ("gait_cycle_percent,hip_flexion_deg,knee_flexion_deg\n0,1,2\n", "at least 3"),
+    ("gait_cycle_percent,hip_flexion_deg,knee_flexion_deg\n0,1,2\n60,1,2\n50,1,2\n", "ascending"),
+    ("gait_cycle_percent,hip_flexion_deg,knee_flexion_deg\n0,1,2\n50,nan,2\n100,1,2\n", "not finite"),
+])
+def test_malformed_gait_csv_names_the_problem(tmp_path, text, words, capsys):
+    f = tmp_path / "g.csv"
+    f.write_text(text)
+    with pytest.raises(GaitDataError, match=words):
+        load_gait_csv(f)
+    rc, _, err = run(["evolve", "--freq", "1", "--phase", "45", "--profile", str(f), "--out", str(tmp_path / "o.json")],
+                     capsys)
+    assert rc == 2 and words in err
+
+
+def test_human_profile_resamples_to_67_periodic_points():
+    hip, knee = human_profile().resample(67)
+    assert hip.shape == knee.shape == (67,)
+    assert hip[0] == pytest.approx(36.2345)           # 0 % of the cycle is kept exactly
+    assert knee.max() == pytest.approx(67.6, abs=1.5)  # swing peak survives the resampling
+    p = parse_gait_csv("gait_cycle_percent,hip_flexion_deg,knee_flexion_deg\n0,0,0\n50,10,20\n100,0,0\n", "t")
+    h, k = p.resample(4)
+    assert h.tolist() == [0.0, 5.0, 10.0, 5.0] and k.tolist() == [0.0, 10.0, 20.0, 10.0]
+
+
+def test_plot_writes_the_four_figures(tmp_path, capsys):
+    rc, out, err = run(["evolve", "--freq", "1.5", "--phase", "45", "--profile", "human", "--out",
+                        str(tmp_path / "p.json"), "--plot", str(tmp_path / "figs"), "--json"], capsys)
+    assert rc == 0, err
+    plots = json.loads(out)["plots"]
+    for key in ("fig3", "fig5", "fig6", "fig7b"):
+        with open(plots[key], "rb") as f:
+            assert f.read(8) == b"\x89PNG\r\n\x1a\n"
+    sweeps = json.loads((tmp_path / "figs" / "sweeps.json").read_text())
+    assert len(sweeps["frequency_sweep"]) == 13 and len(sweeps["phase_sweep_1hz"]) == 6
+
+
+def test_console_script_runs_as_a_separate_process(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "redbot_hil", "evolve", "--freq", "9", "--phase", "45"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "0.5..3.5 Hz" in r.stderr and "Traceback" not in r.stderr

@@ -1,0 +1,94 @@
+"""Staged evolution acceptance on representative targets (fixed seeds; the full sweeps are in
+docs/reproduction.md). Seed A: frequency < 9e-6 s^2 in <= 10 generations, phase within 1 deg in <= 10,
+hip and knee MSE < 7.5 deg^2 in <= 20."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controller import fitness as fit
+from controller.gaitdata import human_profile
+from controller.network import Network, load_topology
+from controller.stages import STAGE_LIMITS, StagedEvolution, evolve
+
+
+@pytest.fixture(scope="module")
+def net() -> Network:
+    return Network(load_topology("redbot"))
+
+
+@pytest.mark.parametrize("freq_hz", [0.5, 2.0, 3.5])
+def test_frequency_and_45_deg_gait_reach_the_seeds_thresholds(freq_hz):
+    res = evolve(freq_hz, 45.0, seed=0)
+    freq, gait = res.stages
+    assert freq.converged and freq.fitness < 9e-6 and freq.generations <= 10
+    assert gait.converged and gait.fitness < 1.0 and gait.generations <= 10
+    assert abs(res.phase_deg - 45.0) < 1.0
+    # A1: seed A's frequency formula within 2 %; the onset-to-onset frequency within 2 % as well
+    assert abs(res.frequency_paper_hz - freq_hz) / freq_hz < 0.02
+    assert abs(res.frequency_hz - freq_hz) / freq_hz < 0.02
+    hc = StagedEvolution(Network(load_topology("redbot")), freq_hz, 45.0).measure(res.params.genes)[0]["hc"]
+    assert abs(hc.pulse_width1_s - 0.5 / freq_hz) < 0.05 / freq_hz   # half-centre duty ~ 50 %
+
+
+@pytest.mark.parametrize("phase_deg", [15.0, 90.0])
+def test_phase_at_1_hz_within_1_deg(net, phase_deg):
+    ev = StagedEvolution(net, 1.0, phase_deg, seed=0)
+    g, freq = ev.run_frequency(net.default_genes)
+    g, gait = ev.run_gait(g)
+    m = ev.measure(g)[0]
+    assert gait.generations <= STAGE_LIMITS["gait"][0]
+    assert abs(m["phase_deg"] - phase_deg) < 1.0 and not m["knee_leads"]
+
+
+def test_profile_stage_matches_the_human_curve_at_1p5_hz():
+    res = evolve(1.5, 45.0, profile=human_profile(), seed=0)
+    names = [s.name for s in res.stages]
+    assert names == ["frequency", "gait", "profile_hip", "profile_knee"]
+    for s in res.stages[2:]:
+        assert s.generations <= 20
+    assert res.mse_hip_deg2 < 7.5 and res.mse_knee_deg2 < 7.5
+    # the stored genes (gains included) reproduce the reported MSE
+    ev = StagedEvolution(Network(load_topology("redbot")), 1.5, 45.0)
+    hip_ref, knee_ref = human_profile().resample(fit.N_PROFILE)
+    shift = res.params.target["profile_shift_samples"]
+    for joint, ref, mse in (("left_hip", hip_ref, res.mse_hip_deg2), ("left_knee", knee_ref, res.mse_knee_deg2)):
+        prof, ok = ev.joint_profile(res.params.genes, joint)
+        assert ok[0]
+        assert fit.profile_mse(prof[0], ref, shift=shift)[0] == pytest.approx(mse, rel=1e-6)
+
+
+def test_ga_never_returns_a_non_oscillating_best(net):
+    # Seed A's initial condition: CPG1 tonic at ~125 spikes/s, CPG2 silent - no oscillation at all.
+    ev = StagedEvolution(net, 1.0, 45.0, seed=2)
+    trial = net.default_genes.copy()
+    for p, v in (("a", 130.0), ("b", 1.0), ("ginc", 0.05), ("d", -1.0), ("tau", 0.5), ("v_thresh", 1.0)):
+        trial[net.gene(f"osc.{p}")] = v
+    trial[net.gene("w.w_osc")] = -400.0
+    assert not ev.measure(trial)[0]["hc"].oscillates
+    g, res = ev.run_frequency(net.default_genes, trial=trial)
+    hc = ev.measure(g)[0]["hc"]
+    assert res.fitness < fit.NO_OSCILLATION_S2 and hc.oscillates
+    assert all(a.best_fitness >= b.best_fitness for a, b in zip(res.history, res.history[1:]))  # elitism
+
+
+def test_a_population_that_cannot_oscillate_is_reported_not_hidden(net):
+    ev = StagedEvolution(net, 1.0, 45.0, seed=0)
+    trial = net.default_genes.copy()
+    trial[net.gene("osc.a")] = 0.0            # no drive: U(0,5) scalings of 0 stay 0, nobody ever fires
+    trial[net.gene("w.w_osc")] = 0.0
+    _, res = ev.run_frequency(net.default_genes, trial=trial)
+    assert not res.converged and res.fitness >= fit.NO_OSCILLATION_S2
+
+
+def test_same_seed_same_result():
+    a = evolve(2.5, 30.0, seed=7)
+    b = evolve(2.5, 30.0, seed=7)
+    np.testing.assert_array_equal(a.params.genes, b.params.genes)
+    assert [s.generations for s in a.stages] == [s.generations for s in b.stages]
+
+
+@pytest.mark.parametrize("freq, phase", [(0.4, 45.0), (3.6, 45.0), (1.0, 0.0), (1.0, 200.0), (float("nan"), 45.0)])
+def test_targets_outside_the_range_are_rejected(freq, phase):
+    with pytest.raises(ValueError, match="Hz|deg"):
+        evolve(freq, phase)
