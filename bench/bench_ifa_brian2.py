@@ -29,11 +29,13 @@ import shutil
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from controller.ifa import DEFAULTS, Population, Spikes, simulate
+from controller.network import Network, load_topology
 
 
 # --------------------------------------------------------------------------------------------- brian2 import
@@ -70,62 +72,14 @@ def import_brian2():
 
 
 # ------------------------------------------------------------------------------------------------ networks
-@dataclass(frozen=True)
-class Topology:
-    """Neuron names, the neuron type of each (types share genes) and the signed edges (pre, post, weight)."""
-
-    names: tuple[str, ...]
-    types: tuple[str, ...]
-    edges: tuple[tuple[int, int, str], ...]  # (pre, post, weight gene name)
-
-
-def redbot_topology(pool: int = 4) -> Topology:
-    """Seed A Fig. 2: CPG1/CPG2 half-centre, CPG3 (left knee) fed from CPG1, CPG4 (right knee) from CPG2,
-    and a convergence pool of `pool` motor neurons per joint, excited by that joint's CPG neuron."""
-    names = ["cpg1", "cpg2", "cpg3", "cpg4"]
-    types = ["hc", "hc", "knee", "knee"]
-    edges = [(0, 1, "w_hc"), (1, 0, "w_hc"), (0, 2, "w_knee"), (1, 3, "w_knee")]
-    for src, joint in enumerate(("hip_l", "hip_r", "knee_l", "knee_r")):
-        for k in range(pool):
-            names.append(f"{joint}_m{k}")
-            types.append("motor")
-            edges.append((src, len(names) - 1, "w_motor"))
-    return Topology(tuple(names), tuple(types), tuple(edges))
-
-
-# Trial solution per neuron type (SEED-NOTES 1.2 sanity check: a 1 Hz half-centre) and per weight gene.
-TRIAL_NEURON = {
-    "hc": dict(a=130.0, b=1.0, ginc=3.0, d=-1.0, tau=1.0, v_thresh=1.0, t_reset=0.5),
-    "knee": dict(a=20.0, b=1.0, ginc=0.5, d=-1.0, tau=0.5, v_thresh=1.0, t_reset=0.5),
-    "motor": dict(a=10.0, b=1.0, ginc=0.5, d=-1.0, tau=0.2, v_thresh=1.0, t_reset=0.5),
-}
-TRIAL_WEIGHT = {"w_hc": -400.0, "w_knee": 300.0, "w_motor": 200.0}
-GENES = ("a", "b", "ginc", "d", "tau", "v_thresh", "t_reset")
-
-
-def ga_generation(topo: Topology, n_networks: int, rng: np.random.Generator) -> Population:
-    """Row 0 = trial solution; rows 1.. = every gene of the trial times U(0, 5), drawn per gene (the GA's
-    initial population). Genes are shared per neuron type; c = 0 and the initial v are fixed (CPG1 starts
-    at 0.5 so the half-centre is not symmetric)."""
-    types = sorted(set(topo.types))
-    genes = [(t, g) for t in types for g in GENES] + sorted(TRIAL_WEIGHT)
-    trial = np.array([TRIAL_NEURON[t][g] for t, g in genes[: len(types) * len(GENES)]]
-                     + [TRIAL_WEIGHT[w] for w in sorted(TRIAL_WEIGHT)])
-    scale = rng.uniform(0.0, 5.0, size=(n_networks, trial.size))
-    scale[0] = 1.0
-    x = trial * scale
-    col = {gene: i for i, gene in enumerate(genes)}
-    n = len(topo.names)
-    fields = {}
-    for g in GENES:
-        fields[g] = np.stack([x[:, col[(t, g)]] for t in topo.types], axis=1)
-    v0 = np.zeros((n_networks, n))
-    v0[:, 0] = 0.5
-    pre = np.array([e[0] for e in topo.edges])
-    post = np.array([e[1] for e in topo.edges])
-    w = np.stack([x[:, col[e[2]]] for e in topo.edges], axis=1)
-    return Population(c=np.zeros((n_networks, n)), v0=v0, pre=pre, post=post, w=w, tau_s=DEFAULTS.tau_s,
-                      **fields)
+WINDOW_PERIODS = 2 + 3 + 0.6  # the GA stages' window: 2 discarded periods, 3 scored, margin
+def ga_generation(network: Network, trial: np.ndarray, n_networks: int, t_reset_s: float,
+                  rng: np.random.Generator) -> Population:
+    """The GA's initial population (controller.ga): row 0 = the trial genes, rows 1.. = every gene of the
+    trial times U(0, 5), drawn per gene; mapped to an ifa.Population of the whole network."""
+    genes = np.vstack([trial, trial * rng.uniform(0.0, 5.0, size=(n_networks - 1, trial.size))])
+    pop, _ = network.population(genes, t_reset_s)
+    return pop
 
 
 # ----------------------------------------------------------------------------------------------- brian2 run
@@ -141,8 +95,11 @@ class Brian2Result:
 
 
 def run_brian2(b2, pop: Population, duration_s: float, dt_s: float, device: str, repeats: int,
-               max_rate_hz: float = 600.0) -> Brian2Result:
-    """Simulate `pop` with brian2 on `device` ('cpp_standalone' or 'runtime'); spikes in Spikes layout."""
+               before_each_run: Callable[[], None] | None = None, max_rate_hz: float = 600.0) -> Brian2Result:
+    """Simulate `pop` with brian2 on `device` ('cpp_standalone' or 'runtime'); spikes in Spikes layout.
+
+    `before_each_run` is called before every timed run, so the caller can interleave its own timed runs
+    (the machine is shared: interleaving exposes both simulators to the same load)."""
     P, N = pop.a.shape
     workdir = tempfile.mkdtemp(prefix="bench_brian2_")
     b2.prefs.logging.console_log_level = "WARNING"
@@ -204,6 +161,8 @@ def run_brian2(b2, pop: Population, duration_s: float, dt_s: float, device: str,
             compile_s = float(dev.timers["compile"]["make"] or 0.0) + float(dev.timers["compile"]["clean"] or 0.0)
             codegen_s = build_s - compile_s
             for _ in range(repeats):
+                if before_each_run is not None:
+                    before_each_run()
                 t0 = time.perf_counter()
                 dev.run(with_output=False)
                 process_s.append(time.perf_counter() - t0)
@@ -216,6 +175,8 @@ def run_brian2(b2, pop: Population, duration_s: float, dt_s: float, device: str,
             codegen_s = time.perf_counter() - t0
             compile_s = 0.0
             for _ in range(repeats):
+                if before_each_run is not None:
+                    before_each_run()
                 net.restore("start")
                 t0 = time.perf_counter()
                 net.run(duration_s * b2.second)
@@ -274,55 +235,71 @@ def print_agreement(label: str, ours: Spikes, theirs: Spikes, nets: list[int]) -
 
 
 # -------------------------------------------------------------------------------------------------- main
-def time_ours(pop: Population, duration_s: float, dt_s: float, backend: str, repeats: int) -> tuple[float, list, Spikes]:
-    t0 = time.perf_counter()
-    spikes = simulate(pop, duration_s, dt_s, backend=backend)
-    first = time.perf_counter() - t0
-    runs = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        spikes = simulate(pop, duration_s, dt_s, backend=backend)
-        runs.append(time.perf_counter() - t0)
-    return first, runs, spikes
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--networks", type=int, default=200, help="networks in the population (GA: 200)")
-    ap.add_argument("--duration-s", type=float, default=5.0, help="simulated time per network, s")
+    ap.add_argument("--topology", default="redbot", help="built-in topology name or JSON file")
+    ap.add_argument("--freq-hz", type=float, default=1.0,
+                    help="target walking frequency: sets t_reset = T/2 and the default duration")
+    ap.add_argument("--duration-s", type=float, default=None,
+                    help="simulated time per network, s (default: the GA stages' window, 5.6 periods)")
     ap.add_argument("--dt-s", type=float, default=DEFAULTS.dt_s, help="integration step, s")
-    ap.add_argument("--pool", type=int, default=4, help="motor neurons per joint")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--repeats", type=int, default=3, help="timed runs per simulator (the minimum is used)")
+    ap.add_argument("--repeats", type=int, default=5, help="timed runs per simulator (the minimum is used)")
     ap.add_argument("--device", choices=("auto", "cpp_standalone", "runtime"), default="auto",
                     help="brian2 device; auto = C++ standalone if it builds, else the runtime (Cython)")
     ap.add_argument("--check-networks", type=int, default=4, help="networks compared spike by spike")
-    ap.add_argument("--fine-dt-s", type=float, default=1e-4,
-                    help="also compare the checked networks at this dt (0 to skip)")
+    ap.add_argument("--fine-dt-s", type=float, nargs="*", default=[1e-4, 1e-5],
+                    help="also compare the checked networks at these steps (none: skip)")
     args = ap.parse_args(argv)
+    if not 0 < args.freq_hz <= 10:
+        ap.error("--freq-hz must be in (0, 10]")
+    period_s = 1.0 / args.freq_hz
+    if args.duration_s is None:
+        args.duration_s = WINDOW_PERIODS * period_s
     if args.networks < 1 or args.duration_s <= 0 or not 0 < args.dt_s <= 0.01 or args.repeats < 1:
         ap.error("need --networks >= 1, --duration-s > 0, 0 < --dt-s <= 0.01, --repeats >= 1")
+    if any(not 0 < f <= 0.01 for f in args.fine_dt_s):
+        ap.error("every --fine-dt-s must be in (0, 0.01]")
 
     b2 = import_brian2()
     if b2 is None:
-        print("brian2 is not installed: pip install -e '.[bench]'")
+        print("brian2 is not installed: .venv/bin/pip install -e '.[bench]'")
         return 2
-    topo = redbot_topology(args.pool)
-    pop = ga_generation(topo, args.networks, np.random.default_rng(args.seed))
-    print(f"population: {pop.n_networks} RedBot networks x {pop.n_neurons} neurons, {pop.pre.size} synapses each; "
-          f"{args.duration_s} s at dt {args.dt_s * 1e3:g} ms ({int(round(args.duration_s / args.dt_s))} steps)")
-    print(f"brian2 {b2.__version__}, numpy {np.__version__}, one thread each")
+    try:
+        network = Network(load_topology(args.topology))
+    except ValueError as exc:
+        ap.error(str(exc))
+    pop = ga_generation(network, network.default_genes, args.networks, 0.5 * period_s,
+                        np.random.default_rng(args.seed))
+    n_steps = int(round(args.duration_s / args.dt_s))
+    print(f"population: {pop.n_networks} '{network.topology.name}' networks x {pop.n_neurons} neurons, "
+          f"{pop.pre.size} synapses each (GA initial population around the topology's default genes); "
+          f"t_reset {0.5 * period_s:g} s; {args.duration_s:g} s at dt {args.dt_s * 1e3:g} ms ({n_steps} steps)")
+    print(f"brian2 {b2.__version__}, numpy {np.__version__}; both single-threaded")
 
-    first, ours_runs, ours = time_ours(pop, args.duration_s, args.dt_s, "numba", args.repeats)
-    np_first, _, ours_np = time_ours(pop, args.duration_s, args.dt_s, "numpy", 0)
+    t0 = time.perf_counter()
+    ours = simulate(pop, args.duration_s, args.dt_s, backend="numba")
+    ours_first_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    ours_np = simulate(pop, args.duration_s, args.dt_s, backend="numpy")
+    ours_np_s = time.perf_counter() - t0
     same_net = np.array([np.array_equal(ours.counts[p], ours_np.counts[p]) and np.allclose(
         ours.times[p], ours_np.times[p], rtol=0, atol=1e-9, equal_nan=True) for p in range(pop.n_networks)])
+
+    ours_runs: list[float] = []
+
+    def time_ours_once() -> None:
+        t0 = time.perf_counter()
+        simulate(pop, args.duration_s, args.dt_s, backend="numba")
+        ours_runs.append(time.perf_counter() - t0)
 
     devices = ["cpp_standalone", "runtime"] if args.device == "auto" else [args.device]
     res = None
     for dev in devices:
         try:
-            res = run_brian2(b2, pop, args.duration_s, args.dt_s, dev, args.repeats)
+            ours_runs.clear()
+            res = run_brian2(b2, pop, args.duration_s, args.dt_s, dev, args.repeats, before_each_run=time_ours_once)
             break
         except Exception as exc:  # a failed C++ build falls back to the runtime device
             print(f"brian2 device {dev} failed ({type(exc).__name__}: {str(exc).splitlines()[0][:200]})")
@@ -330,25 +307,28 @@ def main(argv: list[str] | None = None) -> int:
         return 1
 
     nets = list(range(min(args.check_networks, args.networks)))
-    print("\nagreement (spike trains of every neuron; brian2 time = start of the step in which v crossed):")
+    print("\nagreement, networks 0-%d (0 = the trial); brian2 records the start of the step in which v crossed:"
+          % (len(nets) - 1))
     print_agreement(f"dt {args.dt_s * 1e3:g} ms (the benchmark)", ours, res.spikes, nets)
-    if args.fine_dt_s > 0:
-        sub = pop.take(nets)
-        fine_ours = simulate(sub, args.duration_s, args.fine_dt_s)
-        fine_b2 = run_brian2(b2, sub, args.duration_s, args.fine_dt_s, res.device, 1)
-        print_agreement(f"dt {args.fine_dt_s * 1e3:g} ms (same networks, finer step)", fine_ours, fine_b2.spikes,
-                        list(range(len(nets))))
-    total = int(ours.counts.sum())
-    print(f"  whole population: {total} spikes ours, {int(res.spikes.counts.sum())} brian2")
+    sub = pop.take(nets)
+    for fine_dt in args.fine_dt_s:
+        fine_ours = simulate(sub, args.duration_s, fine_dt)
+        fine_b2 = run_brian2(b2, sub, args.duration_s, fine_dt, res.device, 1)
+        print_agreement(f"dt {fine_dt * 1e3:g} ms (same networks)", fine_ours, fine_b2.spikes, list(range(len(nets))))
+    print("  (the differences shrink with dt: both integrate the same equations; brian2 resets v at the end of")
+    print("   the step, ours at the crossing. Burst ends and onsets are sensitive, so they move most.)")
+    print(f"  whole population at the benchmark dt: {int(ours.counts.sum())} spikes ours, "
+          f"{int(res.spikes.counts.sum())} brian2")
     print(f"  ours, numba vs numpy path: identical spike trains in {int(same_net.sum())}/{same_net.size} networks"
-          + ("" if same_net.all() else f" (first differing: {np.flatnonzero(~same_net)[:8].tolist()})"))
+          + ("" if same_net.all() else f" (differing: {np.flatnonzero(~same_net)[:10].tolist()})"))
 
     ours_s = min(ours_runs)
     b2_run = min(res.run_s)
     b2_proc = min(res.process_s)
-    print(f"\nwall times (min of {args.repeats}):")
-    print(f"  ours (numba)          {ours_s * 1e3:9.1f} ms   (first call incl. JIT/cache load {first * 1e3:.1f} ms)")
-    print(f"  ours (numpy path)     {np_first * 1e3:9.1f} ms   (one run)")
+    print(f"\nwall times (min of {args.repeats} interleaved runs each):")
+    print(f"  ours (numba)          {ours_s * 1e3:9.1f} ms   (first call, incl. JIT or cache load: "
+          f"{ours_first_s * 1e3:.1f} ms)")
+    print(f"  ours (numpy path)     {ours_np_s * 1e3:9.1f} ms   (one run)")
     print(f"  brian2 [{res.device}]")
     print(f"    python setup        {res.setup_s * 1e3:9.1f} ms")
     if res.device == "cpp_standalone":
@@ -357,12 +337,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"    simulation loop     {b2_run * 1e3:9.1f} ms   (as reported by the binary)")
         print(f"    binary run          {b2_proc * 1e3:9.1f} ms   (process start, loop, writing spikes)")
     else:
-        print(f"    codegen + compile   {res.codegen_s * 1e3:9.1f} ms   (first run of one step)")
+        print(f"    codegen + compile   {res.codegen_s * 1e3:9.1f} ms   (first run, one step)")
         print(f"    simulation run      {b2_run * 1e3:9.1f} ms")
-    print(f"\nratio brian2 / ours (simulation loop): {b2_run / ours_s:.2f}x")
+    print(f"\nratio brian2 / ours (numba), simulation loop: {b2_run / ours_s:.2f}x   (> 1: ours is faster)")
     if res.device == "cpp_standalone":
-        print(f"ratio brian2 / ours (binary run):      {b2_proc / ours_s:.2f}x")
-    print(f"ratio brian2 / ours (numpy path):      {b2_run / np_first:.2f}x")
+        print(f"ratio brian2 / ours (numba), binary run:      {b2_proc / ours_s:.2f}x")
+    print(f"ratio brian2 / ours (numpy path):             {b2_run / ours_np_s:.2f}x")
     return 0
 
 
