@@ -10,7 +10,7 @@ import argparse
 import json
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -48,9 +48,9 @@ class ProfileGait:
     """A measured one-cycle profile (controller.gaitdata.GaitProfile, e.g. the bundled human curve) played open loop,
     left and right half a cycle apart."""
 
-    percent: tuple[float, ...]
-    hip_deg: tuple[float, ...]
-    knee_deg: tuple[float, ...]
+    percent: tuple[float, ...] = field(repr=False)
+    hip_deg: tuple[float, ...] = field(repr=False)
+    knee_deg: tuple[float, ...] = field(repr=False)
     freq_hz: float = 1.5
     ramp_s: float = 1.0
 
@@ -58,7 +58,7 @@ class ProfileGait:
     def human(cls, freq_hz: float = 1.5) -> "ProfileGait":
         from controller.gaitdata import human_profile
         p = human_profile()
-        return cls(tuple(p.percent), tuple(p.hip_deg), tuple(p.knee_deg), freq_hz)
+        return cls(tuple(map(float, p.percent)), tuple(map(float, p.hip_deg)), tuple(map(float, p.knee_deg)), freq_hz)
 
     def angles_deg(self, t_s: float) -> np.ndarray:
         s = min(1.0, t_s / self.ramp_s) if self.ramp_s > 0 else 1.0
@@ -74,8 +74,8 @@ GAIT_JOINTS = ("left_hip", "right_hip", "left_knee", "right_knee")
 
 
 def walk(root: str = "boom", seconds: float = 20.0, gait: Gait = Gait(), fall_height_m: float = 0.12,
-         plant: MujocoPlant | None = None) -> dict:
-    """Run the gait for `seconds` of simulated time, one command per PWM frame.
+         plant: MujocoPlant | None = None, command_hz: float = 50.0) -> dict:
+    """Run the gait for `seconds` of simulated time, one command every 1/command_hz (the servo model frames them).
 
     Returns distance_m, fell (hip axis below fall_height_m at any frame), the first time it was that low, and
     simulation figures.
@@ -84,9 +84,10 @@ def walk(root: str = "boom", seconds: float = 20.0, gait: Gait = Gait(), fall_he
     st = plant.reset()
     sv = plant.servos
     order = [GAIT_JOINTS.index(n) if n in GAIT_JOINTS else -1 for n in plant.servo_names]
-    frame_s = 1.0 / sv.params.pwm_hz
+    frame_s = 1.0 / command_hz
     n_frames = int(round(seconds / frame_s))
-    min_h, max_pitch, fall_time_s = st.torso_height_m, 0.0, None
+    min_h, fall_time_s = st.torso_height_m, None
+    pitch_lo = pitch_hi = st.torso_pitch_rad
     angles_rad = np.zeros(len(plant.servo_names))
     wall0 = time.perf_counter()
     for k in range(n_frames):
@@ -96,7 +97,7 @@ def walk(root: str = "boom", seconds: float = 20.0, gait: Gait = Gait(), fall_he
         plant.apply_pulses(angle_to_pulse_us(angles_rad, sv.centre_us, sv.us_per_deg, sv.sign))
         st = plant.advance(frame_s)
         min_h = min(min_h, st.torso_height_m)
-        max_pitch = max(max_pitch, abs(st.torso_pitch_rad))
+        pitch_lo, pitch_hi = min(pitch_lo, st.torso_pitch_rad), max(pitch_hi, st.torso_pitch_rad)
         if fall_time_s is None and st.torso_height_m < fall_height_m:
             fall_time_s = st.time_s
     wall = time.perf_counter() - wall0
@@ -107,7 +108,8 @@ def walk(root: str = "boom", seconds: float = 20.0, gait: Gait = Gait(), fall_he
         "fell": fall_time_s is not None,
         "fall_time_s": fall_time_s,
         "min_torso_height_m": min_h,
-        "max_abs_pitch_deg": math.degrees(max_pitch),
+        "pitch_min_deg": math.degrees(pitch_lo),
+        "pitch_max_deg": math.degrees(pitch_hi),
         "sim_seconds": seconds,
         "sim_steps": steps,
         "wall_s": wall,

@@ -5,6 +5,7 @@ C FMU can build the same variants with mjs_findElement + mjs_delete. The recipes
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -18,7 +19,7 @@ ROOTS: tuple[str, ...] = ("boom", "planar")
 
 # Elements deleted per variant: (kind, name). Actuators before the joints they drive.
 DELETE_FOR_ROOT: dict[str, tuple[tuple[str, str], ...]] = {
-    "boom": (("joint", "root_pitch"),),  # torso pitch held by the boom
+    "boom": (("joint", "root_pitch"),),  # torso pitch held by the boom (at boom_pitch_rad, see build_spec)
     "planar": (),
 }
 DELETE_FOR_LOCKED_ANKLES: tuple[tuple[str, str], ...] = (
@@ -64,8 +65,19 @@ def build_spec(variant: Variant = Variant(), path: Path = MODEL_PATH) -> mujoco.
         if element is None:
             raise ValueError(f"MJCF {str(path)!r} has no {kind} named {name!r} (needed by variant {variant})")
         spec.delete(element)
+    if variant.root == "boom":
+        pitch = boom_pitch_rad(spec)
+        spec.body("torso").quat = [math.cos(pitch / 2), 0.0, math.sin(pitch / 2), 0.0]
     spec.option.timestep = variant.physics_dt_s
     return spec
+
+
+def boom_pitch_rad(spec: mujoco.MjSpec) -> float:
+    """The torso pitch the boom holds, from the MJCF's custom numeric `boom_pitch_rad`."""
+    numeric = spec.numeric("boom_pitch_rad")
+    if numeric is None or len(numeric.data) != 1 or not math.isfinite(numeric.data[0]):
+        raise ValueError("MJCF needs <custom><numeric name='boom_pitch_rad' data='<one finite number>'/></custom>")
+    return float(numeric.data[0])
 
 
 def load_model(variant: Variant = Variant(), path: Path = MODEL_PATH) -> mujoco.MjModel:

@@ -39,10 +39,14 @@ def body_mat(plant: MujocoPlant, name: str) -> np.ndarray:
     return plant.data.xmat[mujoco.mj_name2id(plant.model, mujoco.mjtObj.mjOBJ_BODY, name)].reshape(3, 3).copy()
 
 
-@pytest.mark.parametrize("root,ankles,n_servos,pitch_free", [
-    ("boom", False, 4, False), ("planar", False, 4, True), ("boom", True, 6, False), ("planar", True, 6, True),
+# Standing hip height: upright (planar) 0.085 + 0.085 + 0.027 m; on the boom the torso is held 15 deg forward, so
+# the straight legs lean back 15 deg and the foot rests on its toe: 0.17 cos 15 + (0.007 cos 15 + 0.04 sin 15 + 0.02).
+@pytest.mark.parametrize("root,ankles,n_servos,pitch_free,height_m,pitch_deg", [
+    ("boom", False, 4, False, 0.2012, 15.0), ("planar", False, 4, True, 0.197, 0.0),
+    ("boom", True, 6, False, 0.2012, 15.0), ("planar", True, 6, True, 0.197, 0.0),
 ])
-def test_variants_load_and_stand(root: str, ankles: bool, n_servos: int, pitch_free: bool) -> None:
+def test_variants_load_and_stand(root: str, ankles: bool, n_servos: int, pitch_free: bool, height_m: float,
+                                 pitch_deg: float) -> None:
     m = load_model(Variant(root=root, ankles_driven=ankles))
     assert m.nu == n_servos
     assert (mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "root_pitch") >= 0) == pitch_free
@@ -50,7 +54,8 @@ def test_variants_load_and_stand(root: str, ankles: bool, n_servos: int, pitch_f
     plant = MujocoPlant(root=root, ankles_driven=ankles)
     st = drive(plant, 0.3)  # all joints at 0: straight legs
     assert len(st.joint_names) == n_servos and st.joint_angles_rad.shape == (n_servos,)
-    assert st.torso_height_m == pytest.approx(0.197, abs=0.005)
+    assert st.torso_height_m == pytest.approx(height_m, abs=0.002)
+    assert math.degrees(st.torso_pitch_rad) == pytest.approx(pitch_deg, abs=1.0)
     assert st.foot_contacts.tolist() == [True, True]
     assert st.servo_status == ("active",) * n_servos
     assert np.abs(st.joint_angles_rad).max() < math.radians(2.0)

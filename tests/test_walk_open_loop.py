@@ -32,7 +32,7 @@ def test_boom_robot_walks_forward_without_falling(gait) -> None:
     assert not r["fell"], r
     assert r["min_torso_height_m"] > FALL_HEIGHT_M
     assert r["distance_m"] >= MIN_DISTANCE_M, r
-    assert r["max_abs_pitch_deg"] == 0.0  # the boom holds the pitch
+    assert r["pitch_min_deg"] == r["pitch_max_deg"] == pytest.approx(15.0, abs=0.01)  # the boom holds the pitch
     assert r["pulses_rejected"] == 0  # the gait fits the servo range
 
 

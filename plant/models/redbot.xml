@@ -10,7 +10,8 @@
   Root joints: root_x (slide), root_z (slide), root_pitch (hinge). Both variants come from this file
   (plant/model.py edits it with MjSpec; the C FMU does the same with mjs_findElement + mjs_delete):
     root "planar": all three root joints kept (free planar motion).
-    root "boom":   root_pitch deleted, so the torso pitch is held at 0 (a robot on a boom).
+    root "boom":   root_pitch deleted and the torso mounted at the fixed pitch boom_pitch_rad (custom numeric
+                   below; torso quat = (cos p/2, 0, sin p/2, 0)), so the pitch is held (a robot on a boom).
     ankles locked (default, five-link): joints and actuators left_ankle/right_ankle deleted (foot welded).
     ankles driven (seven-link): ankle joints and actuators kept.
   Dimensions, masses and servo parameters, with their sources: docs/plant.md.
@@ -28,6 +29,13 @@
          damping kv = stall torque / no-load speed = 1.5 / 6.2 rad/s. -->
     <position kp="15" kv="0.24" forcerange="-1.5 1.5"/>
   </default>
+
+  <custom>
+    <!-- Torso pitch [rad] at which the boom holds it: 15 deg forward, like the human pelvis's anterior tilt, so
+         the human hip range (-5..+35 deg flexion, relative to the pelvis) swings the legs about -20..+20 deg
+         from vertical. -->
+    <numeric name="boom_pitch_rad" data="0.2618"/>
+  </custom>
 
   <asset>
     <texture name="grid" type="2d" builtin="checker" width="256" height="256" rgb1="0.25 0.3 0.35" rgb2="0.3 0.35 0.4"/>
@@ -57,8 +65,9 @@
           <geom name="left_shank" type="capsule" fromto="0 0 0 0 0 -0.085" size="0.013" mass="0.10" rgba="0.9 0.9 0.9 1"/>
           <body name="left_foot" pos="0 0 -0.085">
             <joint name="left_ankle" axis="0 -1 0" range="-0.7854 0.7854"/>
-            <!-- Rounded sole (rubber pad), heel 3 cm behind and toe 6 cm ahead of the ankle: 0.05 kg. -->
-            <geom name="left_foot" type="capsule" fromto="-0.018 0 -0.015 0.048 0 -0.015" size="0.012" mass="0.05" rgba="0.2 0.2 0.2 1"/>
+            <!-- Rounded sole (rubber pad, 2 cm radius), heel 3 cm behind and toe 6 cm ahead of the ankle,
+                 2.7 cm below it: 0.05 kg. -->
+            <geom name="left_foot" type="capsule" fromto="-0.01 0 -0.007 0.04 0 -0.007" size="0.02" mass="0.05" rgba="0.2 0.2 0.2 1"/>
           </body>
         </body>
       </body>
@@ -71,7 +80,7 @@
           <geom name="right_shank" type="capsule" fromto="0 0 0 0 0 -0.085" size="0.013" mass="0.10" rgba="0.9 0.9 0.9 1"/>
           <body name="right_foot" pos="0 0 -0.085">
             <joint name="right_ankle" axis="0 -1 0" range="-0.7854 0.7854"/>
-            <geom name="right_foot" type="capsule" fromto="-0.018 0 -0.015 0.048 0 -0.015" size="0.012" mass="0.05" rgba="0.2 0.2 0.2 1"/>
+            <geom name="right_foot" type="capsule" fromto="-0.01 0 -0.007 0.04 0 -0.007" size="0.02" mass="0.05" rgba="0.2 0.2 0.2 1"/>
           </body>
         </body>
       </body>
