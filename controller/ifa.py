@@ -12,8 +12,10 @@ Integration [C]: exponential Euler on a fixed grid dt_s. Within a step the input
 at their start-of-step values, so v follows its exact exponential path towards
 v_inf = (a + I + g d) / (b + g); the threshold crossing time is solved in closed form (a log), so spike
 times are sub-step exact for that path. After a spike the rest of the step is integrated from c with the
-incremented g. A spike's synaptic effect on other neurons starts at the next step. At most one spike
-per neuron per step. All networks of a population share one topology (edge list) and are integrated
+incremented g. Coupling is charge-conserving: each step a neuron receives the exact step average of
+every presynaptic trace, plus the charge a presynaptic spike delivered between its sub-step time and
+the end of the previous step (so a spike's effect starts at most one step late, never lost). This keeps
+1 ms steps close to the 0.1 ms reference (bench/bench_stages.py). At most one spike per neuron per step. All networks of a population share one topology (edge list) and are integrated
 in one call, so one GA generation is one simulation.
 
 Signature and array layout (P networks, N neurons, E edges; float64 unless noted):
@@ -213,11 +215,13 @@ def _loop(a, b, ginc, d, tau, vth, c, t_reset, v0, w, starts, order, pre, n_step
     P, N = a.shape
     K = times.shape[2]
     dec_s = math.exp(-dt / tau_s)
+    f_avg = tau_s / dt * (1.0 - dec_s)
     v = np.empty(N)
     g = np.empty(N)
     t_last = np.empty(N)
     s = np.empty(N)
-    s_new = np.empty(N)
+    eff = np.empty(N)
+    eff_new = np.empty(N)
     dec_g = np.empty(N)
     for p in range(P):
         for i in range(N):
@@ -225,6 +229,7 @@ def _loop(a, b, ginc, d, tau, vth, c, t_reset, v0, w, starts, order, pre, n_step
             g[i] = 0.0
             t_last[i] = 0.0
             s[i] = 0.0
+            eff[i] = 0.0
             dec_g[i] = math.exp(-dt / tau[p, i])
         for stp in range(n_steps):
             t = stp * dt
@@ -232,22 +237,25 @@ def _loop(a, b, ginc, d, tau, vth, c, t_reset, v0, w, starts, order, pre, n_step
                 I = 0.0
                 for q in range(starts[i], starts[i + 1]):
                     e = order[q]
-                    I += w[p, e] * s[pre[e]]
+                    I += w[p, e] * eff[pre[e]]
                 vi, gi, tli, st, rem = _STEP(v[i], g[i], t_last[i], I, a[p, i], b[p, i], ginc[p, i], d[p, i],
                                              vth[p, i], c[p, i], t_reset[p, i], dec_g[i], tau[p, i], dt, t)
                 v[i] = vi
                 g[i] = gi
                 t_last[i] = tli
                 sn = s[i] * dec_s
+                q = 0.0
                 if st >= 0.0:
                     sn += math.exp(-rem / tau_s)
+                    q = tau_s * (1.0 - math.exp(-rem / tau_s))
                     n = counts[p, i]
                     if n < K:
                         times[p, i, n] = st
                     counts[p, i] = n + 1
-                s_new[i] = sn
+                s[i] = sn
+                eff_new[i] = sn * f_avg + q / dt
             for i in range(N):
-                s[i] = s_new[i]
+                eff[i] = eff_new[i]
 
 
 if numba is not None:
@@ -269,6 +277,8 @@ def _simulate_numpy(pop: Population, n_steps: int, dt: float, times: np.ndarray,
     s = np.zeros((P, N))
     dec_g = np.exp(-dt / tau)
     dec_s = math.exp(-dt / pop.tau_s)
+    f_avg = pop.tau_s / dt * (1.0 - dec_s)
+    eff = np.zeros((P, N))
     edge_order = np.argsort(pop.post, kind="stable")
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         for stp in range(n_steps):
@@ -276,7 +286,7 @@ def _simulate_numpy(pop: Population, n_steps: int, dt: float, times: np.ndarray,
             I = np.zeros((P, N))
             # Same summation order as the loop: incoming edges of each neuron in edge-index order.
             for e in edge_order:
-                I[:, pop.post[e]] += pop.w[:, e] * s[:, pop.pre[e]]
+                I[:, pop.post[e]] += pop.w[:, e] * eff[:, pop.pre[e]]
             g = np.where(t - t_last > t_reset, 0.0, g)
             k = b + g
             drive = a + I + g * d
@@ -298,6 +308,8 @@ def _simulate_numpy(pop: Population, n_steps: int, dt: float, times: np.ndarray,
             g = np.where(fired, g_f * np.exp(-rem / tau), g * dec_g)
             t_last = np.where(fired, t + delta, t_last)
             s = s * dec_s + np.where(fired, np.exp(-rem / pop.tau_s), 0.0)
+            q = np.where(fired, pop.tau_s * (1.0 - np.exp(-rem / pop.tau_s)), 0.0)
+            eff = s * f_avg + q / dt
             if fired.any():
                 pn, pi = np.nonzero(fired)
                 n = counts[pn, pi]
@@ -354,6 +366,8 @@ class Stepper:
         self.s = [0.0] * n
         self._dec_g = [math.exp(-self.dt_s / tau) for tau in self._p["tau"]]
         self._dec_s = math.exp(-self.dt_s / pop.tau_s)
+        self._f_avg = pop.tau_s / self.dt_s * (1.0 - self._dec_s)
+        self.eff = [0.0] * n
         self.n_steps = 0
 
     @property
@@ -365,20 +379,23 @@ class Stepper:
         """Advance one tick; return [(neuron index, spike time s), ...] for the spikes in this tick."""
         p, dt, t = self._p, self.dt_s, self.n_steps * self.dt_s
         out = []
-        s_new = [0.0] * len(self.v)
+        eff_new = [0.0] * len(self.v)
         for i in range(len(self.v)):
             I = 0.0
             for e in self._in[i]:
-                I += self._w[e] * self.s[self._pre[e]]
+                I += self._w[e] * self.eff[self._pre[e]]
             v, g, tl, st, rem = _step_neuron(self.v[i], self.g[i], self.t_last[i], I, p["a"][i], p["b"][i],
                                              p["ginc"][i], p["d"][i], p["v_thresh"][i], p["c"][i], p["t_reset"][i],
                                              self._dec_g[i], p["tau"][i], dt, t)
             self.v[i], self.g[i], self.t_last[i] = v, g, tl
             sn = self.s[i] * self._dec_s
+            q = 0.0
             if st >= 0.0:
                 sn += math.exp(-rem / self.pop.tau_s)
+                q = self.pop.tau_s * (1.0 - math.exp(-rem / self.pop.tau_s))
                 out.append((i, st))
-            s_new[i] = sn
-        self.s = s_new
+            self.s[i] = sn
+            eff_new[i] = sn * self._f_avg + q / dt
+        self.eff = eff_new
         self.n_steps += 1
         return out

@@ -27,7 +27,8 @@ def test_json_result_and_parameter_file(tmp_path, capsys):
     assert [s["name"] for s in d["stages"]] == ["frequency", "gait"]
     for s in d["stages"]:
         assert set(s) >= {"name", "generations", "fitness", "wall_s"}
-    assert abs(d["phase_deg"] - 60.0) < 1.0 and abs(d["frequency_hz"] - 2.0) < 0.04
+    assert abs(d["phase_deg"] - 60.0) < 1.0 and abs(d["frequency_paper_hz"] - 2.0) < 0.04
+    assert abs(d["frequency_hz"] - 2.0) < 0.1   # onset-to-onset: the seed's fitness does not pin it (docs)
     assert "mse_hip_deg2" not in d
     p = load_params(out_file)
     assert p.target["frequency_hz"] == 2.0 and p.achieved["phase_deg"] == pytest.approx(d["phase_deg"])

@@ -75,3 +75,23 @@ def test_missing_and_malformed_files(tmp_path):
     bad.write_text("{not json")
     with pytest.raises(ParamsError, match="not valid JSON"):
         load_params(bad)
+
+
+def test_bundled_1p5hz_human_file_walks_at_1p5hz_with_legs_half_a_period_apart():
+    from controller.params import bundled_params_path
+    from controller.servo_out import NetworkStepper
+
+    p = load_params(bundled_params_path())
+    assert p.target["frequency_hz"] == 1.5 and p.target["phase_deg"] == 45.0
+    assert p.achieved["mse_hip_deg2"] < 7.5 and p.achieved["mse_knee_deg2"] < 7.5
+    st = NetworkStepper(p, dt_s=1e-3)
+    angles = np.degrees(np.array([st.step() for _ in range(4000)]))[2000:]   # after the start-up
+    hip_l = angles[:, st.joint_names.index("left_hip")]
+    hip_r = angles[:, st.joint_names.index("right_hip")]
+    assert 25.0 < np.ptp(hip_l) < 60.0                       # human hip range is about 40 deg
+    x = hip_l - hip_l.mean()
+    ac = np.array([np.dot(x[:-k], x[k:]) for k in range(1, 1000)])
+    period_s = (np.argmax(ac[400:]) + 401) * 1e-3             # first autocorrelation peak after 0.4 s
+    assert abs(1.0 / period_s - 1.5) / 1.5 < 0.02            # claim A10: periodic at the commanded 1.5 Hz
+    lag = np.argmax([np.dot(x[:-k], (hip_r - hip_r.mean())[k:]) for k in range(1, 700)]) + 1
+    assert abs(lag * 1e-3 - period_s / 2) < 0.02             # right hip follows half a period later
