@@ -17,7 +17,7 @@ The only intended difference: brian2 detects a spike at the end of the step and 
 ours solves the crossing time inside the step and integrates the rest of the step from c. So spike times
 differ by up to about one dt per spike; the agreement check shows this and how it shrinks with dt.
 
-Run: .venv/bin/python bench/bench_ifa_brian2.py [--networks 200 --duration-s 5 --dt-s 1e-3 --device auto]
+Run: .venv/bin/python bench/bench_ifa_brian2.py [--networks 200 --freq-hz 1 --dt-s 1e-3 --device auto] (bench/README.md)
 """
 from __future__ import annotations
 
@@ -36,6 +36,7 @@ import numpy as np
 
 from controller.ifa import DEFAULTS, Population, Spikes, simulate
 from controller.network import Network, load_topology
+from controller.stages import StagedEvolution, window
 
 
 # --------------------------------------------------------------------------------------------- brian2 import
@@ -72,7 +73,16 @@ def import_brian2():
 
 
 # ------------------------------------------------------------------------------------------------ networks
-WINDOW_PERIODS = 2 + 3 + 0.6  # the GA stages' window: 2 discarded periods, 3 scored, margin
+def staged_trial(network: Network, freq_hz: float, phase_deg: float) -> np.ndarray:
+    """The stages' trial solutions applied in turn (half-centre at freq_hz, knee at phase_deg, staircase pools
+    on every joint), so that every neuron of the trial network is active, as in the profile stage."""
+    evo = StagedEvolution(network, freq_hz, phase_deg)
+    genes = evo.gait_trial(evo.frequency_trial(network.default_genes))
+    for joint in network.topology.joints:
+        genes = evo.profile_trial(genes, joint.name)
+    return genes
+
+
 def ga_generation(network: Network, trial: np.ndarray, n_networks: int, t_reset_s: float,
                   rng: np.random.Generator) -> Population:
     """The GA's initial population (controller.ga): row 0 = the trial genes, rows 1.. = every gene of the
@@ -240,7 +250,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--networks", type=int, default=200, help="networks in the population (GA: 200)")
     ap.add_argument("--topology", default="redbot", help="built-in topology name or JSON file")
     ap.add_argument("--freq-hz", type=float, default=1.0,
-                    help="target walking frequency: sets t_reset = T/2 and the default duration")
+                    help="target walking frequency: sets t_reset = T/2, the default duration and the trial")
+    ap.add_argument("--phase-deg", type=float, default=45.0, help="hip-to-knee phase of the trial")
+    ap.add_argument("--trial", choices=("staged", "default"), default="staged",
+                    help="staged: the GA stages' trial solutions; default: the topology file's genes")
     ap.add_argument("--duration-s", type=float, default=None,
                     help="simulated time per network, s (default: the GA stages' window, 5.6 periods)")
     ap.add_argument("--dt-s", type=float, default=DEFAULTS.dt_s, help="integration step, s")
@@ -256,7 +269,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--freq-hz must be in (0, 10]")
     period_s = 1.0 / args.freq_hz
     if args.duration_s is None:
-        args.duration_s = WINDOW_PERIODS * period_s
+        args.duration_s = window(period_s)[1]
     if args.networks < 1 or args.duration_s <= 0 or not 0 < args.dt_s <= 0.01 or args.repeats < 1:
         ap.error("need --networks >= 1, --duration-s > 0, 0 < --dt-s <= 0.01, --repeats >= 1")
     if any(not 0 < f <= 0.01 for f in args.fine_dt_s):
@@ -270,11 +283,13 @@ def main(argv: list[str] | None = None) -> int:
         network = Network(load_topology(args.topology))
     except ValueError as exc:
         ap.error(str(exc))
-    pop = ga_generation(network, network.default_genes, args.networks, 0.5 * period_s,
-                        np.random.default_rng(args.seed))
+    if args.trial == "staged" and not {"hip_left", "hip_right", "knee_left"} <= set(network.topology.roles):
+        ap.error("--trial staged needs a topology with roles hip_left, hip_right and knee_left; use --trial default")
+    trial = staged_trial(network, args.freq_hz, args.phase_deg) if args.trial == "staged" else network.default_genes
+    pop = ga_generation(network, trial, args.networks, 0.5 * period_s, np.random.default_rng(args.seed))
     n_steps = int(round(args.duration_s / args.dt_s))
     print(f"population: {pop.n_networks} '{network.topology.name}' networks x {pop.n_neurons} neurons, "
-          f"{pop.pre.size} synapses each (GA initial population around the topology's default genes); "
+          f"{pop.pre.size} synapses each; GA initial population around the {args.trial} trial; "
           f"t_reset {0.5 * period_s:g} s; {args.duration_s:g} s at dt {args.dt_s * 1e3:g} ms ({n_steps} steps)")
     print(f"brian2 {b2.__version__}, numpy {np.__version__}; both single-threaded")
 
