@@ -61,5 +61,10 @@ class Plant(abc.ABC):
     def state(self) -> PlantState:
         """The current state."""
 
+    def force_safe(self, limp: bool = False) -> None:
+        """Watchdog or ESTOP: every servo to the safe state now (limp=True: limp, whatever the configured safe state),
+        until a new valid pulse takes effect."""
+        raise NotImplementedError(f"{type(self).__name__} does not implement force_safe")
+
     def close(self) -> None:
         """Release resources (nothing by default)."""

@@ -103,6 +103,9 @@ class MujocoPlant(Plant):
             self._steps += 1
         return self.state()
 
+    def force_safe(self, limp: bool = False) -> None:
+        self.servos.force_safe(limp)
+
     def _set_power(self, powered: np.ndarray) -> None:
         self.model.opt.disableactuator = int(self._bit[~powered].sum())
 

@@ -17,6 +17,8 @@ What is modelled, and why (sources in docs/plant.md):
 - no valid pulse for longer than timeout_s: the servo goes LIMP (unpowered; the set-point follows the measured
   angle, so it resumes from where it is) or HOLDs (keeps driving to its last target), per safe_state; it becomes
   ACTIVE again when the next valid pulse takes effect. Before its first pulse a servo is in the safe state.
+- force_safe(limp): the plant's command watchdog or an ESTOP puts every servo in the safe state at once (pending
+  and in-effect pulses forgotten); limp=True makes it LIMP whatever safe_state says (ESTOP), until a new pulse.
 """
 from __future__ import annotations
 
@@ -101,6 +103,7 @@ class ServoArray:
         self.accepted = np.zeros(self.n, dtype=np.int64)
         self.rejected = np.zeros(self.n, dtype=np.int64)
         self.timeouts = np.zeros(self.n, dtype=np.int64)    # ACTIVE -> safe-state transitions
+        self.forced_limp = np.zeros(self.n, dtype=bool)     # limp (ESTOP) until the next valid pulse takes effect
         self.queue_dropped = 0
         self._q_head = 0
         self._q_count = 0
@@ -155,11 +158,13 @@ class ServoArray:
         safe = self._safe_code()
         self.timeouts += (self.status == ACTIVE) & ~alive
         self.status = np.where(alive, ACTIVE, safe)
+        self.status[self.forced_limp] = LIMP
         max_move = self.params.speed_rad_s * dt_s
         self.setpoint_rad += np.clip(self.target_rad - self.setpoint_rad, -max_move, max_move)
-        if safe == LIMP and not alive.all():
+        limp = self.status == LIMP
+        if limp.any():
             # an unpowered servo's set-point tracks the joint, so on resume it drives from where the joint is
-            self.setpoint_rad[~alive] = np.asarray(measured_rad, dtype=float)[~alive]
+            self.setpoint_rad[limp] = np.asarray(measured_rad, dtype=float)[limp]
         return self.setpoint_rad, self.status != LIMP
 
     def _latch(self, pulses: np.ndarray, valid: np.ndarray, t_s: float) -> None:
@@ -169,6 +174,15 @@ class ServoArray:
         self.target_us = np.where(moved, pulses, self.target_us)
         self.target_rad = np.where(moved, pulse_to_angle_rad(pulses, self.centre_us, self.us_per_deg, self.sign), self.target_rad)
         self.last_pulse_s = np.where(valid, t_s, self.last_pulse_s)
+        self.forced_limp &= ~valid
+
+    def force_safe(self, limp: bool = False) -> None:
+        """Watchdog or ESTOP: forget pending and in-effect pulses, so from the next step every servo is in the safe
+        state (limp=True: LIMP whatever safe_state says) until a new valid pulse takes effect."""
+        self.last_pulse_s[:] = -np.inf
+        self._q_count = 0
+        if limp:
+            self.forced_limp[:] = True
 
     def status_names(self) -> tuple[str, ...]:
         return tuple(STATUS_NAMES[s] for s in self.status)
