@@ -33,7 +33,11 @@ bus/redbot.dbc. The codec is pure int/bit arithmetic on `int.from_bytes(data, 'l
 not use cantools (about 3x faster than cantools for encode+decode, bench/bench_codec.py); tests
 check it against the DBC through cantools.
 
-Scaled signals (angles 0.1 deg, pitch 0.01 deg) are encoded as round(value / scale) and decoded
+TICK_TIMING (4 ticks' lateness, 14-bit saturating us, 8-bit batch seq; build them with
+bus.frames.TickTimingBatcher) and GAIT_SET (freq_hz 0.001 Hz, phase_deg 0.01 deg, request_id,
+stamp_us, state: request or the controller's answer) are plain frames like the status ones: encode/decode/Decoder handle them.
+
+Scaled signals (angles 0.1 deg, pitch 0.01 deg, GAIT_SET freq 0.001 Hz / phase 0.1 deg) are encoded as round(value / scale) and decoded
 as raw * scale, the same arithmetic as cantools, so both give identical bytes and floats.
 """
 from __future__ import annotations
@@ -47,9 +51,10 @@ from importlib import resources
 from typing import Iterable, Sequence
 
 from .frames import (
-    SEQ_MOD, STAMP_MOD, BodyStateFrame, BridgeStatusFrame, ControllerStatusFrame, EStopFrame, EStopReason,
-    FeedbackFrame, Frame, PlantStatusFrame, ProcessState, ServoCommandFrame, SupervisorStatusFrame,
-    WatchdogState, command_frames, feedback_frames,
+    SEQ_MOD, STAMP_MOD, TIMING_LATENESS_MAX_US, TIMING_SEQ_MOD, BodyStateFrame, BridgeStatusFrame,
+    ControllerStatusFrame, EStopFrame, EStopReason, FeedbackFrame, Frame, GaitSetFrame, PlantStatusFrame,
+    GaitSetState, ProcessState, ServoCommandFrame, SupervisorStatusFrame, TickTimingFrame, WatchdogState, command_frames,
+    feedback_frames,
 )
 from .ids import MAX_ROBOT_ID, Function
 from .raw import MAX_DLC, MAX_STD_ID, RawFrame
@@ -60,6 +65,10 @@ ANGLE_SCALE = 0.1     # deg per bit, feedback angles
 PITCH_SCALE = 0.01    # deg per bit, torso pitch
 ANGLE_RAW_MAX = 1800  # +-180.0 deg
 PITCH_RAW_MAX = 18000
+FREQ_SCALE = 0.001    # Hz per bit, GAIT_SET frequency
+PHASE_SCALE = 0.1     # deg per bit, GAIT_SET phase
+FREQ_RAW_MAX = 65535  # 0..65.535 Hz
+PHASE_RAW_MAX = 3600  # 0..360 deg
 
 Limits = Sequence[tuple[float, float]]  # per servo (min_us, max_us); config.servos works too
 
@@ -104,6 +113,7 @@ ERROR_TYPES: tuple[type[FrameError], ...] = (
 _STATES = frozenset(int(s) for s in ProcessState)
 _WATCHDOG = frozenset(int(s) for s in WatchdogState)
 _REASONS = frozenset(int(r) for r in EStopReason)
+_GAIT_STATES = frozenset(int(s) for s in GaitSetState)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -139,6 +149,20 @@ def _scaled(v, name: str, scale: float, raw_max: int, can_id: int) -> int:
     raw = round(q) if abs(q) <= raw_max + 1 else q  # q may overflow to inf for a huge finite f
     if not -raw_max <= raw <= raw_max:
         raise SignalRangeError(f"{name} = {f} outside +-{raw_max * scale:g}", can_id)
+    return raw
+
+
+def _uscaled(v, name: str, scale: float, raw_max: int, can_id: int) -> int:
+    """Raw integer of a scaled unsigned signal with range 0..raw_max*scale."""
+    if not isinstance(v, numbers.Real):
+        raise SignalRangeError(f"{name} = {v!r} must be a number", can_id)
+    f = float(v)
+    if not math.isfinite(f):
+        raise NonFiniteError(f"{name} = {v!r} is not finite", can_id)
+    q = f / scale
+    raw = round(q) if -1 <= q <= raw_max + 1 else q
+    if not 0 <= raw <= raw_max:
+        raise SignalRangeError(f"{name} = {f} outside 0..{raw_max * scale:g}", can_id)
     return raw
 
 
@@ -284,6 +308,38 @@ def _enc_counter_status(function: Function):
     return enc
 
 
+def _enc_tick_timing(f: TickTimingFrame, limits) -> RawFrame:
+    can_id = (Function.TICK_TIMING << 4) | _robot(f.robot_id, Function.TICK_TIMING)
+    lat = f.lateness_us
+    try:
+        n = len(lat)
+    except TypeError:
+        n = -1
+    if n != 4:
+        raise SignalRangeError(f"lateness_us = {lat!r} must be 4 values (one per tick)", can_id)
+    w = _int(f.seq, "seq", 0, TIMING_SEQ_MOD - 1, can_id) << 56
+    for k in range(4):
+        w |= _int(lat[k], f"lateness{k}_us", 0, TIMING_LATENESS_MAX_US, can_id) << (14 * k)
+    return RawFrame(can_id, w.to_bytes(8, "little"))
+
+
+def _gait_state(v, can_id: int) -> int:
+    v = _int(v, "state", 0, 15, can_id)
+    if v not in _GAIT_STATES:
+        raise SignalRangeError(f"state = {v} is not a GaitSetState", can_id)
+    return v
+
+
+def _enc_gait_set(f: GaitSetFrame, limits) -> RawFrame:
+    can_id = (Function.GAIT_SET << 4) | _robot(f.robot_id, Function.GAIT_SET)
+    w = (_uscaled(f.freq_hz, "freq_hz", FREQ_SCALE, FREQ_RAW_MAX, can_id)
+         | _uscaled(f.phase_deg, "phase_deg", PHASE_SCALE, PHASE_RAW_MAX, can_id) << 16
+         | _gait_state(f.state, can_id) << 28
+         | _int(f.request_id, "request_id", 0, 255, can_id) << 32
+         | _int(f.stamp_us, "stamp_us", 0, STAMP_MOD - 1, can_id) << 40)
+    return RawFrame(can_id, w.to_bytes(8, "little"))
+
+
 # Fast paths for the per-tick frames: plain ints in range are packed at once; anything else (a
 # float, a bad range, a wrong type) falls through to the checked encoder, which names the problem.
 
@@ -330,6 +386,8 @@ _ENCODERS = {
     PlantStatusFrame: _enc_plant,
     SupervisorStatusFrame: _enc_counter_status(Function.STATUS_SUPERVISOR),
     BridgeStatusFrame: _enc_counter_status(Function.STATUS_BRIDGE),
+    TickTimingFrame: _enc_tick_timing,
+    GaitSetFrame: _enc_gait_set,
 }
 
 
@@ -423,6 +481,22 @@ def _dec_counter_status(cls):
     return dec
 
 
+def _dec_tick_timing(robot, g, w, can_id, limits, rx):
+    m = TIMING_LATENESS_MAX_US
+    return TickTimingFrame(robot, (w & m, (w >> 14) & m, (w >> 28) & m, (w >> 42) & m), w >> 56, rx)
+
+
+def _dec_gait_set(robot, g, w, can_id, limits, rx):
+    phase = (w >> 16) & 0xFFF
+    if phase > PHASE_RAW_MAX:
+        raise SignalRangeError(f"phase_deg {phase * PHASE_SCALE:.1f} outside 0..360 deg", can_id)
+    state = (w >> 28) & 0xF
+    if state not in _GAIT_STATES:
+        raise SignalRangeError(f"state = {state} is not a GaitSetState", can_id)
+    return GaitSetFrame(robot, (w & 0xFFFF) * FREQ_SCALE, phase * PHASE_SCALE, (w >> 32) & 0xFF, w >> 40,
+                        GaitSetState(state), rx)
+
+
 # function code -> (decoder, group)
 _DECODERS = {
     Function.ESTOP: (_dec_estop, 0),
@@ -437,6 +511,8 @@ _DECODERS = {
     Function.STATUS_PLANT: (_dec_plant, 0),
     Function.STATUS_SUPERVISOR: (_dec_counter_status(SupervisorStatusFrame), 0),
     Function.STATUS_BRIDGE: (_dec_counter_status(BridgeStatusFrame), 0),
+    Function.TICK_TIMING: (_dec_tick_timing, 0),
+    Function.GAIT_SET: (_dec_gait_set, 0),
 }
 _DECODERS = {int(k): v for k, v in _DECODERS.items()}
 
@@ -513,6 +589,7 @@ _FUNCTION_OF = {
     EStopFrame: Function.ESTOP, BodyStateFrame: Function.BODY_STATE,
     ControllerStatusFrame: Function.STATUS_CONTROLLER, PlantStatusFrame: Function.STATUS_PLANT,
     SupervisorStatusFrame: Function.STATUS_SUPERVISOR, BridgeStatusFrame: Function.STATUS_BRIDGE,
+    TickTimingFrame: Function.TICK_TIMING, GaitSetFrame: Function.GAIT_SET,
 }
 
 
@@ -537,6 +614,10 @@ def signals(frame: Frame) -> dict[str, int | float]:
         return {f"angle{a}_deg": frame.angle_deg[0], f"angle{b}_deg": frame.angle_deg[1],
                 "contact_left": int(frame.contact_left), "contact_right": int(frame.contact_right),
                 "seq": frame.seq, "stamp_us": frame.stamp_us}
+    if isinstance(frame, TickTimingFrame):
+        out = {f"lateness{k}_us": int(v) for k, v in enumerate(frame.lateness_us)}
+        out["seq"] = frame.seq
+        return out
     out = {}
     for name in frame.__slots__:
         if name in ("robot_id", "rx_ns"):

@@ -13,7 +13,9 @@ API: the frame classes below; `command_frames(robot_id, pulses_us, enabled, seq,
 and `feedback_frames(robot_id, angles_rad, contact_left, contact_right, seq, stamp_us=None)` split
 a vector into group frames; `CommandAssembler(n_servos)` / `FeedbackAssembler(n_servos)` `.add(frame)`
 join them into `Command` / `Feedback` (or None), with `.counters` and `.flush()`; `seq_diff`,
-`seq_gap`, `seq_next`, `seq_wrap`, `unwrap`, `stamp_us_from_ns`, `stamp_us_now`, `latency_ns`.
+`seq_gap`, `seq_next`, `seq_wrap`, `unwrap`, `stamp_us_from_ns`, `stamp_us_now`, `latency_ns`;
+`TickTimingBatcher(robot_id).add(lateness_ns) -> TickTimingFrame | None` and `lateness_us_wire`
+for the controller's TICK_TIMING frames (4 ticks x 14-bit saturating us + 8-bit batch seq).
 
 Wrap-around: `seq` is 14 bits (wraps every 16384 frames: 16.4 s at 1 kHz), `stamp_us` is the
 sender's bus.clock time in microseconds modulo 2**24 (wraps every 16.78 s). `seq_diff` and
@@ -41,6 +43,12 @@ SERVOS_PER_GROUP = 2
 MAX_SERVOS = 6
 N_GROUPS = MAX_SERVOS // SERVOS_PER_GROUP
 
+TIMING_TICKS = 4                          # tick latenesses per TICK_TIMING frame
+TIMING_LATENESS_BITS = 14
+TIMING_LATENESS_MAX_US = (1 << TIMING_LATENESS_BITS) - 1
+TIMING_SEQ_BITS = 8
+TIMING_SEQ_MOD = 1 << TIMING_SEQ_BITS
+
 COMMAND_FUNCTIONS = (Function.SERVO_CMD_0, Function.SERVO_CMD_1, Function.SERVO_CMD_2)
 FEEDBACK_FUNCTIONS = (Function.FEEDBACK_0, Function.FEEDBACK_1, Function.FEEDBACK_2)
 
@@ -62,6 +70,16 @@ class WatchdogState(IntEnum):
     IDLE = 0       # no command received yet: servos limp
     OK = 1         # commands arrive in time
     TRIPPED = 2    # no command for watchdog_periods: safe state applied
+
+
+class GaitSetState(IntEnum):
+    """What a GAIT_SET frame is (4 bits): the request, or the controller's answer to it (same request_id)."""
+
+    REQUEST = 0    # sent by `redbot-hil set` (or any tool)
+    ACCEPTED = 1   # controller: re-evolution started
+    REJECTED = 2   # controller: target outside its range, or the frame was malformed; counted
+    SWAPPED = 3    # controller: the new network now drives the servos
+    FAILED = 4     # controller: the evolution found no network for the target
 
 
 class EStopReason(IntEnum):
@@ -175,8 +193,41 @@ class BridgeStatusFrame:
     rx_ns: int = field(default=0, compare=False)
 
 
+@dataclass(frozen=True, slots=True)
+class TickTimingFrame:
+    """TICK_TIMING: lateness of the TIMING_TICKS consecutive controller ticks TIMING_TICKS*batch ...
+
+    Every tick's lateness reaches the supervisor (at 1 kHz: 250 frames/s, 8 bytes each), not only
+    the per-status maximum. `seq` is the batch counter modulo 2**8: a gap in it is a lost frame, and
+    the first tick of the frame is TIMING_TICKS * unwrap(last, seq, TIMING_SEQ_BITS).
+    """
+
+    robot_id: int
+    lateness_us: tuple[int, int, int, int]   # 0..16383 us each; 16383 = saturated (at least 16.383 ms)
+    seq: int                                 # batch counter modulo 256
+    rx_ns: int = field(default=0, compare=False)
+
+
+@dataclass(frozen=True, slots=True)
+class GaitSetFrame:
+    """GAIT_SET: request a new gait (stepping frequency, knee-after-hip phase), or the controller's answer.
+
+    The wire carries 0..65.535 Hz and 0..360 deg; whether the network can reach the target is the
+    controller's call (it answers REJECTED and counts requests outside its range). The controller
+    answers on the same topic with the request's id, target and a GaitSetState.
+    """
+
+    robot_id: int
+    freq_hz: float                  # 0..65.535, 0.001 Hz
+    phase_deg: float                # 0..360, 0.1 deg
+    request_id: int                 # 0..255, chosen by the requester; answers carry it
+    stamp_us: int                   # sender's bus.clock time
+    state: int = GaitSetState.REQUEST  # GaitSetState
+    rx_ns: int = field(default=0, compare=False)
+
+
 Frame = Union[EStopFrame, ServoCommandFrame, FeedbackFrame, BodyStateFrame, ControllerStatusFrame,
-              PlantStatusFrame, SupervisorStatusFrame, BridgeStatusFrame]
+              PlantStatusFrame, SupervisorStatusFrame, BridgeStatusFrame, TickTimingFrame, GaitSetFrame]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -226,6 +277,37 @@ def latency_ns(stamp_us: int, rx_ns: int) -> int:
     """
     d = (rx_ns - stamp_us * NS_PER_US) % STAMP_WRAP_NS
     return d - STAMP_WRAP_NS if d >= STAMP_WRAP_NS // 2 else d
+
+
+def lateness_us_wire(lateness_ns: int) -> int:
+    """A tick lateness in ns -> the TICK_TIMING value: whole us, early counts as 0, saturating at 16383."""
+    us = lateness_ns // NS_PER_US
+    return 0 if us < 0 else TIMING_LATENESS_MAX_US if us > TIMING_LATENESS_MAX_US else int(us)
+
+
+class TickTimingBatcher:
+    """Collects tick latenesses into TickTimingFrames: `.add(lateness_ns)` returns a frame every TIMING_TICKS ticks.
+
+    Ticks are numbered from 0 by the caller's order of add(); a partial batch is never sent
+    (a stopping controller loses at most TIMING_TICKS - 1 ticks' figures, its status has the max).
+    """
+
+    __slots__ = ("robot_id", "batch", "_buf")
+
+    def __init__(self, robot_id: int):
+        self.robot_id = robot_id
+        self.batch = 0          # frames produced so far (not wrapped)
+        self._buf: list[int] = []
+
+    def add(self, lateness_ns: int) -> "TickTimingFrame | None":
+        buf = self._buf
+        buf.append(lateness_us_wire(lateness_ns))
+        if len(buf) < TIMING_TICKS:
+            return None
+        frame = TickTimingFrame(self.robot_id, tuple(buf), self.batch % TIMING_SEQ_MOD)  # type: ignore[arg-type]
+        self.batch += 1
+        self._buf = []
+        return frame
 
 
 # ---------------------------------------------------------------------------------------------

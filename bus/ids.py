@@ -3,6 +3,9 @@
 11-bit identifier = (function << 4) | robot_id, robot_id 1..15, function 0..127. Lower
 identifiers win CAN arbitration, so the emergency stop and servo commands get the lowest
 function codes. Zenoh key expressions are derived from the function: `redbot/<id>/<topic>`.
+TICK_TIMING (the controller's per-tick lateness) travels with the status frames; GAIT_SET (a
+live gait change request, `redbot-hil set`) has its own topic, so only the controller and
+listeners of everything receive it.
 """
 from __future__ import annotations
 
@@ -25,6 +28,8 @@ class Function(IntEnum):
     STATUS_PLANT = 0x11
     STATUS_SUPERVISOR = 0x12
     STATUS_BRIDGE = 0x13
+    TICK_TIMING = 0x14      # lateness of 4 consecutive controller ticks
+    GAIT_SET = 0x18         # request: new gait frequency and phase (live re-configuration)
 
 
 TOPIC = {
@@ -40,6 +45,8 @@ TOPIC = {
     Function.STATUS_PLANT: "status",
     Function.STATUS_SUPERVISOR: "status",
     Function.STATUS_BRIDGE: "status",
+    Function.TICK_TIMING: "status",
+    Function.GAIT_SET: "gait/set",
 }
 
 

@@ -33,7 +33,7 @@ ALL_TOPICS: tuple[str, ...] = tuple(dict.fromkeys(TOPIC.values())) + (OTHER_TOPI
 
 # Default subscriptions per role (a role may pass subscribe= explicitly). Unknown roles get all.
 ROLE_TOPICS: dict[str, tuple[str, ...] | None] = {
-    "controller": ("servo/state", "status"),
+    "controller": ("servo/state", "status", "gait/set"),
     "plant": ("servo/cmd",),
     "supervisor": None,
     "bridge": None,
@@ -83,7 +83,7 @@ def topic_of(can_id: int) -> str:
     """The topic a frame travels on, from its identifier's function code."""
     function, _ = split_id(can_id)
     try:
-        return TOPIC[Function(function)]
+        return TOPIC.get(Function(function), OTHER_TOPIC)
     except ValueError:
         return OTHER_TOPIC
 
@@ -91,7 +91,7 @@ def topic_of(can_id: int) -> str:
 def functions_of(topics: Iterable[str]) -> list[Function]:
     """Known function codes whose frames travel on any of `topics`."""
     wanted = set(topics)
-    return [f for f in Function if TOPIC[f] in wanted]
+    return [f for f in Function if TOPIC.get(f, OTHER_TOPIC) in wanted]
 
 
 def check_topics(topics: Iterable[str] | None) -> tuple[str, ...] | None:

@@ -13,6 +13,7 @@ from bus.frames import (
     FeedbackAssembler, FeedbackFrame, PlantStatusFrame, ProcessState, ServoCommandFrame, SupervisorStatusFrame,
     WatchdogState, command_frames, feedback_frames, seq_diff,
 )
+from bus.frames import GaitSetFrame, GaitSetState, TickTimingFrame
 from bus.raw import RawFrame
 
 robot_ids = st.integers(1, 15)
@@ -38,6 +39,11 @@ FRAME_STRATEGIES = {
                                 u32),
     SupervisorStatusFrame: st.builds(SupervisorStatusFrame, robot_ids, states, u12, u16, u32),
     BridgeStatusFrame: st.builds(BridgeStatusFrame, robot_ids, states, u12, u16, u32),
+    TickTimingFrame: st.builds(TickTimingFrame, robot_ids, st.tuples(*[st.integers(0, 16383)] * 4),
+                               st.integers(0, 255)),
+    GaitSetFrame: st.builds(GaitSetFrame, robot_ids, u16.map(lambda r: r * 0.001),
+                            st.integers(0, 3600).map(lambda r: r * 0.1), st.integers(0, 255), stamps,
+                            st.sampled_from(list(GaitSetState))),
 }
 any_frame = st.one_of(*FRAME_STRATEGIES.values())
 
