@@ -12,6 +12,7 @@ import math
 import time
 from dataclasses import dataclass, field
 
+import mujoco
 import numpy as np
 
 from plant.mujoco_plant import MujocoPlant
@@ -120,6 +121,20 @@ def walk(root: str = "boom", seconds: float = 20.0, gait: Gait = Gait(), fall_he
     }
 
 
+def raw_mujoco_steps_per_s(plant: MujocoPlant, steps: int) -> float:
+    """Baseline: bare mj_step on the plant's own model (constant controls, no servo model, no Python per step
+    beyond the loop), from the same pose, measured in the same run."""
+    plant.reset()
+    m, d = plant.model, plant.data
+    m.opt.disableactuator = 0
+    wall0 = time.perf_counter()
+    for _ in range(steps):
+        mujoco.mj_step(m, d)
+    wall = time.perf_counter() - wall0
+    plant.reset()
+    return steps / wall
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--root", choices=("boom", "planar", "both"), default="both")
@@ -135,14 +150,19 @@ def main() -> int:
             gait = Gait() if args.freq is None else Gait(freq_hz=args.freq)
         else:
             gait = ProfileGait.human(1.5 if args.freq is None else args.freq)
-        r = walk(root, args.seconds, gait)
+        plant = MujocoPlant(root=root)
+        r = walk(root, args.seconds, gait, plant=plant)
+        r["raw_mj_step_per_s"] = raw_mujoco_steps_per_s(plant, r["sim_steps"])
+        r["plant_vs_raw"] = r["sim_steps_per_s"] / r["raw_mj_step_per_s"]
         if args.json:
             print(json.dumps(r))
         else:
             fall = f"{r['fall_time_s']:.2f}" if r["fell"] else "-"
-            print(f"{root:6s} gait={r['gait']}@{r['freq_hz']}Hz distance_m={r['distance_m']:.3f} fell={r['fell']} fall_time_s={fall} min_height_m={r['min_torso_height_m']:.3f} "
-                  f"max_pitch_deg={r['max_abs_pitch_deg']:.1f} sim_steps_per_s={r['sim_steps_per_s']:.0f} "
-                  f"realtime_factor={r['realtime_factor']:.1f}")
+            print(f"{root:6s} gait={r['gait']}@{r['freq_hz']}Hz distance_m={r['distance_m']:.3f} fell={r['fell']} "
+                  f"fall_time_s={fall} min_height_m={r['min_torso_height_m']:.3f} "
+                  f"pitch_deg=[{r['pitch_min_deg']:.1f}, {r['pitch_max_deg']:.1f}] "
+                  f"sim_steps_per_s={r['sim_steps_per_s']:.0f} (bare mj_step {r['raw_mj_step_per_s']:.0f}, "
+                  f"ratio {r['plant_vs_raw']:.2f}) realtime_factor={r['realtime_factor']:.1f}")
     return 0
 
 

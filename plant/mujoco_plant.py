@@ -107,16 +107,20 @@ class MujocoPlant(Plant):
         self.servos.force_safe(limp)
 
     def _set_power(self, powered: np.ndarray) -> None:
-        self.model.opt.disableactuator = int(self._bit[~powered].sum())
+        """An unpowered (limp) servo's actuator group is disabled: no torque at all."""
+        self.model.opt.disableactuator = 0 if powered.all() else int(self._bit[~powered].sum())
 
     def state(self) -> PlantState:
         d = self.data
-        contacts = np.zeros(2, dtype=bool)
+        touching = set()
         if d.ncon:
-            g = d.contact.geom[: d.ncon]
-            for i, foot in enumerate(self._feet):
-                contacts[i] = bool((((g[:, 0] == foot) & (g[:, 1] == self._floor)) | ((g[:, 1] == foot) & (g[:, 0] == self._floor))).any())
-        r = d.xmat[self._torso].reshape(3, 3)
+            for g1, g2 in d.contact.geom[: d.ncon].tolist():
+                if g1 == self._floor:
+                    touching.add(g2)
+                elif g2 == self._floor:
+                    touching.add(g1)
+        contacts = np.array([foot in touching for foot in self._feet])
+        r = d.xmat[self._torso]  # row-major 3x3
         hip = d.site_xpos[self._hip_site]
         return PlantState(
             time_s=self.time_s,
@@ -125,7 +129,7 @@ class MujocoPlant(Plant):
             joint_velocities_rad_s=d.qvel[self._dadr].copy(),
             foot_contacts=contacts,
             torso_height_m=float(hip[2]),
-            torso_pitch_rad=float(math.atan2(r[0, 2], r[2, 2])),
+            torso_pitch_rad=math.atan2(r[2], r[8]),
             x_m=float(hip[0]) - self._x0_m,
             servo_status=self.servos.status_names(),
             pulses_rejected=int(self.servos.rejected.sum()),

@@ -100,6 +100,9 @@ class ServoArray:
         self.target_us = np.full(self.n, np.nan)           # pulse in effect (NaN: none yet)
         self.last_pulse_s = np.full(self.n, -np.inf)        # when the last valid pulse took effect
         self.status = np.full(self.n, self._safe_code())
+        self._all_active = False                            # cached status summary, recomputed on any change
+        self._limp = self.status == LIMP
+        self._any_limp = bool(self._limp.any())
         self.accepted = np.zeros(self.n, dtype=np.int64)
         self.rejected = np.zeros(self.n, dtype=np.int64)
         self.timeouts = np.zeros(self.n, dtype=np.int64)    # ACTIVE -> safe-state transitions
@@ -155,17 +158,22 @@ class ServoArray:
             self._q_head = (h + 1) % k
             self._q_count -= 1
         alive = (now_s - self.last_pulse_s) <= self.params.timeout_s + _TIME_EPS_S
-        safe = self._safe_code()
-        self.timeouts += (self.status == ACTIVE) & ~alive
-        self.status = np.where(alive, ACTIVE, safe)
-        self.status[self.forced_limp] = LIMP
+        if not (self._all_active and alive.all()):  # some status changes or stays safe (fast path otherwise)
+            self.timeouts += (self.status == ACTIVE) & ~alive
+            self.status = np.where(alive, ACTIVE, self._safe_code())
+            self.status[self.forced_limp] = LIMP
+            self._all_active = bool((self.status == ACTIVE).all())
+            self._limp = self.status == LIMP
+            self._any_limp = bool(self._limp.any())
         max_move = self.params.speed_rad_s * dt_s
-        self.setpoint_rad += np.clip(self.target_rad - self.setpoint_rad, -max_move, max_move)
-        limp = self.status == LIMP
-        if limp.any():
+        move = self.target_rad - self.setpoint_rad
+        np.minimum(move, max_move, out=move)
+        np.maximum(move, -max_move, out=move)
+        self.setpoint_rad += move
+        if self._any_limp:
             # an unpowered servo's set-point tracks the joint, so on resume it drives from where the joint is
-            self.setpoint_rad[limp] = np.asarray(measured_rad, dtype=float)[limp]
-        return self.setpoint_rad, self.status != LIMP
+            self.setpoint_rad[self._limp] = np.asarray(measured_rad, dtype=float)[self._limp]
+        return self.setpoint_rad, ~self._limp
 
     def _latch(self, pulses: np.ndarray, valid: np.ndarray, t_s: float) -> None:
         """A queued command reaches the servos at a frame boundary: dead band, then the new target."""

@@ -196,3 +196,20 @@ def test_full_queue_drops_oldest_and_counts() -> None:
 def test_bad_parameter_names_the_field(field: str, value) -> None:
     with pytest.raises(ValueError, match=field):
         ServoParams(**{field: value})
+
+
+def test_force_safe_limp_overrides_hold_until_next_valid_pulse() -> None:
+    sv = ServoArray(CALS, ServoParams(timeout_s=0.06, safe_state="hold", **FAST))
+    _feed(sv, 0.0, 0.1, np.array([1600.0, 1575.0]))
+    assert list(sv.status) == [ACTIVE, ACTIVE]
+    sv.force_safe(limp=True)
+    measured = np.array([0.05, 0.02])
+    sp, powered = run(sv, 0.1, 0.101, measured)
+    assert list(sv.status) == [LIMP, LIMP] and not powered.any()
+    assert sp == pytest.approx(measured)
+    _feed(sv, 0.12, 0.16, np.array([1600.0, 1575.0]))
+    assert list(sv.status) == [ACTIVE, ACTIVE]
+    sv.force_safe(limp=False)  # watchdog: the configured safe state (hold)
+    sp, powered = run(sv, 0.16, 0.161, measured)
+    assert list(sv.status) == [HOLD, HOLD] and powered.all()
+    assert np.degrees(sp) == pytest.approx([10.0, -10.0])
