@@ -16,6 +16,7 @@ from bus.config import ConfigError
 SUBCOMMAND_MODULES = (
     "controller.cli",
     "bus.cli",
+    "plant.cli",
 )
 
 
