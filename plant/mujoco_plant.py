@@ -14,7 +14,7 @@ import numpy as np
 from bus.config import Config, ServoCalibration
 from plant.base import Plant, PlantState, steps_for
 from plant.model import FOOT_GEOMS, MODEL_PATH, Root, Variant, load_model
-from plant.servo import ServoArray, ServoParams
+from plant.servo import LIMP, ServoArray, ServoParams
 
 
 def servo_params_from_config(config: Config) -> ServoParams:
@@ -83,7 +83,7 @@ class MujocoPlant(Plant):
         self._x0_m = float(self.data.site_xpos[self._hip_site, 0])
         self.servos.reset(self.data.qpos[self._qadr])
         self.data.ctrl[self._act] = self.servos.setpoint_rad
-        self._set_power(self.servos.status != 1)
+        self._set_power(self.servos.status != LIMP)
         return self.state()
 
     def apply_pulses(self, pulses_us: np.ndarray, enabled: np.ndarray | None = None, now_s: float | None = None) -> np.ndarray:

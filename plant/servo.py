@@ -132,7 +132,7 @@ class ServoArray:
         """
         with np.errstate(invalid="ignore"):
             pulses = self._vector(pulses_us, "pulses_us")
-            send = np.ones(self.n, dtype=bool) if enabled is None else np.asarray(enabled, dtype=bool).reshape(self.n)
+            send = np.ones(self.n, dtype=bool) if enabled is None else self._vector(enabled, "enabled") != 0.0
             valid = send & np.isfinite(pulses) & (pulses >= self.min_us) & (pulses <= self.max_us)
         self.rejected += send & ~valid
         self.accepted += valid

@@ -213,3 +213,9 @@ def test_force_safe_limp_overrides_hold_until_next_valid_pulse() -> None:
     sp, powered = run(sv, 0.16, 0.161, measured)
     assert list(sv.status) == [HOLD, HOLD] and powered.all()
     assert np.degrees(sp) == pytest.approx([10.0, -10.0])
+
+
+def test_enabled_mask_of_wrong_shape_is_a_clear_error() -> None:
+    sv = ServoArray(CALS)
+    with pytest.raises(ValueError, match="enabled"):
+        sv.apply(np.array([1500.0, 1500.0]), now_s=0.0, enabled=np.array([True]))
