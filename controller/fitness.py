@@ -36,6 +36,7 @@ class HalfCentre:
     delay12_s: float
     period_s: float            # mean interval of CPG1 onsets
     onsets1_s: np.ndarray
+    resolved: bool = True      # False: some inter-spike interval is shorter than the integrator resolves
 
     @property
     def frequency_paper_hz(self) -> float:
@@ -48,9 +49,19 @@ class HalfCentre:
 
 
 def half_centre(train1: np.ndarray, train2: np.ndarray, target_period_s: float, t_from_s: float,
-                t_end_s: float) -> HalfCentre:
-    """Burst statistics of the CPG1/CPG2 pair over [t_from_s, t_end_s]."""
+                t_end_s: float, min_isi_s: float = 0.0) -> HalfCentre:
+    """Burst statistics of the CPG1/CPG2 pair over [t_from_s, t_end_s].
+
+    min_isi_s [C]: a network whose hip neurons fire with an ISI below it (1.5 steps in the stages) is marked
+    unresolved: the fixed-step integrator allows at most one spike per step, so such a rhythm is a
+    numerical artefact that a finer step would not reproduce."""
     gap = GAP_FRACTION * target_period_s
+    resolved = True
+    if min_isi_s > 0:
+        for tr in (train1, train2):
+            t = tr[tr >= t_from_s]
+            if t.size > 1 and np.diff(t).min() < min_isi_s:
+                resolved = False
     b1 = detect_bursts(train1, gap, t_from_s, t_end_s)
     b2 = detect_bursts(train2, gap, t_from_s, t_end_s)
     nan = float("nan")
@@ -65,11 +76,13 @@ def half_centre(train1: np.ndarray, train2: np.ndarray, target_period_s: float, 
     if not delays:
         return HalfCentre(False, nan, nan, nan, nan, b1.onset_s)
     return HalfCentre(True, float(b1.width_s.mean()), float(b2.width_s.mean()), float(np.mean(delays)),
-                      float(np.diff(b1.onset_s).mean()), b1.onset_s)
+                      float(np.diff(b1.onset_s).mean()), b1.onset_s, resolved)
 
 
 def frequency_fitness(hc: HalfCentre, target_period_s: float) -> float:
-    """Seed A frequency fitness [s^2] of one measured half-centre."""
+    """Seed A frequency fitness [s^2] of one measured half-centre (inf when not resolved by the step)."""
+    if not hc.resolved:
+        return float("inf")
     if not hc.oscillates:
         return NO_OSCILLATION_S2 + target_period_s ** 2
     half = target_period_s / 2.0

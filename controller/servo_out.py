@@ -101,3 +101,19 @@ class NetworkStepper:
                 angle += gain * lp.step(self.dt_s, t_end, by_neuron.get(i, ()))
             out[k] = math.radians(angle)
         return out
+
+
+def servo_pulses_us(angles_rad: np.ndarray, joint_names: list[str], servo_map: dict, calibrations) -> dict[str, float]:
+    """Pulse width per servo for one tick of joint angles (NetworkStepper.step() output).
+
+    servo_map: {joint: params.ServoMap(servo, gain, offset_deg)}; calibrations: iterable of ServoCalibration.
+    The servo angle is gain * joint angle + offset_deg; every pulse is clamped to its servo's limits.
+    A joint whose servo has no calibration is a KeyError naming both."""
+    cals = {c.name: c for c in calibrations}
+    out = {}
+    for name, angle in zip(joint_names, np.degrees(np.asarray(angles_rad, dtype=np.float64))):
+        m = servo_map[name]
+        if m.servo not in cals:
+            raise KeyError(f"joint {name!r} maps to servo {m.servo!r}, which has no calibration; known: {sorted(cals)}")
+        out[m.servo] = angle_to_pulse_us(m.gain * angle + m.offset_deg, cals[m.servo])
+    return out

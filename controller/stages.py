@@ -67,6 +67,7 @@ class StagedEvolution:
         self.phase_deg = float(phase_deg)
         self.t_reset_s = T_RESET_FRACTION * self.period_s
         self.dt_s = dt_s
+        self.min_isi_s = 1.5 * dt_s   # faster firing is not resolved by the fixed step (fitness.half_centre)
         self.backend = backend
         self.pop_size = pop_size
         self.rng = np.random.default_rng(seed)
@@ -88,7 +89,7 @@ class StagedEvolution:
         out = []
         for p in range(genes.shape[0]):
             hc = fit.half_centre(sp.train(p, names.index(self.hip)), sp.train(p, names.index(self.hip_r)),
-                                 self.period_s, t_from, sp.duration_s)
+                                 self.period_s, t_from, sp.duration_s, self.min_isi_s)
             phase, leads = fit.knee_phase_deg(hc, sp.train(p, names.index(self.knee)), self.period_s, t_from,
                                               sp.duration_s)
             out.append({"hc": hc, "phase_deg": phase, "knee_leads": leads,
@@ -136,11 +137,23 @@ class StagedEvolution:
         g[self.net.gene("w.w_osc")] = -400.0
         return g
 
+    def hip_trace(self, genes: np.ndarray) -> float:
+        """Mean synaptic trace s of the left hip neuron during its bursts (rate in burst * tau_s)."""
+        sp, names = self.simulate(np.atleast_2d(genes)[:1], self.net.topology.upstream([self.hip, self.hip_r]))
+        t_from, _ = window(self.period_s)
+        from controller.bursts import GAP_FRACTION, detect_bursts
+
+        b = detect_bursts(sp.train(0, names.index(self.hip)), GAP_FRACTION * self.period_s, t_from, sp.duration_s)
+        if len(b) == 0 or b.width_s.sum() <= 0:
+            return 130.0 * ifa.DEFAULTS.tau_s     # no bursts: assume the ~130 Hz default neuron
+        return float((b.n_spikes - 1).sum() / b.width_s.sum() * ifa.DEFAULTS.tau_s)
+
     def gait_trial(self, genes: np.ndarray) -> np.ndarray:
-        """Knee neuron below threshold at rest, charged by the hip burst in about the desired delay."""
+        """Knee neuron below threshold at rest, charged by the hip burst in about the desired delay:
+        drive a + w * s = v_thresh / delay, with s the measured synaptic trace of the hip burst."""
         g = genes.copy()
         delay = self.phase_deg / 360.0 * self.period_s
-        s_mean = 130.0 * ifa.DEFAULTS.tau_s      # synaptic trace of a ~130 Hz hip burst
+        s_mean = self.hip_trace(g)
         for p, v in (("a", 0.5), ("b", 1.0), ("ginc", 0.5 / self.period_s), ("d", -1.0),
                      ("tau", 0.5 * self.period_s), ("v_thresh", 1.0)):
             g[self.net.gene(f"knee.{p}")] = v
@@ -151,14 +164,15 @@ class StagedEvolution:
     def run_frequency(self, genes: np.ndarray, trial: np.ndarray | None = None) -> tuple[np.ndarray, StageResult]:
         """Frequency stage on the 7 shared half-centre genes; `trial` (full genome) overrides the scaled trial."""
         idx = np.concatenate([self.net.genes_of(["osc."]), [self.net.gene("w.w_osc")]])
-        neurons = [self.hip, self.hip_r]
+        neurons = self.net.topology.upstream([self.hip, self.hip_r])
         t_from, _ = window(self.period_s)
 
         def batch(full: np.ndarray) -> np.ndarray:
             sp, names = self.simulate(full, neurons)
             i1, i2 = names.index(self.hip), names.index(self.hip_r)
             return np.array([fit.frequency_fitness(fit.half_centre(sp.train(p, i1), sp.train(p, i2), self.period_s,
-                                                                   t_from, sp.duration_s), self.period_s)
+                                                                   t_from, sp.duration_s, self.min_isi_s),
+                                                   self.period_s)
                              for p in range(full.shape[0])])
 
         trial = self.frequency_trial(genes) if trial is None else np.asarray(trial, dtype=np.float64).copy()
@@ -167,7 +181,7 @@ class StagedEvolution:
     def run_gait(self, genes: np.ndarray) -> tuple[np.ndarray, StageResult]:
         """Gait stage on the 7 shared knee-neuron genes (CPG3/CPG4 and their input weight)."""
         idx = np.concatenate([self.net.genes_of(["knee."]), [self.net.gene("w.w_knee")]])
-        neurons = self.net.topology.upstream([self.knee])
+        neurons = self.net.topology.upstream([self.hip, self.hip_r, self.knee])
         t_from, _ = window(self.period_s)
 
         def batch(full: np.ndarray) -> np.ndarray:
@@ -243,11 +257,7 @@ class StagedEvolution:
         resets to c = 0 and fires fast. Weights are scaled by the measured synaptic trace of the hip burst."""
         g = genes.copy()
         T = self.period_s
-        sp, names = self.simulate(g, [self.hip, self.hip_r])
-        t_from, _ = window(T)
-        tr = sp.train(0, names.index(self.hip))
-        n_spk = np.sum((tr > t_from) & (tr <= t_from + MEASURE_PERIODS * T))
-        s_hip = max(n_spk / (MEASURE_PERIODS * T / 2.0) * ifa.DEFAULTS.tau_s, 1e-3)  # rate in burst * tau_s
+        s_hip = max(self.hip_trace(g), 1e-3)
         t = self.net.topology
         j, neurons, _ = self._pool(joint)
         m = max(len(neurons) // 2, 1)

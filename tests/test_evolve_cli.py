@@ -107,3 +107,20 @@ def test_console_script_runs_as_a_separate_process(tmp_path):
     r = subprocess.run([sys.executable, "-m", "redbot_hil", "evolve", "--freq", "9", "--phase", "45"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "0.5..3.5 Hz" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_network_that_cannot_oscillate_is_reported_with_exit_1(tmp_path, capsys):
+    from controller.network import load_topology
+
+    d = load_topology("redbot").to_dict()
+    # a tonic "jammer" neuron (not evolved) inhibits both hip neurons so hard that neither can ever fire
+    d["groups"]["jam"] = {"a": 500.0, "b": 1.0, "ginc": 0.0, "d": -1.0, "tau": 1.0, "v_thresh": 1.0}
+    d["neurons"]["jammer"] = {"group": "jam", "v0": 0.0}
+    d["weights"]["w_jam"] = -1e6
+    d["edges"] += [["jammer", "cpg1", "w_jam"], ["jammer", "cpg2", "w_jam"]]
+    topo = tmp_path / "jammed.json"
+    topo.write_text(json.dumps(d))
+    rc, out, err = run(["evolve", "--freq", "2", "--phase", "45", "--topology", str(topo), "--out",
+                        str(tmp_path / "p.json")], capsys)
+    assert rc == 1 and "no network of the population oscillates" in err
+    assert not (tmp_path / "p.json").exists()
