@@ -57,6 +57,10 @@ _PRIORITY_BY_TOPIC = {
     "status": zenoh.Priority.DATA,
 }
 
+TX_QUEUE_BATCHES = 16        # per priority lane (default 2: with express, 2 frames)
+WAIT_BEFORE_DROP_US = 20_000  # DROP publishers (benchmark variant): wait this long for space (default 1 ms)
+WAIT_BEFORE_CLOSE_US = 1_000_000  # BLOCK: a link blocked this long is closed, so a sender never blocks longer
+RECEIVE_PATHS = ("callback", "callback-thread", "fifo", "ring")
 _STOP = object()  # queued by close() to wake a blocked recv
 
 
@@ -75,8 +79,11 @@ def subscription_keys(robot_id: int, topics: Iterable[str] | None, any_robot: bo
 
 
 def session_config(mode: str = "peer", connect: Iterable[str] = (), listen: Iterable[str] = (),
-                   multicast_scouting: bool = False) -> zenoh.Config:
-    """Zenoh config with explicit endpoints only (no multicast scouting unless asked for)."""
+                   multicast_scouting: bool = False, low_latency: bool = False) -> zenoh.Config:
+    """Zenoh config with explicit endpoints only (no multicast scouting unless asked for).
+
+    `low_latency` selects Zenoh's low-latency unicast transport (no QoS lanes, so no
+    priorities); every peer and router it talks to must use it too."""
     if mode not in ("peer", "client", "router"):
         raise TransportError(f"zenoh mode {mode!r}: allowed: peer, client, router")
     connect, listen = list(connect), list(listen)
@@ -87,6 +94,13 @@ def session_config(mode: str = "peer", connect: Iterable[str] = (), listen: Iter
     cfg.insert_json5("scouting/multicast/enabled", json.dumps(bool(multicast_scouting)))
     cfg.insert_json5("connect/endpoints", json.dumps(connect))
     cfg.insert_json5("listen/endpoints", json.dumps(listen))
+    for lane in ("real_time", "interactive_high", "data"):
+        cfg.insert_json5(f"transport/link/tx/queue/size/{lane}", str(TX_QUEUE_BATCHES))
+    cfg.insert_json5("transport/link/tx/queue/congestion_control/drop/wait_before_drop", str(WAIT_BEFORE_DROP_US))
+    cfg.insert_json5("transport/link/tx/queue/congestion_control/block/wait_before_close", str(WAIT_BEFORE_CLOSE_US))
+    if low_latency:
+        cfg.insert_json5("transport/unicast/lowlatency", "true")
+        cfg.insert_json5("transport/unicast/qos/enabled", "false")
     return cfg
 
 
@@ -108,23 +122,24 @@ class ZenohTransport(Transport):
         queue_size: int = 4096,
         record_to: FrameSink | None = None,
         express: bool = True,
-        congestion_control: zenoh.CongestionControl = zenoh.CongestionControl.DROP,
+        congestion_control: zenoh.CongestionControl = zenoh.CongestionControl.BLOCK,
         priority: zenoh.Priority | None = None,
         receive_path: str = "callback",
+        low_latency: bool = False,
     ):
         super().__init__(record_to)
         self.robot_id = check_robot_id(robot_id)
         self.topics = check_topics(subscribe)
         if queue_size < 1:
             raise ValueError(f"queue_size {queue_size} must be >= 1")
-        if receive_path not in ("callback", "fifo", "ring"):
-            raise ValueError(f"receive_path {receive_path!r}: allowed: callback, fifo, ring")
+        if receive_path not in RECEIVE_PATHS:
+            raise ValueError(f"receive_path {receive_path!r}: allowed: {', '.join(RECEIVE_PATHS)}")
         self.queue_size = queue_size
         self.receive_path = receive_path
         self._express = express
         self._congestion = congestion_control
         self._priority = priority
-        self.config = session_config(mode, connect, listen, multicast_scouting)
+        self.config = session_config(mode, connect, listen, multicast_scouting, low_latency)
         self.endpoints = {"mode": mode, "connect": list(connect), "listen": list(listen)}
         try:
             self.session = zenoh.open(self.config)
@@ -138,8 +153,9 @@ class ZenohTransport(Transport):
         keys = [] if self.topics == () else subscription_keys(self.robot_id, self.topics, any_robot)
         try:
             for key in keys:
-                if receive_path == "callback":
-                    sub = self.session.declare_subscriber(key, self._on_sample, allowed_origin=zenoh.Locality.REMOTE)
+                if receive_path in ("callback", "callback-thread"):
+                    cb = zenoh.handlers.Callback(self._on_sample, indirect=receive_path == "callback-thread")
+                    sub = self.session.declare_subscriber(key, cb, allowed_origin=zenoh.Locality.REMOTE)
                 else:
                     channel = zenoh.handlers.FifoChannel(queue_size) if receive_path == "fifo" else zenoh.handlers.RingChannel(queue_size)
                     sub = self.session.declare_subscriber(key, channel, allowed_origin=zenoh.Locality.REMOTE)

@@ -1,0 +1,326 @@
+"""Bus latency and throughput: the project's Zenoh transport vs raw UDP on 127.0.0.1, same run.
+
+Method (identical for Zenoh and UDP): ping-pong between two OS processes on this host, one
+frame in flight. The pinger stamps bus.clock.now_ns into the 8 data bytes of a command frame;
+the echo process stamps its own now_ns right after its receive call returns and sends that back
+in a feedback frame. One-way latency = echo stamp - ping stamp (one CLOCK_MONOTONIC for both
+processes); RTT/2 is printed beside it. Throughput: the sender pushes a burst as fast as it can,
+the receiver counts what arrived and over how long. python-can's `virtual` bus in one process
+(codec encode + send + recv + decode) is the floor: no sockets, no process switch.
+
+Also measures the Zenoh QoS / receive-path variants the transport chose between (see
+bus/zenoh_transport.py). Prints figures and the ratio to UDP (target p50 <= 1.3x); asserts nothing.
+
+    .venv/bin/python bench/bench_bus.py            # full run (~1 min)
+    .venv/bin/python bench/bench_bus.py --n 500    # quicker
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import socket
+import struct
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from bus.clock import now_ns
+from bus.ids import Function, make_id
+from bus.raw import RawFrame
+
+ROBOT = 1
+CMD_ID = make_id(Function.SERVO_CMD_0, ROBOT)
+FB_ID = make_id(Function.FEEDBACK_0, ROBOT)
+STAMP = struct.Struct("<Q")
+IDLE_END_S = 1.0
+
+
+def free_port(kind: int = socket.SOCK_STREAM) -> int:
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+# ------------------------------------------------------------------ Zenoh (project transport)
+def _zenoh(endpoint: str, listen: bool, subscribe, variant: dict):
+    import zenoh
+    from bus.zenoh_transport import ZenohTransport
+
+    kw = dict(express=variant["express"], receive_path=variant["path"], low_latency=variant.get("ll", False),
+              congestion_control=getattr(zenoh.CongestionControl, variant["cc"]),
+              priority=getattr(zenoh.Priority, variant["prio"]) if variant.get("prio") else None)
+    ends = dict(listen=[endpoint]) if listen else dict(connect=[endpoint])
+    return ZenohTransport(ROBOT, subscribe=subscribe, queue_size=1 << 16, **ends, **kw)
+
+
+def zenoh_echo(endpoint: str, variant: dict, sink: bool) -> None:
+    t = _zenoh(endpoint, listen=False, subscribe=("servo/cmd",), variant=variant)
+    if not sink:
+        t.wait_matched([FB_ID], 10.0)
+    print("ready", flush=True)
+    blocking = variant["path"] == "fifo"  # FifoChannel: only its blocking recv is fast
+    if sink:
+        _sink(lambda timeout: t.recv(timeout))
+    else:
+        while (f := t.recv(None if blocking else IDLE_END_S * 5)) is not None and f.can_id == CMD_ID:
+            t1 = now_ns()
+            t.send(RawFrame(FB_ID, STAMP.pack(t1)))
+    t.close()
+
+
+def _sink(recv) -> None:
+    n, first, last = 0, 0, 0
+    while recv(IDLE_END_S if n else 10.0) is not None:
+        last = now_ns()
+        first = first or last
+        n += 1
+    print(json.dumps({"n": n, "first_ns": first, "last_ns": last}), flush=True)
+
+
+def _spawn(args: list[str]) -> subprocess.Popen:
+    p = subprocess.Popen([sys.executable, __file__, *args], stdout=subprocess.PIPE, text=True,
+                         env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    line = p.stdout.readline().strip()
+    if line != "ready":
+        p.kill()
+        raise RuntimeError(f"echo process did not start: {line!r}")
+    return p
+
+
+def _finish(p: subprocess.Popen) -> dict | None:
+    try:
+        out, _ = p.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        out, _ = p.communicate()
+    lines = [ln for ln in out.splitlines() if ln.startswith("{")]
+    return json.loads(lines[-1]) if lines else None
+
+
+def zenoh_pingpong(n: int, variant: dict) -> dict:
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    t = _zenoh(ep, listen=True, subscribe=("servo/state",), variant=variant)
+    p = _spawn(["--echo", "zenoh", "--endpoint", ep, "--variant", json.dumps(variant)])
+    timeout = None if variant["path"] == "fifo" else 1.0
+    try:
+        t.wait_matched([CMD_ID], 10.0)
+        one, rtt, lost = _pingpong(lambda b: t.send(RawFrame(CMD_ID, b)), lambda: t.recv(timeout), n)
+        t.send(RawFrame(make_id(Function.SERVO_CMD_1, ROBOT), b"end"))
+    finally:
+        _finish(p)
+        t.close()
+    return _stats(one, rtt, lost)
+
+
+def zenoh_throughput(n: int, variant: dict) -> dict:
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    t = _zenoh(ep, listen=True, subscribe=(), variant=variant)
+    p = _spawn(["--echo", "zenoh", "--endpoint", ep, "--variant", json.dumps(variant), "--sink"])
+    try:
+        t.wait_matched([CMD_ID], 10.0)
+        t0 = now_ns()
+        for _ in range(n):
+            t.send(RawFrame(CMD_ID, STAMP.pack(now_ns())))
+        send_s = (now_ns() - t0) / 1e9
+        r = _finish(p)
+    finally:
+        t.close()
+    return _tput(n, send_s, r)
+
+
+# ------------------------------------------------------------------ raw UDP baseline
+def udp_echo(port: int, sink: bool) -> None:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
+    s.sendto(b"hello", ("127.0.0.1", port))
+    print("ready", flush=True)
+
+    def recv(timeout):
+        s.settimeout(timeout)
+        try:
+            return s.recvfrom(64)
+        except socket.timeout:
+            return None
+
+    if sink:
+        _sink(recv)
+    else:
+        while (r := recv(IDLE_END_S * 5)) is not None:
+            t1 = now_ns()
+            s.sendto(STAMP.pack(t1), r[1])
+    s.close()
+
+
+def _udp_server() -> tuple[socket.socket, int]:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
+    return s, s.getsockname()[1]
+
+
+def udp_pingpong(n: int) -> dict:
+    s, port = _udp_server()
+    p = _spawn(["--echo", "udp", "--port", str(port)])
+    s.settimeout(5.0)
+    _, peer = s.recvfrom(64)
+    s.settimeout(1.0)
+
+    def recv():
+        try:
+            data, _ = s.recvfrom(64)
+            return RawFrame(FB_ID, data)
+        except socket.timeout:
+            return None
+
+    try:
+        one, rtt, lost = _pingpong(lambda b: s.sendto(b, peer), recv, n)
+    finally:
+        s.close()
+        _finish(p)
+    return _stats(one, rtt, lost)
+
+
+def udp_throughput(n: int) -> dict:
+    s, port = _udp_server()
+    p = _spawn(["--echo", "udp", "--port", str(port), "--sink"])
+    s.settimeout(5.0)
+    _, peer = s.recvfrom(64)
+    t0 = now_ns()
+    for _ in range(n):
+        s.sendto(STAMP.pack(now_ns()), peer)
+    send_s = (now_ns() - t0) / 1e9
+    r = _finish(p)
+    s.close()
+    return _tput(n, send_s, r)
+
+
+# ------------------------------------------------------------------ python-can virtual floor
+def virtual_floor(n: int) -> dict:
+    from bus import codec
+    from bus.can_transport import CanTransport
+
+    a = CanTransport(ROBOT, channel="bench", interface="virtual", subscribe=())
+    b = CanTransport(ROBOT, channel="bench", interface="virtual", subscribe=("servo/cmd",))
+    one = []
+    try:
+        for k in range(n):
+            t0 = now_ns()
+            for raw in codec.encode_command(ROBOT, [1500.0, 1500.0], True, k % 256, stamp_us=0):
+                a.send(raw)
+                got = b.recv(1.0)
+                codec.decode(got)
+            one.append(now_ns() - t0)
+    finally:
+        a.close()
+        b.close()
+    return _stats(one, one, 0)
+
+
+# ------------------------------------------------------------------ shared
+def _pingpong(send, recv, n: int):
+    one, rtt, lost = [], [], 0
+    for k in range(n + n // 10):  # the first 10 % warm up and are not counted
+        t0 = now_ns()
+        send(STAMP.pack(t0))
+        f = recv()
+        t2 = now_ns()
+        if f is None:
+            lost += 1
+            continue
+        t1 = STAMP.unpack(f.data)[0]
+        if k >= n // 10:
+            one.append(t1 - t0)
+            rtt.append(t2 - t0)
+    return one, rtt, lost
+
+
+def _stats(one: list[int], rtt: list[int], lost: int) -> dict:
+    o = np.asarray(one) / 1e3
+    h = np.asarray(rtt) / 2e3
+    return {"n": len(o), "lost": lost, "p50": float(np.percentile(o, 50)), "p99": float(np.percentile(o, 99)),
+            "max": float(o.max()), "half_rtt_p50": float(np.percentile(h, 50))}
+
+
+def _tput(n: int, send_s: float, r: dict | None) -> dict:
+    if not r or r["n"] < 2:
+        return {"sent": n, "received": 0, "send_fps": n / send_s, "recv_fps": 0.0}
+    return {"sent": n, "received": r["n"], "send_fps": n / send_s,
+            "recv_fps": (r["n"] - 1) / ((r["last_ns"] - r["first_ns"]) / 1e9)}
+
+
+CHOSEN = {"express": True, "path": "callback-thread", "cc": "BLOCK", "prio": None, "ll": False}
+VARIANTS = {
+    "chosen: express, callback thread -> queue, BLOCK": CHOSEN,
+    "express=False (batched)": {**CHOSEN, "express": False},
+    "callback in the zenoh thread (indirect=False)": {**CHOSEN, "path": "callback"},
+    "FifoChannel + blocking recv (no timeout)": {**CHOSEN, "path": "fifo"},
+    "RingChannel + busy try_recv": {**CHOSEN, "path": "ring"},
+    "priority DATA for commands": {**CHOSEN, "prio": "DATA"},
+    "congestion DROP": {**CHOSEN, "cc": "DROP"},
+    "low-latency transport (no QoS)": {**CHOSEN, "ll": True},
+    "low-latency + FifoChannel blocking recv": {**CHOSEN, "ll": True, "path": "fifo"},
+}
+
+
+def _merge(rounds: list[dict], base: list[dict]) -> dict:
+    """Median over rounds of each figure (max: the largest); ratio: median of per-round ratios to UDP."""
+    med = lambda k: float(np.median([r[k] for r in rounds]))
+    return {"n": sum(r["n"] for r in rounds), "lost": sum(r["lost"] for r in rounds), "p50": med("p50"),
+            "p99": med("p99"), "max": max(r["max"] for r in rounds), "half_rtt_p50": med("half_rtt_p50"),
+            "ratio": float(np.median([r["p50"] / b["p50"] for r, b in zip(rounds, base)]))}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=1000, help="ping-pongs per row and round")
+    ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds (the host is shared: medians over rounds)")
+    ap.add_argument("--burst", type=int, default=20000, help="frames per throughput burst")
+    ap.add_argument("--echo", choices=("zenoh", "udp"), help=argparse.SUPPRESS)
+    ap.add_argument("--endpoint", help=argparse.SUPPRESS)
+    ap.add_argument("--port", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--variant", help=argparse.SUPPRESS)
+    ap.add_argument("--sink", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--variants", action=argparse.BooleanOptionalAction, default=True, help="also measure QoS variants")
+    a = ap.parse_args(argv)
+    if a.echo == "zenoh":
+        zenoh_echo(a.endpoint, json.loads(a.variant), a.sink)
+        return 0
+    if a.echo == "udp":
+        udp_echo(a.port, a.sink)
+        return 0
+
+    print(f"bench_bus: {a.rounds} interleaved rounds x {a.n} ping-pongs per row, one frame in flight, "
+          f"one-way by shared CLOCK_MONOTONIC, microseconds; figures = median over rounds")
+    print(f"host: {os.cpu_count()} cpus, load {os.getloadavg()[0]:.2f} (shared with other work: expect noise)")
+    variants = VARIANTS if a.variants else {k: VARIANTS[k] for k in list(VARIANTS)[:1]}
+    udp_r, zen_r, virt_r = [], {k: [] for k in variants}, []
+    for _ in range(a.rounds):
+        udp_r.append(udp_pingpong(a.n))
+        for name, v in variants.items():
+            zen_r[name].append(zenoh_pingpong(a.n, v))
+        virt_r.append(virtual_floor(a.n))
+    rows = [("raw UDP 127.0.0.1 (baseline)", _merge(udp_r, udp_r))]
+    rows += [(f"Zenoh {name}", _merge(r, udp_r)) for name, r in zen_r.items()]
+    rows.append(("python-can virtual + codec, 1 process (floor)", _merge(virt_r, udp_r)))
+    print(f"{'path':58s} {'p50':>8s} {'p99':>8s} {'max':>8s} {'RTT/2 p50':>10s} {'lost':>5s} {'x UDP p50':>9s}")
+    for name, r in rows:
+        print(f"{name:58s} {r['p50']:8.1f} {r['p99']:8.1f} {r['max']:8.1f} {r['half_rtt_p50']:10.1f} {r['lost']:5d} "
+              f"{r['ratio']:9.2f}")
+    ratio = rows[1][1]["ratio"]
+    print(f"project Zenoh transport / raw UDP one-way p50: {ratio:.2f}x (target <= 1.3x: {'met' if ratio <= 1.3 else 'NOT met'})")
+
+    print(f"\nthroughput: burst of {a.burst} command frames, frames/s")
+    tu = udp_throughput(a.burst)
+    tz = zenoh_throughput(a.burst, CHOSEN)
+    td = zenoh_throughput(a.burst, VARIANTS["congestion DROP"])
+    for name, r in (("raw UDP", tu), ("Zenoh transport", tz), ("Zenoh, DROP", td)):
+        print(f"{name:20s} sent {r['sent']:6d} at {r['send_fps']:9.0f}/s, received {r['received']:6d} at {r['recv_fps']:9.0f}/s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
