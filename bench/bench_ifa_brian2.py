@@ -213,35 +213,37 @@ def run_brian2(b2, pop: Population, duration_s: float, dt_s: float, device: str,
 
 # --------------------------------------------------------------------------------------------- agreement
 def agreement(ours: Spikes, theirs: Spikes, nets: list[int], first_k: int = 10) -> tuple[float, float, float]:
-    """(relative difference of the total spike count, median and 90th percentile |time difference| of the k-th spike
-    for the first `first_k` spikes of every neuron) over the networks `nets`. Spikes are paired by rank
-    because small per-spike offsets accumulate over a train, so pairing late spikes by rank would mostly
-    measure the drift."""
-    n_ours = n_theirs = 0
+    """(median over neurons of the relative spike-count difference, median and 90th percentile |time
+    difference| of the k-th spike for the first `first_k` spikes of every neuron) over the networks `nets`.
+    Spikes are paired by rank: small per-spike offsets accumulate along a train, so pairing late spikes
+    would mostly measure the drift. The count difference is a per-neuron median because neurons whose
+    rate is limited only by the step (no refractory period: up to 1/dt) would dominate a total."""
     diffs = []
     for p in nets:
         for i in range(ours.counts.shape[1]):
             a, b = ours.train(p, i), theirs.train(p, i)
-            n_ours += a.size
-            n_theirs += b.size
             k = min(first_k, a.size, b.size)
             diffs.extend(np.abs(a[:k] - b[:k]).tolist())
-    rel = abs(n_theirs - n_ours) / max(n_ours, 1)
+    n_a, n_b = ours.counts[nets].ravel(), theirs.counts[nets].ravel()
+    active = (n_a > 0) | (n_b > 0)
+    rel = float(np.median(np.abs(n_a - n_b)[active] / np.maximum(n_b[active], 1))) if active.any() else 0.0
     if not diffs:
         return rel, float("nan"), float("nan")
     return rel, float(np.median(diffs)), float(np.percentile(diffs, 90))
 
 
-def print_agreement(label: str, ours: Spikes, theirs: Spikes, nets: list[int]) -> None:
+def print_agreement(label: str, ours: Spikes, theirs: Spikes, nets: list[int], names=("ours", "brian2")) -> None:
     print(f"  {label}")
-    print(f"    {'net':>4} {'spikes ours':>11} {'brian2':>7} {'count diff':>10} "
+    print(f"    {'net':>4} {'spikes ' + names[0]:>13} {names[1]:>13} {'count diff':>10} "
           f"{'first 10 spikes/neuron: median |t diff| ms':>43} {'p90':>8}")
+    print(f"    {'':>4} {'':>13} {'':>13} {'(median/neuron)':>10}")
     for p in nets:
         rel, med, mx = agreement(ours, theirs, [p])
-        print(f"    {p:>4} {int(ours.counts[p].sum()):>11} {int(theirs.counts[p].sum()):>7} {rel:>10.1%} "
+        print(f"    {p:>4} {int(ours.counts[p].sum()):>13} {int(theirs.counts[p].sum()):>13} {rel:>10.1%} "
               f"{med * 1e3:>43.3f} {mx * 1e3:>8.3f}")
     rel, med, mx = agreement(ours, theirs, nets)
-    print(f"    all  count diff {rel:.1%}, first-10-spike |t diff| median {med * 1e3:.3f} ms, p90 {mx * 1e3:.3f} ms")
+    print(f"    all  count diff {rel:.1%} (median/neuron), first-10-spike |t diff| median {med * 1e3:.3f} ms, "
+          f"p90 {mx * 1e3:.3f} ms")
 
 
 # -------------------------------------------------------------------------------------------------- main
@@ -263,7 +265,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="brian2 device; auto = C++ standalone if it builds, else the runtime (Cython)")
     ap.add_argument("--check-networks", type=int, default=4, help="networks compared spike by spike")
     ap.add_argument("--fine-dt-s", type=float, nargs="*", default=[1e-4, 1e-5],
-                    help="also compare the checked networks at these steps (none: skip)")
+                    help="also compare the checked networks at these steps; the finest is the accuracy reference "
+                         "(give none to skip)")
+    ap.add_argument("--no-equal-accuracy", dest="equal_accuracy", action="store_false",
+                    help="skip timing brian2 on the whole population at the step where it is as accurate as ours")
     args = ap.parse_args(argv)
     if not 0 < args.freq_hz <= 10:
         ap.error("--freq-hz must be in (0, 10]")
@@ -326,16 +331,49 @@ def main(argv: list[str] | None = None) -> int:
           % (len(nets) - 1))
     print_agreement(f"dt {args.dt_s * 1e3:g} ms (the benchmark)", ours, res.spikes, nets)
     sub = pop.take(nets)
-    for fine_dt in args.fine_dt_s:
+    fine: dict[float, Spikes] = {}  # brian2 spikes of the checked networks per finer dt
+    for fine_dt in sorted(args.fine_dt_s, reverse=True):
         fine_ours = simulate(sub, args.duration_s, fine_dt)
-        fine_b2 = run_brian2(b2, sub, args.duration_s, fine_dt, res.device, 1)
-        print_agreement(f"dt {fine_dt * 1e3:g} ms (same networks)", fine_ours, fine_b2.spikes, list(range(len(nets))))
+        fine[fine_dt] = run_brian2(b2, sub, args.duration_s, fine_dt, res.device, 1).spikes
+        print_agreement(f"dt {fine_dt * 1e3:g} ms (same networks)", fine_ours, fine[fine_dt], nets)
     print("  (the differences shrink with dt: both integrate the same equations; brian2 resets v at the end of")
     print("   the step, ours at the crossing. Burst ends and onsets are sensitive, so they move most.)")
     print(f"  whole population at the benchmark dt: {int(ours.counts.sum())} spikes ours, "
           f"{int(res.spikes.counts.sum())} brian2")
     print(f"  ours, numba vs numpy path: identical spike trains in {int(same_net.sum())}/{same_net.size} networks"
           + ("" if same_net.all() else f" (differing: {np.flatnonzero(~same_net)[:10].tolist()})"))
+
+    # Accuracy against the finest brian2 run, and the coarsest brian2 step that is as accurate as ours.
+    eq_dt = None
+    if fine:
+        ref_dt = min(fine)
+        ref = fine[ref_dt]
+        print(f"\naccuracy against brian2 at dt {ref_dt * 1e3:g} ms (the reference), networks 0-{len(nets) - 1}:")
+        print(f"    {'simulator':<22} {'count diff (median/neuron)':>27} {'first 10 spikes: median |t diff| ms':>36}"
+              f" {'p90':>8}")
+        rows = [("ours", args.dt_s, ours), ("brian2", args.dt_s, res.spikes)]
+        rows += [("brian2", f, fine[f]) for f in sorted(fine, reverse=True) if f != ref_dt]
+        err = {}
+        for who, dt, sp in rows:
+            rel, med, p90 = agreement(sp, ref, nets)
+            err[(who, dt)] = med
+            print(f"    {who + ', dt %g ms' % (dt * 1e3):<22} {rel:>27.1%} {med * 1e3:>36.3f} {p90 * 1e3:>8.3f}")
+        target = err[("ours", args.dt_s)]
+        b2_dts = [dt for who, dt, _ in rows if who == "brian2"]
+        good = [dt for dt in b2_dts if err[("brian2", dt)] <= target]
+        if args.dt_s in good:
+            print(f"  brian2 at dt {args.dt_s * 1e3:g} ms is already as accurate as ours")
+        elif good:
+            eq_dt = max(good)
+            print(f"  brian2 needs dt {eq_dt * 1e3:g} ms to be as accurate as ours at dt {args.dt_s * 1e3:g} ms")
+        elif len(b2_dts) > 1:
+            eq_dt = min(b2_dts)
+            print(f"  brian2 is less accurate than ours at dt {args.dt_s * 1e3:g} ms even at dt {eq_dt * 1e3:g} ms "
+                  f"(the finest step checked below the reference)")
+    eq_loop_s = None
+    if eq_dt is not None and args.equal_accuracy:
+        eq = run_brian2(b2, pop, args.duration_s, eq_dt, res.device, 1)
+        eq_loop_s = min(eq.run_s)
 
     ours_s = min(ours_runs)
     b2_run = min(res.run_s)
@@ -358,6 +396,10 @@ def main(argv: list[str] | None = None) -> int:
     if res.device == "cpp_standalone":
         print(f"ratio brian2 / ours (numba), binary run:      {b2_proc / ours_s:.2f}x")
     print(f"ratio brian2 / ours (numpy path):             {b2_run / ours_np_s:.2f}x")
+    if eq_loop_s is not None:
+        bound = "" if err[("brian2", eq_dt)] <= target else " (a lower bound: brian2 is still less accurate there)"
+        print(f"ratio at equal accuracy, brian2 at dt {eq_dt * 1e3:g} ms ({eq_loop_s * 1e3:.1f} ms loop) / ours at dt "
+              f"{args.dt_s * 1e3:g} ms: {eq_loop_s / ours_s:.2f}x{bound}")
     return 0
 
 
