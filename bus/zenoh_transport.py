@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import json
 import queue
+import re
 import threading
 from typing import Iterable
 
@@ -62,6 +63,11 @@ WAIT_BEFORE_DROP_US = 20_000  # DROP publishers (benchmark variant): wait this l
 WAIT_BEFORE_CLOSE_US = 1_000_000  # BLOCK: a link blocked this long is closed, so a sender never blocks longer
 RECEIVE_PATHS = ("callback", "callback-thread", "fifo", "ring")
 _STOP = object()  # queued by close() to wake a blocked recv
+
+
+def _zerr(e: Exception) -> str:
+    """A ZError's text without the Rust source locations."""
+    return re.sub(r"\s*at \S+\.rs:\d+\.?", "", str(e)).strip()
 
 
 def frame_key(can_id: int) -> str:
@@ -104,6 +110,12 @@ def session_config(mode: str = "peer", connect: Iterable[str] = (), listen: Iter
     return cfg
 
 
+def _matching(pub: zenoh.Publisher) -> bool:
+    """Whether a remote subscriber matches (the property is a MatchingStatus object, not a bool)."""
+    status = pub.matching_status
+    return bool(getattr(status, "matching", status))
+
+
 class ZenohTransport(Transport):
     """RawFrames over a Zenoh session; see the module docstring for QoS and receive path."""
 
@@ -144,7 +156,7 @@ class ZenohTransport(Transport):
         try:
             self.session = zenoh.open(self.config)
         except zenoh.ZError as e:
-            raise TransportError(f"cannot open zenoh {mode} session (connect={list(connect)}, listen={list(listen)}): {e}") from None
+            raise TransportError(f"cannot open zenoh {mode} session (connect={list(connect)}, listen={list(listen)}): {_zerr(e)}") from None
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._pub_lock = threading.Lock()
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
@@ -163,7 +175,7 @@ class ZenohTransport(Transport):
                 self._subscribers.append(sub)
         except zenoh.ZError as e:
             self.session.close()
-            raise TransportError(f"cannot subscribe to {keys}: {e}") from None
+            raise TransportError(f"cannot subscribe to {keys}: {_zerr(e)}") from None
 
     # -- receive ---------------------------------------------------------------------------
     def _on_sample(self, sample: zenoh.Sample) -> None:
@@ -234,7 +246,7 @@ class ZenohTransport(Transport):
             self._publisher(frame_key(frame.can_id)).put(to_wire(frame))
         except zenoh.ZError as e:
             self.counters.send_errors += 1
-            raise TransportError(f"zenoh put of frame 0x{frame.can_id:03X} failed: {e}") from None
+            raise TransportError(f"zenoh put of frame 0x{frame.can_id:03X} failed: {_zerr(e)}") from None
 
     def wait_matched(self, can_ids: Iterable[int], timeout_s: float) -> bool:
         """True once every key the identifiers publish on has a matching remote subscriber."""
@@ -242,7 +254,7 @@ class ZenohTransport(Transport):
         deadline = now_ns() + int(timeout_s * 1e9)
         stop = threading.Event()
         while not self._closed:
-            if all(p.matching_status for p in pubs):
+            if all(_matching(p) for p in pubs):
                 return True
             if now_ns() >= deadline:
                 return False
