@@ -5,8 +5,10 @@ send:      put servo command ticks on the CAN channel through the project's code
 receive:   print READY once its socket is bound, decode with bus.codec.Decoder (which counts and
            drops bad frames) until N frames were seen or the channel went idle; write the
            accepted frames and the reject counters.
-zenoh-sub: print READY once its Zenoh session listens, collect frames of robot 1 until N arrived
-           (or idle); write them.
+zenoh-pub: print READY once its Zenoh session listens; on GO (stdin) wait for a matching
+           subscriber, send command ticks, then an end marker; write what was sent.
+zenoh-sub: print READY once its Zenoh session listens, MARKER when the first marker frame came
+           through, collect the frames of robot 1 until the end marker; write them.
 Each role is its own process so the scenarios exercise real sockets between processes. Values
 are made by `tick_values`, so the host test can recompute what must have arrived.
 """
@@ -84,6 +86,8 @@ def role_receive(a: argparse.Namespace) -> int:
             raw = bus.recv(a.idle_s)
             if raw is None:
                 break
+            if a.until and f"{raw.can_id:03X}#{raw.data.hex().upper()}" == a.until:
+                break
             seen += 1
             frame = decoder.decode(raw)
             if frame is not None:
@@ -97,20 +101,55 @@ def role_receive(a: argparse.Namespace) -> int:
 
 
 def role_zenoh_sub(a: argparse.Namespace) -> int:
+    """Zenoh side of the bridge: every frame of robot 1, raw (no decoding), until the end marker."""
     from bus.zenoh_transport import ZenohTransport
 
-    got = []
+    got, markers = [], 0
     with ZenohTransport(ROBOT_ID, listen=[a.listen], subscribe=None) as z:
         print("READY", flush=True)
-        while len(got) < a.count:
+        while True:
             raw = z.recv(a.idle_s)
             if raw is None:
                 break
+            text = f"{raw.can_id:03X}#{raw.data.hex().upper()}"
+            if text in a.marker:
+                markers += 1
+                if markers == 1:
+                    print("MARKER", flush=True)  # the bridge is carrying frames
+                if text == a.marker[-1]:
+                    break
+                continue
             got.append({"can_id": raw.can_id, "data": raw.data.hex()})
-            if a.first_line and len(got) == 1:
-                print("FIRST", flush=True)
         counters = z.counters.as_dict()
-    Path(a.out).write_text(json.dumps({"received": got, "rx_counters": counters}))
+    Path(a.out).write_text(json.dumps({"received": got, "markers": markers, "rx_counters": counters}))
+    return 0
+
+
+def role_zenoh_pub(a: argparse.Namespace) -> int:
+    """Zenoh side sending: after GO on stdin and a matching subscriber (the bridge), command ticks
+    through bus.codec + ZenohTransport, then the end marker."""
+    from bus.raw import RawFrame
+    from bus.zenoh_transport import ZenohTransport
+
+    limits = servo_limits()
+    marker_id, marker_data = a.end_marker.split("#")
+    sent = []
+    with ZenohTransport(ROBOT_ID, listen=[a.listen], subscribe=()) as z:
+        print("READY", flush=True)
+        sys.stdin.readline()
+        ids = [frame_id(f) for f in command_frames(ROBOT_ID, *tick_values(0, limits)[:2], 0)] + [int(marker_id, 16)]
+        matched = z.wait_matched(ids, a.match_timeout_s)
+        ticker = Deadlines(a.period_s)
+        for k in range(a.ticks):
+            pulses, enabled, seq = tick_values(k, limits)
+            for f in command_frames(ROBOT_ID, pulses, enabled, seq):
+                raw = encode(f, limits)
+                z.send(raw)
+                sent.append({"can_id": raw.can_id, "data": raw.data.hex(), "signals": signals(f)})
+            ticker.wait()
+        z.send(RawFrame(int(marker_id, 16), bytes.fromhex(marker_data)))
+        counters = z.counters.as_dict()
+    Path(a.out).write_text(json.dumps({"sent": sent, "matched": matched, "tx_counters": counters}))
     return 0
 
 
@@ -127,15 +166,24 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--channel", required=True)
     r.add_argument("--count", type=int, required=True, help="stop after this many frames (accepted or not)")
     r.add_argument("--idle-s", type=float, default=15.0, help="stop after this long without a frame")
+    r.add_argument("--until", default="", help="stop at this frame (ID#HEX), which is not counted")
     r.add_argument("--out", required=True)
     r.set_defaults(func=role_receive)
     z = sub.add_parser("zenoh-sub")
     z.add_argument("--listen", required=True, help="e.g. tcp/127.0.0.1:PORT")
-    z.add_argument("--count", type=int, required=True)
-    z.add_argument("--idle-s", type=float, default=15.0)
-    z.add_argument("--first-line", action="store_true", help="print FIRST when the first frame arrived")
+    z.add_argument("--idle-s", type=float, default=30.0)
+    z.add_argument("--marker", action="append", required=True,
+                   help="ID#HEX of a marker frame (not collected); the last one given ends the role")
     z.add_argument("--out", required=True)
     z.set_defaults(func=role_zenoh_sub)
+    zp = sub.add_parser("zenoh-pub")
+    zp.add_argument("--listen", required=True)
+    zp.add_argument("--ticks", type=int, required=True)
+    zp.add_argument("--period-s", type=float, default=0.005)
+    zp.add_argument("--end-marker", required=True, help="ID#HEX sent after the ticks")
+    zp.add_argument("--match-timeout-s", type=float, default=60.0)
+    zp.add_argument("--out", required=True)
+    zp.set_defaults(func=role_zenoh_pub)
     a = p.parse_args(argv)
     return a.func(a)
 

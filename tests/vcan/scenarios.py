@@ -38,6 +38,9 @@ GOOD = [
 BAD_PULSE = ("SERVO_CMD_0", {"pulse0_us": 4000, "enable0": 1, "pulse1_us": 1500, "enable1": 1, "seq": 79, "stamp_us": 1})
 BAD_SHORT = "011#DEADBE"            # servo command of robot 1 with 3 data bytes
 BAD_UNKNOWN = "7F1#0102030405060708"  # robot 1, function code 0x7F: not a RedBot frame
+# Bridge markers: robot 1 frames of an unknown function, so the bridge forwards them (it copies
+# bytes, it does not decode) and the Zenoh subscriber (all of robot 1) gets them.
+BRIDGE_START, BRIDGE_END, BRIDGE_BACK_END = "7F1#00", "7F1#01", "7F1#02"
 
 
 class Procs:
@@ -47,7 +50,8 @@ class Procs:
         self.procs: list[subprocess.Popen] = []
 
     def start(self, argv: list[str], **kw) -> subprocess.Popen:
-        p = subprocess.Popen(argv, stdin=subprocess.DEVNULL, **kw)
+        kw.setdefault("stdin", subprocess.DEVNULL)
+        p = subprocess.Popen(argv, **kw)
         self.procs.append(p)
         return p
 
@@ -187,7 +191,93 @@ def cansend_inject(a: argparse.Namespace) -> dict:
     return {"injected": sequence, "cansend_rcs": rcs, "rx_rc": rx_rc, **load(w / "rx.json")}
 
 
-SCENARIOS = {"exchange": exchange, "candump_cantools": candump_cantools, "cansend_inject": cansend_inject}
+def free_local_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def bridge_command(channel: str, endpoints: list[str]) -> list[str]:
+    """`redbot-hil bridge` for robot 1 between `channel` and Zenoh peers listening at `endpoints`."""
+    connect = [arg for ep in endpoints for arg in ("--connect", ep)]
+    return [PY, "-m", "redbot_hil", "bridge", "--robot-id", "1", "--channel", channel, "--interface", "socketcan",
+            *connect]
+
+
+def send_marker(channel: str, text: str) -> None:
+    can_id, data = text.split("#")
+    with can.Bus(interface="socketcan", channel=channel) as bus:
+        bus.send(can.Message(arbitration_id=int(can_id, 16), data=bytes.fromhex(data), is_extended_id=False))
+
+
+def bridge_zenoh(a: argparse.Namespace) -> dict:
+    """Both directions through `redbot-hil bridge`, every process on this machine.
+
+    CAN -> Zenoh: our sender on the channel, a Zenoh subscriber; a receiver on the channel
+    records the CAN bus meanwhile: the bridge must not copy anything back (no loop, no
+    duplicate). Start marker frames go out until one reaches the Zenoh side (the bridge is up),
+    the end marker after the sender is done. Zenoh -> CAN: a Zenoh publisher (waits for the
+    bridge's subscription) sends ticks and its own end marker; a receiver on the channel takes them.
+    """
+    import threading
+
+    w = Path(a.workdir)
+    ep_sub, ep_pub = (f"tcp/127.0.0.1:{free_local_port()}" for _ in range(2))
+    with Procs() as ps:
+        sub = ps.start([PY, ROLES, "zenoh-sub", "--listen", ep_sub, "--marker", BRIDGE_START, "--marker", BRIDGE_END,
+                        "--out", str(w / "zenoh_rx.json")], stdout=subprocess.PIPE, text=True)
+        pub = ps.start([PY, ROLES, "zenoh-pub", "--listen", ep_pub, "--ticks", str(BRIDGE_TICKS),
+                        "--end-marker", BRIDGE_BACK_END, "--out", str(w / "zenoh_tx.json")],
+                       stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        wait_line(sub, "READY", "zenoh subscriber")
+        wait_line(pub, "READY", "zenoh publisher")
+        marker_seen = threading.Event()
+        threading.Thread(target=lambda: (wait_line(sub, "MARKER", "zenoh subscriber"), marker_seen.set()),
+                         daemon=True).start()
+        with open(w / "bridge.out", "w") as out:
+            bridge = ps.start(bridge_command(a.channel, [ep_sub, ep_pub]), stdout=out, stderr=subprocess.STDOUT)
+            for _ in range(400):
+                send_marker(a.channel, BRIDGE_START)
+                if marker_seen.wait(0.1) or bridge.poll() is not None:
+                    break
+            if not marker_seen.is_set():
+                raise RuntimeError(f"no marker frame reached the Zenoh side (bridge exit code {bridge.poll()}): "
+                                   + (w / "bridge.out").read_text()[-2000:])
+            # CAN -> Zenoh
+            rx = receiver_until(ps, a, w / "can_rx.json", BRIDGE_END)
+            tx_rc = sender(ps, a, w / "can_tx.json", BRIDGE_TICKS).wait()
+            send_marker(a.channel, BRIDGE_END)
+            sub_rc = sub.wait(timeout=60)
+            rx_rc = rx.wait(timeout=60)
+            # Zenoh -> CAN
+            back = receiver_until(ps, a, w / "can_back.json", BRIDGE_BACK_END)
+            pub.stdin.write("GO\n")
+            pub.stdin.flush()
+            pub_rc = pub.wait(timeout=60)
+            back_rc = back.wait(timeout=60)
+            bridge_alive = bridge.poll() is None
+            bridge.send_signal(signal.SIGINT)
+            try:
+                bridge_rc = bridge.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                bridge_rc = None
+    return {"endpoints": [ep_sub, ep_pub], "rcs": {"can_tx": tx_rc, "zenoh_rx": sub_rc, "can_rx": rx_rc,
+                                                   "zenoh_tx": pub_rc, "can_back": back_rc},
+            "bridge_alive": bridge_alive, "bridge_rc": bridge_rc,
+            "bridge_output": (w / "bridge.out").read_text()[-3000:],
+            "can_tx": load(w / "can_tx.json"), "zenoh_rx": load(w / "zenoh_rx.json"), "can_rx": load(w / "can_rx.json"),
+            "zenoh_tx": load(w / "zenoh_tx.json"), "can_back": load(w / "can_back.json")}
+
+
+def receiver_until(ps: Procs, a, out: Path, marker: str) -> subprocess.Popen:
+    rx = ps.start([PY, ROLES, "receive", "--channel", a.channel, "--count", "1000000", "--until", marker,
+                   "--out", str(out)], stdout=subprocess.PIPE, text=True)
+    wait_line(rx, "READY", "CAN receiver")
+    return rx
+
+
+SCENARIOS = {"exchange": exchange, "candump_cantools": candump_cantools, "cansend_inject": cansend_inject,
+             "bridge_zenoh": bridge_zenoh}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -9,7 +9,7 @@ from __future__ import annotations
 from bus.codec import message_name
 
 from .roles import expected_signals, servo_limits
-from .scenarios import CANDUMP_TICKS, EXCHANGE_TICKS, GOOD
+from .scenarios import BRIDGE_TICKS, CANDUMP_TICKS, EXCHANGE_TICKS, GOOD
 
 
 def without_stamp(signals: dict) -> dict:
@@ -55,3 +55,23 @@ def test_cansend_frames_are_decoded_or_counted_and_dropped_by_our_receiver(scena
     counts = r["decoder"]
     assert (counts["ok"], counts["length"], counts["pulse_limit"], counts["unknown_id"]) == (2, 1, 1, 1)
     assert r["rejected"] == 3
+
+
+def test_bridge_copies_frames_both_ways_between_vcan0_and_zenoh_unchanged_without_echo(scenario_result):
+    r = scenario_result("bridge_zenoh")
+    assert r["rcs"] == dict.fromkeys(("can_tx", "zenoh_rx", "can_rx", "zenoh_tx", "can_back"), 0)
+    assert r["bridge_alive"], "bridge exited early:\n" + r["bridge_output"]
+    raw = lambda frames: [[f["can_id"], f["data"]] for f in frames]  # noqa: E731
+    decoded = lambda frames: [{"can_id": f["can_id"], "signals": f["signals"]} for f in frames]  # noqa: E731
+    # CAN -> Zenoh: every frame, byte for byte, in order, once
+    sent = r["can_tx"]["sent"]
+    assert len(sent) == 2 * BRIDGE_TICKS
+    assert raw(r["zenoh_rx"]["received"]) == raw(sent)
+    assert r["zenoh_rx"]["rx_counters"]["wire_errors"] == 0
+    # ... and the CAN bus meanwhile carried only the sender's frames: nothing copied back
+    assert r["can_rx"]["received"] == decoded(sent)
+    # Zenoh -> CAN: the publisher's frames reach a CAN receiver decoded, in order, once
+    back = r["zenoh_tx"]["sent"]
+    assert r["zenoh_tx"]["matched"] and len(back) == 2 * BRIDGE_TICKS
+    assert r["can_back"]["received"] == decoded(back)
+    assert r["bridge_rc"] is not None, "bridge did not stop on SIGINT:\n" + r["bridge_output"]
