@@ -1,12 +1,13 @@
 """Times the staged evolution and the raw population simulation; prints figures and ratios.
 
-    .venv/bin/python bench/bench_stages.py [--seeds N] [--json]
+    .venv/bin/python bench/bench_stages.py [--seeds N] [--ablation] [--json]
 
 * raw population simulation: 200 networks of the frequency sub-network over the 1 Hz scoring window,
   numba path vs the pure-NumPy path (baseline measured in the same run);
 * frequency + gait stage wall time for each of the 13 seed A targets (target: <= 1 s together);
 * generations per target over N GA seeds (seed A: frequency within 3, gait within 2);
-* dt = 1 ms (GA) against the 0.1 ms reference for evolved networks: frequency, phase, spike counts.
+* dt = 1 ms (GA) against the 0.1 ms reference for evolved networks: frequency, phase, spike counts;
+* --ablation: claim A11, the frequency stage without the adaptation reset.
 The brian2 comparison is bench/bench_ifa_brian2.py.
 """
 from __future__ import annotations
@@ -86,10 +87,26 @@ def dt_check(net: Network, rows: list[dict]) -> list[dict]:
     return out
 
 
+def ablation_no_reset(net: Network) -> list[dict]:
+    """Claim A11: the frequency stage with the adaptation reset disabled (t_reset = 1000 s)."""
+    rows = []
+    for f in SWEEP_FREQS_HZ:
+        out = {"target_hz": f}
+        for label, t_reset in (("with_reset", None), ("no_reset", 1000.0)):
+            ev = StagedEvolution(net, f, 45.0, seed=0)
+            if t_reset is not None:
+                ev.t_reset_s = t_reset
+            _, r = ev.run_frequency(net.default_genes)
+            out[label] = {"converged": r.converged, "generations": r.generations, "fitness": r.fitness}
+        rows.append(out)
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=1, help="GA seeds per target (seed A claim A2 uses 5)")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--ablation", action="store_true", help="also run the no-adaptation-reset ablation (A11)")
     args = ap.parse_args()
     net = Network(load_topology("redbot"))
     sim = bench_simulation(net)
@@ -117,10 +134,20 @@ def main() -> None:
         print(f"{d['target_hz']:4.2f} Hz: freq {d['freq_1ms']:.4f} vs {d['freq_0.1ms']:.4f} Hz, phase "
               f"{d['phase_1ms']:.2f} vs {d['phase_0.1ms']:.2f} deg, CPG1 spikes {d['cpg1_spikes_1ms']} vs "
               f"{d['cpg1_spikes_0.1ms']}")
+    abl = None
+    if args.ablation:
+        abl = ablation_no_reset(net)
+        print("\nA11 ablation, frequency stage, seed 0: converged (generations) with / without the g reset")
+        for a in abl:
+            w, n = a["with_reset"], a["no_reset"]
+            print(f"{a['target_hz']:5.2f} Hz: with {w['converged']!s:5} ({w['generations']:2})  "
+                  f"without {n['converged']!s:5} ({n['generations']:2}, best {n['fitness']:.2g})")
+        print(f"converged: with reset {sum(a['with_reset']['converged'] for a in abl)}/13, "
+              f"without {sum(a['no_reset']['converged'] for a in abl)}/13")
     if args.json:
         for r in rows:
             r.pop("genes_seed0")
-        print(json.dumps({"simulation": sim, "stages": rows, "dt_check": dts}))
+        print(json.dumps({"simulation": sim, "stages": rows, "dt_check": dts, "ablation_no_reset": abl}))
 
 
 if __name__ == "__main__":

@@ -18,6 +18,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="GA seed (same seed, same result)")
     p.add_argument("--topology", default="redbot", metavar="NAME|FILE.json", help="network description")
     p.add_argument("--out", default="evolved_params.json", metavar="FILE", help="parameter file to write")
+    p.add_argument("--period-term", action="store_true",
+                   help="extension beyond seed A: also score the measured period, so the onset-to-onset "
+                        "frequency matches the target more closely")
     p.add_argument("--json", action="store_true", help="print one JSON object with the result on stdout")
     p.add_argument("--plot", metavar="DIR", help="write Fig. 3/5/6/7b PNGs (runs the frequency and phase sweeps)")
     p.set_defaults(func=run_evolve)
@@ -85,7 +88,7 @@ def run_evolve(args: argparse.Namespace) -> int:
     try:
         with _Progress(show) as progress:
             res = evolve(args.freq, args.phase, profile=profile, seed=args.seed, topology=args.topology,
-                         on_generation=progress)
+                         on_generation=progress, period_term=args.period_term)
     except TopologyError as e:
         raise UsageError(str(e)) from None
     except EvolutionError as e:
@@ -101,7 +104,7 @@ def run_evolve(args: argparse.Namespace) -> int:
         from controller import plots
 
         out["plots"] = plots.write_all(Path(args.plot), res, profile, seed=args.seed, topology=args.topology,
-                                       phase_deg=args.phase, progress=show)
+                                       phase_deg=args.phase, progress=show, period_term=args.period_term)
     if args.json:
         print(json.dumps(out))
     else:

@@ -79,14 +79,21 @@ def half_centre(train1: np.ndarray, train2: np.ndarray, target_period_s: float, 
                       float(np.diff(b1.onset_s).mean()), b1.onset_s, resolved)
 
 
-def frequency_fitness(hc: HalfCentre, target_period_s: float) -> float:
-    """Seed A frequency fitness [s^2] of one measured half-centre (inf when not resolved by the step)."""
+def frequency_fitness(hc: HalfCentre, target_period_s: float, period_term: bool = False) -> float:
+    """Seed A frequency fitness [s^2] of one measured half-centre (inf when not resolved by the step).
+
+    period_term (an extension, off by default): add (T - measured period)^2. Seed A's terms pin the
+    CPG1->CPG2 delay and CPG1's burst width but not the period itself, so without it the onset-to-onset
+    frequency can miss the target by a few percent (docs/reproduction.md)."""
     if not hc.resolved:
         return float("inf")
     if not hc.oscillates:
         return NO_OSCILLATION_S2 + target_period_s ** 2
     half = target_period_s / 2.0
-    return (half - hc.delay12_s) ** 2 + (half - hc.pulse_width1_s) ** 2
+    out = (half - hc.delay12_s) ** 2 + (half - hc.pulse_width1_s) ** 2
+    if period_term:
+        out += (target_period_s - hc.period_s) ** 2
+    return out
 
 
 def knee_phase_deg(hc: HalfCentre, knee_train: np.ndarray, target_period_s: float, t_from_s: float,

@@ -95,7 +95,7 @@ def fig_profiles(prof: dict, path: Path, freq_hz: float) -> None:
 
 
 def write_all(out_dir: Path, res, profile, seed: int = 0, topology: str = "redbot", phase_deg: float = 45.0,
-              progress: bool = False) -> dict:
+              progress: bool = False, period_term: bool = False) -> dict:
     """Run the sweeps, write the PNGs and sweeps.json into out_dir; return {figure: path}."""
     out_dir = Path(out_dir)
     if progress:
@@ -103,8 +103,8 @@ def write_all(out_dir: Path, res, profile, seed: int = 0, topology: str = "redbo
 
         print("running the frequency sweep (13 targets) and the 1 Hz phase sweep for the figures...",
               file=sys.stderr)
-    freq_rows = stages.sweep_frequencies(phase_deg=phase_deg, seed=seed, topology=topology)
-    phase_rows = stages.sweep_phases(1.0, seed=seed, topology=topology)
+    freq_rows = stages.sweep_frequencies(phase_deg=phase_deg, seed=seed, topology=topology, period_term=period_term)
+    phase_rows = stages.sweep_phases(1.0, seed=seed, topology=topology, period_term=period_term)
     written = {}
     for name, fn in (("fig3_frequency.png", lambda p: fig_frequency(freq_rows, p)),
                      ("fig5_phase_1hz.png", lambda p: fig_phase(phase_rows, p, 1.0)),

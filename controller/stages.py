@@ -60,8 +60,10 @@ class StagedEvolution:
 
     def __init__(self, network: Network, freq_hz: float, phase_deg: float, seed: int = 0, pop_size: int = 200,
                  dt_s: float = ifa.DEFAULTS.dt_s, backend: str = "numba",
-                 on_generation: Callable[[str, GenerationReport], None] | None = None) -> None:
+                 on_generation: Callable[[str, GenerationReport], None] | None = None,
+                 period_term: bool = False) -> None:
         self.net = network
+        self.period_term = period_term   # extension: also score the measured period (fitness.frequency_fitness)
         self.freq_hz = float(freq_hz)
         self.period_s = 1.0 / self.freq_hz
         self.phase_deg = float(phase_deg)
@@ -93,7 +95,7 @@ class StagedEvolution:
             phase, leads = fit.knee_phase_deg(hc, sp.train(p, names.index(self.knee)), self.period_s, t_from,
                                               sp.duration_s)
             out.append({"hc": hc, "phase_deg": phase, "knee_leads": leads,
-                        "frequency_fitness": fit.frequency_fitness(hc, self.period_s),
+                        "frequency_fitness": fit.frequency_fitness(hc, self.period_s, self.period_term),
                         "gait_fitness": fit.gait_fitness(phase, leads, self.phase_deg)})
         return out
 
@@ -172,7 +174,7 @@ class StagedEvolution:
             i1, i2 = names.index(self.hip), names.index(self.hip_r)
             return np.array([fit.frequency_fitness(fit.half_centre(sp.train(p, i1), sp.train(p, i2), self.period_s,
                                                                    t_from, sp.duration_s, self.min_isi_s),
-                                                   self.period_s)
+                                                   self.period_s, self.period_term)
                              for p in range(full.shape[0])])
 
         trial = self.frequency_trial(genes) if trial is None else np.asarray(trial, dtype=np.float64).copy()
@@ -377,14 +379,16 @@ def check_targets(freq_hz: float, phase_deg: float) -> None:
 
 def evolve(freq_hz: float, phase_deg: float, profile=None, seed: int = 0, topology: str = "redbot",
            dt_s: float = ifa.DEFAULTS.dt_s, backend: str = "numba",
-           on_generation: Callable[[str, GenerationReport], None] | None = None) -> EvolveResult:
+           on_generation: Callable[[str, GenerationReport], None] | None = None,
+           period_term: bool = False) -> EvolveResult:
     """Run the stages (frequency, gait, and with a gait profile the hip and knee profile stages)."""
     from controller.network import load_topology
     from controller.params import NetworkParams, default_servo_map
 
     check_targets(freq_hz, phase_deg)
     net = Network(load_topology(topology))
-    ev = StagedEvolution(net, freq_hz, phase_deg, seed=seed, dt_s=dt_s, backend=backend, on_generation=on_generation)
+    ev = StagedEvolution(net, freq_hz, phase_deg, seed=seed, dt_s=dt_s, backend=backend, on_generation=on_generation,
+                         period_term=period_term)
     g, r_freq = ev.run_frequency(net.default_genes)
     if r_freq.fitness >= fit.NO_OSCILLATION_S2:
         raise EvolutionError(f"no network of the population oscillates at {freq_hz} Hz (best fitness {r_freq.fitness:.3g})")
@@ -404,7 +408,7 @@ def evolve(freq_hz: float, phase_deg: float, profile=None, seed: int = 0, topolo
     achieved = {"frequency_hz": hc.frequency_hz, "frequency_paper_hz": hc.frequency_paper_hz,
                 "phase_deg": m["phase_deg"], "mse_hip_deg2": mse_hip, "mse_knee_deg2": mse_knee}
     target = {"frequency_hz": freq_hz, "phase_deg": phase_deg,
-              "profile": None if profile is None else profile.source}
+              "profile": None if profile is None else profile.source, "period_term": period_term}
     if prof_info is not None:
         target["profile_shift_samples"] = prof_info["shift"]
     params = NetworkParams(topology=net.topology, genes=g, t_reset_s=ev.t_reset_s, dt_s=dt_s,
@@ -421,14 +425,14 @@ SWEEP_PHASES_DEG = (15.0, 30.0, 45.0, 60.0, 75.0, 90.0)      # seed A Fig. 5
 
 
 def sweep_frequencies(freqs=SWEEP_FREQS_HZ, phase_deg: float = 45.0, seed: int = 0, topology: str = "redbot",
-                      dt_s: float = ifa.DEFAULTS.dt_s) -> list[dict]:
+                      dt_s: float = ifa.DEFAULTS.dt_s, period_term: bool = False) -> list[dict]:
     """Frequency + gait stages at each frequency (Figs 3 and 6): one row per target."""
     from controller.network import load_topology
 
     net = Network(load_topology(topology))
     rows = []
     for f in freqs:
-        ev = StagedEvolution(net, f, phase_deg, seed=seed, dt_s=dt_s)
+        ev = StagedEvolution(net, f, phase_deg, seed=seed, dt_s=dt_s, period_term=period_term)
         g, r1 = ev.run_frequency(net.default_genes)
         g, r2 = ev.run_gait(g)
         m = ev.measure(g)[0]
@@ -443,12 +447,12 @@ def sweep_frequencies(freqs=SWEEP_FREQS_HZ, phase_deg: float = 45.0, seed: int =
 
 
 def sweep_phases(freq_hz: float = 1.0, phases=SWEEP_PHASES_DEG, seed: int = 0, topology: str = "redbot",
-                 dt_s: float = ifa.DEFAULTS.dt_s) -> list[dict]:
+                 dt_s: float = ifa.DEFAULTS.dt_s, period_term: bool = False) -> list[dict]:
     """One frequency stage, then a gait stage per desired phase (Fig. 5)."""
     from controller.network import load_topology
 
     net = Network(load_topology(topology))
-    ev0 = StagedEvolution(net, freq_hz, phases[0], seed=seed, dt_s=dt_s)
+    ev0 = StagedEvolution(net, freq_hz, phases[0], seed=seed, dt_s=dt_s, period_term=period_term)
     g_freq, _ = ev0.run_frequency(net.default_genes)
     rows = []
     for ph in phases:
