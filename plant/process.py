@@ -126,6 +126,8 @@ class PlantProcess:
         self._last_answer: tuple[int, list[RawFrame]] | None = None
         self._next_status_ns = 0
         self._wall_s = 0.0
+        self._first_command_ns = 0   # arrival of the first complete command
+        self._last_answer_ns = 0     # when the last answer went out
 
     # -- receiving ------------------------------------------------------------------------------
     def receive(self, raw: RawFrame) -> Command | None:
@@ -158,6 +160,8 @@ class PlantProcess:
         """A complete command at the current plant time: to the servos unless ESTOP is latched. Returns that time."""
         t = self.state.time_s
         self.counters.commands += 1
+        if not self._first_command_ns:
+            self._first_command_ns = cmd.rx_ns or now_ns()
         if self.estop:
             self.counters.estop_dropped += 1
         else:
@@ -194,6 +198,7 @@ class PlantProcess:
             self._send(f)
         self._last_answer = (seq % SEQ_MOD, frames)
         self.counters.answers += 1
+        self._last_answer_ns = now_ns()
         if self.trajectory is not None:
             self.trajectory.add(seq, applied_s, self.plant, st)
 
@@ -301,9 +306,13 @@ class PlantProcess:
         (self.run_lockstep if self.mode == "lockstep" else self.run_realtime)(stop, seconds)
 
     def summary(self) -> dict:
-        """What the process did, for its exit line."""
+        """What the process did, for its exit line. loop_*: from the first command's arrival to the last answer
+        (in lock step: the closed loop's physics steps per wall second)."""
+        loop_s = max(0, self._last_answer_ns - self._first_command_ns) / NS_PER_S
         out = {"mode": self.mode, "wall_s": round(self._wall_s, 4), "sim_time_s": round(self.state.time_s, 6),
                "steps_per_s": round(self.counters.steps / self._wall_s, 1) if self._wall_s > 0 else 0.0,
+               "loop_wall_s": round(loop_s, 4),
+               "loop_steps_per_s": round(self.counters.steps / loop_s, 1) if loop_s > 0 else 0.0,
                "estop": self.estop, "watchdog_events": self.watchdog.events, "rejected": self.decoder.rejected,
                "rejected_by_kind": {k: v for k, v in self.decoder.counters.items() if k != "ok" and v},
                "assembler": {k: v for k, v in self.assembler.counters.items() if v}}
