@@ -1,4 +1,4 @@
-"""Subcommands of this package for `redbot-hil` (see redbot_hil/cli.py): `evolve`."""
+"""Subcommands of this package for `redbot-hil` (see redbot_hil/cli.py): `evolve`, `controller`, `set`."""
 from __future__ import annotations
 
 import argparse
@@ -24,6 +24,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object with the result on stdout")
     p.add_argument("--plot", metavar="DIR", help="write Fig. 3/5/6/7b PNGs (runs the frequency and phase sweeps)")
     p.set_defaults(func=run_evolve)
+    _register_controller(sub)
+    _register_set(sub)
 
 
 class _Progress:
@@ -116,4 +118,109 @@ def run_evolve(args: argparse.Namespace) -> int:
             line += f", MSE hip {res.mse_hip_deg2:.2f} deg^2, knee {res.mse_knee_deg2:.2f} deg^2"
         print(line)
         print(f"wrote {args.out}")
+    return 0
+
+
+# -- `controller` and `set` (the controller process and its live re-configuration) ----------------
+
+
+def _register_controller(sub: argparse._SubParsersAction) -> None:
+    from bus.roleargs import add_common_args
+
+    p = sub.add_parser("controller", help="run the controller process (network -> servo commands on the bus)",
+                       description="Tick loop on absolute deadlines (realtime) or command by command (lockstep); "
+                                   "prints READY controller, then one JSON report line at exit.")
+    add_common_args(p)
+    p.add_argument("--params", metavar="FILE",
+                   help="evolved parameter file (default: controller.params, else the bundled 1.5 Hz human gait)")
+    p.add_argument("--seconds", type=float, metavar="S",
+                   help="stop after S s (wall time in realtime, plant time in lockstep); default: until SIGTERM")
+    p.add_argument("--record", metavar="FILE", help="record every frame sent and received (.log, .blf, ...)")
+    p.add_argument("--sched-fifo", action="store_true", help="ask for SCHED_FIFO (also controller.sched_fifo)")
+    p.add_argument("--spin-us", type=float, metavar="US", help="busy-wait this long before each deadline (default 200)")
+    p.add_argument("--blend-s", type=float, metavar="S", help="cross-fade length of a live network swap (default 0.3)")
+    p.add_argument("--no-reconfig", action="store_true", help="do not start the re-configuration worker")
+    p.set_defaults(func=run_controller)
+
+
+def _register_set(sub: argparse._SubParsersAction) -> None:
+    from bus.roleargs import add_common_args
+
+    p = sub.add_parser("set", help="ask a running controller for a new gait (sends a GAIT_SET frame)",
+                       description="Sends GAIT_SET on redbot/<id>/gait/set; the controller re-evolves and swaps "
+                                   "the network in without a jump. Use --connect to reach the controller.")
+    add_common_args(p)
+    p.add_argument("--freq", type=float, required=True, metavar="HZ", help="stepping frequency (the network reaches 0.5..3.5 Hz)")
+    p.add_argument("--phase", type=float, required=True, metavar="DEG", help="knee lag after the hip (1..175 deg)")
+    p.add_argument("--request-id", type=int, metavar="N", help="0..255 (default: random)")
+    p.add_argument("--wait", type=float, default=0.0, metavar="S",
+                   help="wait up to S s for the controller's answer (swapped, rejected or failed)")
+    p.add_argument("--json", action="store_true", help="print the answers as one JSON object")
+    p.set_defaults(func=run_set)
+
+
+def run_controller(args: argparse.Namespace) -> int:
+    from redbot_hil.cli import UsageError
+
+    from bus.roleargs import config_from_args
+    from bus.transport import TransportError
+    from controller.params import ParamsError, load_params
+    from controller.process import SPIN_US_DEFAULT, ControllerProcess, resolve_params_path
+
+    cfg = config_from_args(args)
+    for name, low, high in (("seconds", 0.0, 1e9), ("spin_us", 0.0, 100_000.0), ("blend_s", 0.0, 60.0)):
+        v = getattr(args, name)
+        if v is not None and not (low <= v <= high and (v > 0 or name == "spin_us")):
+            raise UsageError(f"--{name.replace('_', '-')} {v}: must be {'>= 0' if name == 'spin_us' else '> 0'} "
+                             f"and at most {high:g}")
+    path = resolve_params_path(cfg, args.params)
+    try:
+        params = load_params(path)
+    except ParamsError as e:
+        raise UsageError(str(e)) from None
+    try:
+        proc = ControllerProcess(cfg, params, seconds=args.seconds,
+                                 spin_us=SPIN_US_DEFAULT if args.spin_us is None else args.spin_us,
+                                 record=args.record, blend_s=args.blend_s, reconfig=not args.no_reconfig)
+    except (TransportError, ValueError, KeyError) as e:   # port in use, servo map vs config, bad log name
+        raise UsageError(str(e).splitlines()[0] if str(e) else type(e).__name__) from None
+    return proc.run(sched_fifo=args.sched_fifo or cfg.controller.sched_fifo)
+
+
+def run_set(args: argparse.Namespace) -> int:
+    import random
+
+    from redbot_hil.cli import UsageError
+
+    from bus.codec import FrameError
+    from bus.roleargs import config_from_args
+    from bus.transport import TransportError, open_transport
+    from controller.reconfig import request_gait
+
+    cfg = config_from_args(args)
+    rid = random.randrange(256) if args.request_id is None else args.request_id
+    if not 0 <= rid <= 255:
+        raise UsageError(f"--request-id {rid}: must be 0..255")
+    if not (args.wait == args.wait and 0 <= args.wait <= 3600):
+        raise UsageError(f"--wait {args.wait}: must be 0..3600 s")
+    try:
+        tr = open_transport(cfg, "set", subscribe=("gait/set",) if args.wait > 0 else ())
+    except TransportError as e:
+        raise UsageError(str(e)) from None
+    try:
+        matched, answers = request_gait(tr, cfg.robot_id, args.freq, args.phase, rid, wait_s=args.wait)
+    except FrameError as e:   # frequency or phase outside what the frame carries
+        raise UsageError(str(e)) from None
+    finally:
+        tr.close()
+    states = [a.state.name.lower() for a in answers]
+    if args.json:
+        print(json.dumps({"request_id": rid, "freq_hz": args.freq, "phase_deg": args.phase, "matched": matched,
+                          "answers": states}))
+    else:
+        print(f"GAIT_SET request {rid}: {args.freq} Hz, {args.phase} deg sent"
+              + ("" if matched else " (no controller subscribed yet)")
+              + (f"; answers: {', '.join(states) or 'none'}" if args.wait > 0 else ""))
+    if args.wait > 0:
+        return 0 if states and states[-1] == "swapped" else 1
     return 0

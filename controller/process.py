@@ -1,0 +1,271 @@
+"""The controller process: the tick loop of controller.loop on the bus, in real time or lock step (notes/LOOP.md).
+
+Real time: `bus.clock.Deadlines(1 / tick_hz)`; every tick: record the lateness (TICK_TIMING every
+4 ticks), step the network (a command on the last tick of each command period), drain received
+frames with recv(0) (never blocks a tick), poll the re-configuration worker; STATUS_CONTROLLER at
+10 Hz. A stall of more than STALL_PERIODS periods skips the deadlines already past (each counted
+missed) instead of running a burst of late ticks. The plant may disappear and come back (kill -9
+and restart): the loop keeps ticking and sending, and the report counts the feedback gaps.
+
+Lock step: step ticks_per_command ticks, send command k, wait (wall clock) for the feedback
+answering k, resending k after each 1 s without it (counted); no deadlines, no TICK_TIMING.
+`--seconds` is then plant time (commands x command period).
+
+Wake-up: `Deadlines` sleeps until `spin_us` before the deadline, then busy-waits. Measured on
+this host (2 shared cores, 1 kHz, 10 s runs, controller alone, bench/bench_reconfig.py --spin):
+see SPIN_US_DEFAULT below for the figures that set it.
+
+SCHED_FIFO (controller.sched_fifo or --sched-fifo): requested with os.sched_setscheduler; the
+report says whether it took (it needs CAP_SYS_NICE / an rtprio limit). gc.freeze() after start-up
+keeps the long-lived objects out of the cyclic collector's passes.
+
+stdout: `READY controller` once the transport is open and the network loaded, then (at exit) one
+JSON line with the run's figures (`report()`); bad input: one line on stderr, exit code 2.
+"""
+from __future__ import annotations
+
+import gc
+import json
+import os
+import signal
+import sys
+import threading
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from bus.clock import NS_PER_S, Deadlines, now_ns
+from bus.codec import encode
+from controller.loop import ControllerCore, status_every_ticks, ticks_per_command
+
+# Wake-up spin before each deadline. Measured (see module docstring): sleeping to the deadline
+# without a spin wakes 50-80 us late (time.sleep overshoot, p50), a 200 us spin brings p50 to ~1 us
+# and p99 down by about the same amount, at the price of ~20 % of a core at 1 kHz.
+SPIN_US_DEFAULT = 200.0
+STALL_PERIODS = 10          # later than this: skip the missed deadlines instead of catching up
+LOCKSTEP_TIMEOUT_S = 1.0    # resend a command whose feedback has not come in this long
+FIFO_PRIORITY = 50
+MAX_DRAIN = 256             # frames taken per tick at most (the rest wait for the next tick)
+LOOP_LOST_PERIODS = 10      # no feedback for this many command periods: the loop counts as lost
+
+
+class Stop:
+    """Set by SIGTERM/SIGINT; the loops check it every tick."""
+
+    def __init__(self):
+        self.event = threading.Event()
+
+    def install(self) -> None:
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(sig, lambda *_: self.event.set())
+
+    def __bool__(self) -> bool:
+        return self.event.is_set()
+
+
+def try_sched_fifo(priority: int = FIFO_PRIORITY) -> dict:
+    """Ask for SCHED_FIFO; {'requested': True, 'taken': bool, 'priority'|'error': ...}."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as e:
+        return {"requested": True, "taken": False, "error": getattr(e, "strerror", None) or str(e)}
+    taken = os.sched_getscheduler(0) == os.SCHED_FIFO
+    return {"requested": True, "taken": taken, "priority": priority}
+
+
+class LatencyHistogram:
+    """Exact 1 us histogram up to max_us (larger values in the last bin, the max kept exactly)."""
+
+    def __init__(self, max_us: int = 100_000):
+        self.counts = np.zeros(max_us + 1, dtype=np.int64)
+        self.n = 0
+        self.max_ns = 0
+
+    def add(self, ns: int) -> None:
+        us = ns // 1000
+        self.counts[0 if us < 0 else min(us, self.counts.size - 1)] += 1
+        self.n += 1
+        if ns > self.max_ns:
+            self.max_ns = ns
+
+    def summary(self) -> dict:
+        if self.n == 0:
+            return {"n": 0}
+        cum = np.cumsum(self.counts)
+        q = {f"p{p:g}": int(np.searchsorted(cum, p / 100.0 * self.n)) for p in (50, 90, 99, 99.9)}
+        return {"n": self.n, **q, "max": self.max_ns // 1000}
+
+
+class ControllerProcess:
+    """Owns the transport, the core, the re-configuration and the loop; run() returns the exit code."""
+
+    def __init__(self, cfg, params, *, seconds: float | None = None, spin_us: float = SPIN_US_DEFAULT,
+                 record: str | None = None, blend_s: float | None = None, reconfig: bool = True, out=None):
+        from bus.transport import open_transport
+        from controller.reconfig import BLEND_S, BlendedSource, Reconfigurator, period_of
+        from controller.servo_out import NetworkStepper
+
+        self.cfg = cfg
+        self.out = out or sys.stdout
+        self.seconds = seconds
+        self.spin_us = spin_us
+        self.mode = cfg.mode
+        c = cfg.controller
+        self.tick_hz, self.command_hz = c.tick_hz, c.command_hz
+        self.tpc = ticks_per_command(c.tick_hz, c.command_hz)
+        self.period_s = 1.0 / c.tick_hz
+        stepper = NetworkStepper(params, dt_s=self.period_s)
+        self.source = BlendedSource(stepper, period_of(params), BLEND_S if blend_s is None else blend_s)
+        self.recorder = None
+        if record:
+            from bus.recording import Recorder
+
+            self.recorder = Recorder(record)
+        self.transport = open_transport(cfg, "controller", record_to=self.recorder)
+        self.core = ControllerCore(self.source, params.servo_map, cfg.servos, cfg.robot_id, self.tpc,
+                                   self.transport.send, self.period_s)
+        self.reconf = Reconfigurator(params, self.source, cfg.robot_id, lambda f: self.transport.send(encode(f)),
+                                     start=reconfig) if reconfig else None
+        if self.reconf is not None:
+            self.core.on_gait_set = self.reconf.on_gait_set
+        self.lateness = LatencyHistogram()
+        self.sched = {"requested": False, "taken": False}
+        self.stop = Stop()
+        self.loop_lost = 0          # times the feedback stopped for LOOP_LOST_PERIODS command periods
+        self.loop_resumed = 0       # times it came back after that
+        self._lost = False
+        self._lost_at_ns = 0
+        self.t_start_ns = 0
+        self.t_end_ns = 0
+
+    # -- the loops ------------------------------------------------------------------------------
+    def _drain(self) -> None:
+        recv, on_raw = self.transport.recv, self.core.on_raw
+        for _ in range(MAX_DRAIN):
+            raw = recv(0)
+            if raw is None:
+                return
+            on_raw(raw)
+
+    def _watch_loop(self, t_ns: int) -> None:
+        fb_ns = self.core.last_feedback_ns
+        if self._lost:
+            if fb_ns > self._lost_at_ns:
+                self._lost = False
+                self.loop_resumed += 1
+        elif fb_ns and t_ns - fb_ns > LOOP_LOST_PERIODS * NS_PER_S / self.command_hz:
+            self._lost = True
+            self._lost_at_ns = t_ns
+            self.loop_lost += 1
+
+    def run_realtime(self) -> None:
+        core, reconf = self.core, self.reconf
+        dl = Deadlines(self.period_s, spin_s=self.spin_us * 1e-6)
+        stall_ns = STALL_PERIODS * dl.period_ns
+        status_every = status_every_ticks(self.tick_hz)
+        end_ns = None if self.seconds is None else dl.start_ns + int(self.seconds * NS_PER_S)
+        hist = self.lateness
+        while not self.stop:
+            late = dl.wait()
+            if late > stall_ns:
+                core.count_missed(dl.skip_missed())
+            core.record_lateness(late)
+            hist.add(late)
+            core.tick()
+            self._drain()
+            if reconf is not None:
+                reconf.poll()
+            if core.counters.ticks % status_every == 0:
+                core.send_status()
+                t = now_ns()
+                self._watch_loop(t)
+                if end_ns is not None and t >= end_ns:
+                    break
+            elif end_ns is not None and core.counters.ticks % 64 == 0 and now_ns() >= end_ns:
+                break
+
+    def run_lockstep(self) -> None:
+        core, reconf, tr = self.core, self.reconf, self.transport
+        n_commands = None if self.seconds is None else int(round(self.seconds * self.command_hz))
+        status_ns = int(NS_PER_S / 10)
+        next_status = now_ns()
+        timeout_ns = int(LOCKSTEP_TIMEOUT_S * NS_PER_S)
+        while not self.stop:
+            seq = None
+            while seq is None:
+                seq = core.tick()
+            sent = now_ns()
+            while not core.feedback_answers(seq) and not self.stop:
+                raw = tr.recv(0.05)
+                if raw is not None:
+                    core.on_raw(raw)
+                    continue
+                if now_ns() - sent >= timeout_ns:
+                    core.resend()
+                    sent = now_ns()
+            if reconf is not None:
+                reconf.poll()
+            t = now_ns()
+            if t >= next_status:
+                core.send_status()
+                next_status = t + status_ns
+            if n_commands is not None and core.counters.commands >= n_commands:
+                break
+
+    def run(self, sched_fifo: bool = False) -> int:
+        if sched_fifo:
+            self.sched = try_sched_fifo()
+            print(f"controller: SCHED_FIFO {'taken, priority ' + str(FIFO_PRIORITY) if self.sched['taken'] else 'not taken: ' + str(self.sched.get('error'))}",
+                  file=sys.stderr, flush=True)
+        self.stop.install()
+        gc.collect()
+        gc.freeze()
+        print("READY controller", file=self.out, flush=True)
+        self.t_start_ns = now_ns()
+        try:
+            if self.mode == "lockstep":
+                self.run_lockstep()
+            else:
+                self.run_realtime()
+        finally:
+            self.t_end_ns = now_ns()
+            self.close()
+        print(json.dumps(self.report()), file=self.out, flush=True)
+        return 0
+
+    def close(self) -> None:
+        if self.reconf is not None:
+            self.reconf.close()
+        self.transport.close()
+        if self.recorder is not None:
+            self.recorder.close()
+
+    def report(self) -> dict:
+        c = self.core.counters
+        lat_loop = self.core.loop_latency_ns
+        loop = {}
+        if lat_loop:
+            a = np.asarray(lat_loop) / 1000.0
+            loop = {"n": int(a.size), "p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)),
+                    "max": float(a.max())}
+        return {
+            "role": "controller", "mode": self.mode, "duration_s": (self.t_end_ns - self.t_start_ns) / NS_PER_S,
+            "tick_hz": self.tick_hz, "command_hz": self.command_hz, "spin_us": self.spin_us, **asdict(c),
+            "tick_lateness_us": self.lateness.summary() if self.mode == "realtime" else None,
+            "loop_latency_us": loop, "loop_lost": self.loop_lost, "loop_resumed": self.loop_resumed,
+            "last_feedback_seq": None if self.core.last_feedback is None else self.core.last_feedback.seq,
+            "decoder": dict(self.core.decoder.counters), "assembler": dict(self.core.assembler.counters),
+            "transport": self.transport.counters.as_dict(), "sched_fifo": self.sched,
+            "reconfig": None if self.reconf is None else self.reconf.report(),
+        }
+
+
+def resolve_params_path(cfg, cli_path: str | None) -> Path:
+    from controller.params import bundled_params_path
+
+    if cli_path:
+        return Path(cli_path)
+    if cfg.controller.params:
+        return Path(cfg.controller.params)
+    return bundled_params_path()

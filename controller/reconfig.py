@@ -1,0 +1,469 @@
+"""Live re-configuration: re-evolve the network for a new gait beside the tick loop and swap it in smoothly.
+
+A GAIT_SET request (bus.frames.GaitSetFrame, from `redbot-hil set`) is checked against what the
+network reaches (controller.stages.check_targets: 0.5..3.5 Hz, knee lag 1..175 deg); a bad one is
+answered REJECTED and counted. A good one goes to a worker process (multiprocessing, spawn
+context, niced), which runs the frequency and gait stages of controller.stages.StagedEvolution with
+the current network as the trial, and, when the current params were fitted to a joint profile
+(target.profile, e.g. the bundled human gait), the hip and knee profile stages too: measured at
+2 Hz from the bundled 1.5 Hz gait, frequency + gait alone leave the pools with gains fitted to the
+old period (hip -36..74 deg, up to 47 deg per 20 ms command), with the profile stages the joint
+ranges stay human (hip -3..43 deg, <= 10 deg per command) for about 1 s more of evolution. It builds a NetworkStepper of the result and warms it up (2 periods,
+then up to its next phase mark), and sends the pickled stepper back. The
+tick loop only ever polls a queue, so the evolution never delays a tick.
+
+Swap without a jump (`BlendedSource`): the offered stepper sits just after its phase mark (its
+left hip angle rising through the middle of its range, `RisingCrossing`). At the tick where the
+running network passes its own mark, both networks are at the same phase of their cycles; from the next tick both are stepped and the commanded joint angles are cross-faded,
+angle = (1 - w) old + w new, with w a raised cosine from 0 to 1 over `blend_s`; after that the new
+network runs alone. Phase matching makes old and new nearly equal when the fade starts, and the
+raised cosine has zero slope at both ends, so the per-command change stays within what either
+network does on its own (tests/test_reconfig.py measures it).
+
+API:
+    check_request(freq_hz, phase_deg) -> str | None         why a target is rejected, or None
+    evolve_stepper(params, freq_hz, phase_deg, seed=0) -> Evolved   (what the worker runs; in-process use OK)
+    BlendedSource(stepper, period_s, blend_s=...)  .step() -> angles rad, .offer(stepper, period_s, tag)
+    Reconfigurator(params, robot_id, answer, ...)  .on_gait_set(frame), .poll(), .close(), .counters
+"""
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+import os
+import pickle
+import queue
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from bus.clock import now_ns
+from bus.frames import GaitSetFrame, GaitSetState, stamp_us_from_ns
+
+BLEND_S = 0.3               # cross-fade length (measured: tests/test_reconfig.py)
+WARMUP_PERIODS = 2          # start-up transient of a fresh network, as controller.stages discards
+
+
+def check_request(freq_hz: float, phase_deg: float) -> str | None:
+    """Why the network cannot be evolved for this target (one line), or None when it can."""
+    from controller.stages import check_targets
+
+    try:
+        check_targets(float(freq_hz), float(phase_deg))
+    except ValueError as e:
+        return str(e)
+    return None
+
+
+def period_of(params) -> float:
+    """Walking period (s) the params were evolved for (achieved frequency, else target, else 1 Hz)."""
+    for d in (params.achieved or {}, params.target or {}):
+        f = d.get("frequency_hz")
+        if f:
+            return 1.0 / float(f)
+    return 1.0
+
+
+class RisingCrossing:
+    """True on the tick a joint angle rises through the middle of its last cycle's range (the phase mark).
+
+    The middle and a hysteresis of a quarter of the range come from the previous cycle (min and max
+    between two marks); the first `learn_ticks` only learn them, and a cycle without a mark for
+    2 * learn_ticks (the range came from a start-up transient) is learnt again. The same rule on both networks
+    marks the same phase of their cycles, whatever their periods and profile shifts.
+    """
+
+    def __init__(self, joint: int, learn_ticks: int):
+        self.joint = joint
+        self.learn_ticks = max(1, learn_ticks)
+        self.n = 0
+        self.mid = self.hyst = None
+        self.lo = math.inf
+        self.hi = -math.inf
+        self.armed = False
+        self._since = 0
+
+    def update(self, angles) -> bool:
+        a = float(angles[self.joint])
+        self.n += 1
+        self._since += 1
+        self.lo, self.hi = min(self.lo, a), max(self.hi, a)
+        if self.mid is None or self._since >= 2 * self.learn_ticks:
+            if self._since >= self.learn_ticks:
+                self._new_cycle()
+            return False
+        if a < self.mid - self.hyst:
+            self.armed = True
+        elif self.armed and a >= self.mid:
+            self._new_cycle()
+            return True
+        return False
+
+    def _new_cycle(self) -> None:
+        self.mid, self.hyst = 0.5 * (self.lo + self.hi), 0.25 * (self.hi - self.lo)
+        self.lo, self.hi, self.armed, self._since = math.inf, -math.inf, False, 0
+
+
+def mark_joint(joint_names) -> int:
+    """The joint whose phase is matched: the left hip when there is one."""
+    names = list(joint_names)
+    return names.index("left_hip") if "left_hip" in names else 0
+
+
+@dataclass
+class Evolved:
+    """What the worker sends back: the new network, warmed up to just after its phase mark."""
+
+    stepper_pickle: bytes
+    params_dict: dict
+    period_s: float
+    frequency_hz: float
+    phase_deg: float
+    wall_s: float
+
+
+def evolve_stepper(params, freq_hz: float, phase_deg: float, seed: int = 0) -> Evolved:
+    """Frequency + gait stages from the current network, then a warmed-up stepper of the result.
+
+    Raises controller.stages.EvolutionError when no network oscillates or the knee does not lag."""
+    import time
+
+    from controller import fitness as fit
+    from controller.params import NetworkParams
+    from controller.servo_out import NetworkStepper
+    from controller.stages import EvolutionError, StagedEvolution
+
+    t0 = time.perf_counter()
+    ev = StagedEvolution(params.network, freq_hz, phase_deg, seed=seed, dt_s=params.dt_s)
+    g, r_freq = ev.run_frequency(params.genes, trial=params.genes)
+    if r_freq.fitness >= fit.NO_OSCILLATION_S2:
+        raise EvolutionError(f"no network oscillates at {freq_hz} Hz (best fitness {r_freq.fitness:.3g})")
+    g, r_gait = ev.run_gait(g)
+    if r_gait.fitness >= fit.KNEE_LEADS_DEG2:
+        raise EvolutionError(f"no network has a knee burst that lags the hip (best gait fitness {r_gait.fitness:.3g})")
+    stages = [r_freq.to_dict(), r_gait.to_dict()]
+    mse = {"mse_hip_deg2": None, "mse_knee_deg2": None}
+    target = {"frequency_hz": float(freq_hz), "phase_deg": float(phase_deg), "profile": None}
+    profile = _profile_of(params)
+    if profile is not None:   # without the profile stages the pools keep gains fitted at the old period
+        hip_ref, knee_ref = profile.resample(fit.N_PROFILE)
+        g, rs, info = ev.run_profile(g, hip_ref, knee_ref)
+        stages += [r.to_dict() for r in rs]
+        mse = {"mse_hip_deg2": info["mse_hip_deg2"], "mse_knee_deg2": info["mse_knee_deg2"]}
+        target.update(profile=profile.source, profile_shift_samples=info["shift"])
+    m = ev.measure(g)[0]
+    new = NetworkParams(topology=params.topology, genes=g, t_reset_s=ev.t_reset_s, tau_s=params.tau_s, c=params.c,
+                        dt_s=params.dt_s, topology_ref=params.topology_ref,
+                        target=target,
+                        achieved={"frequency_hz": m["hc"].frequency_hz,
+                                  "frequency_paper_hz": m["hc"].frequency_paper_hz, "phase_deg": m["phase_deg"], **mse},
+                        servo_map=params.servo_map, stages=stages, seed=seed)
+    period_s = 1.0 / m["hc"].frequency_hz if m["hc"].frequency_hz else 1.0 / freq_hz
+    st = NetworkStepper(new)
+    per = int(round(period_s / st.dt_s))
+    mark = RisingCrossing(mark_joint(st.joint_names), per)
+    warm = WARMUP_PERIODS * per
+    for k in range(warm + 2 * per):
+        if mark.update(st.step()) and k >= warm:
+            break
+    else:
+        raise EvolutionError("the evolved network's hip angle does not cycle after its warm-up")
+    return Evolved(pickle.dumps(st), new.to_dict(), period_s, float(m["hc"].frequency_hz), float(m["phase_deg"]),
+                   time.perf_counter() - t0)
+
+
+def _profile_of(params):
+    """The joint profile the params were evolved to (target.profile: 'human' or a CSV), if it still loads."""
+    from controller.gaitdata import GaitDataError, load_profile
+
+    name = (params.target or {}).get("profile")
+    if not name:
+        return None
+    try:
+        return load_profile(name)
+    except (GaitDataError, OSError):
+        return None
+
+
+class BlendedSource:
+    """The controller's angle source: one network, or two cross-faded while a new one is swapped in."""
+
+    def __init__(self, stepper, period_s: float, blend_s: float = BLEND_S):
+        self.current = stepper
+        self.joint_names = list(stepper.joint_names)
+        self.blend_s = blend_s
+        self.dt_s = stepper.dt_s
+        self._mark = RisingCrossing(mark_joint(self.joint_names), int(round(period_s / self.dt_s)))
+        self._offer = None        # (stepper, period_s, tag) waiting for the phase-matched tick
+        self._next = None         # (stepper, period_s, tag) being faded in
+        self._k = 0
+        self._n = max(1, int(round(blend_s / self.dt_s)))
+        self.ticks = 0
+        self.swaps: list[dict] = []   # {tag, offered_tick, blend_start_tick, done_tick}
+        self.on_swapped: Callable[[object], None] | None = None
+        self._offered_tick = 0
+
+    @property
+    def busy(self) -> bool:
+        return self._offer is not None or self._next is not None
+
+    def offer(self, stepper, period_s: float, tag=None) -> None:
+        """Swap `stepper` in (it must sit just after its phase mark); replaces an earlier offer."""
+        if list(stepper.joint_names) != self.joint_names:
+            raise ValueError(f"new network drives joints {stepper.joint_names}, not {self.joint_names}")
+        self._offer = (stepper, period_s, tag)
+        self._offered_tick = self.ticks
+
+    def step(self) -> np.ndarray:
+        self.ticks += 1
+        old = self.current.step()
+        mark = self._mark.update(old)
+        if self._next is not None:
+            new_st, period_s, tag = self._next
+            new = new_st.step()
+            self._k += 1
+            w = 0.5 - 0.5 * math.cos(math.pi * self._k / self._n)
+            out = (1.0 - w) * old + w * new
+            if self._k >= self._n:
+                self.current = new_st
+                self._mark = RisingCrossing(self._mark.joint, int(round(period_s / self.dt_s)))
+                self._next = None
+                self.swaps[-1]["done_tick"] = self.ticks
+                if self.on_swapped is not None:
+                    self.on_swapped(tag)
+            return out
+        if mark and self._offer is not None:
+            self._next, self._offer, self._k = self._offer, None, 0
+            self.swaps.append({"tag": self._next[2], "offered_tick": self._offered_tick,
+                               "blend_start_tick": self.ticks + 1, "done_tick": None})
+        return old
+
+
+def _worker_main(req_q, res_q, parent_pid: int) -> None:  # pragma: no cover - runs in the worker process
+    """Worker process: evolve each request; exits when told (None) or when the controller is gone."""
+    try:
+        os.nice(10)   # the tick loop has priority over the evolution on a shared core
+    except OSError:
+        pass
+    from controller.params import params_from_dict
+    from controller.stages import EvolutionError
+
+    try:  # load numba's cached kernels now, not at the first request
+        from controller import ifa
+        from controller.network import Network, load_topology
+
+        net = Network(load_topology("redbot"))
+        ifa.simulate(net.population(net.default_genes, 0.5)[0], 0.01)
+    except Exception:
+        pass
+    res_q.put(("ready", None, None))
+    while True:
+        try:
+            req = req_q.get(timeout=0.5)
+        except queue.Empty:
+            if os.getppid() != parent_pid:
+                return
+            continue
+        except (EOFError, OSError, KeyboardInterrupt):
+            return
+        if req is None:
+            return
+        tag, params_dict, freq_hz, phase_deg, seed = req
+        try:
+            res = evolve_stepper(params_from_dict(params_dict, "<controller>"), freq_hz, phase_deg, seed)
+            res_q.put(("ok", tag, res))
+        except EvolutionError as e:
+            res_q.put(("failed", tag, str(e)))
+        except Exception as e:  # any other failure is reported to the controller, never a dead worker
+            res_q.put(("failed", tag, f"{type(e).__name__}: {e}"))
+
+
+@dataclass
+class ReconfigCounters:
+    requests: int = 0
+    rejected: int = 0
+    accepted: int = 0
+    superseded: int = 0
+    swapped: int = 0
+    failed: int = 0
+    last_request_id: int | None = None
+    last_swapped_id: int | None = None
+    events: list[dict] = field(default_factory=list)
+
+
+class Reconfigurator:
+    """GAIT_SET handling in the controller process: validate, evolve in a worker, offer to the BlendedSource.
+
+    `answer(GaitSetFrame)` sends the controller's answers (ACCEPTED, REJECTED, SWAPPED, FAILED, same
+    request id and target). One evolution runs at a time; a request arriving meanwhile waits, and a
+    newer one supersedes a waiting one (answered REJECTED, counted `superseded`).
+    """
+
+    def __init__(self, params, source: BlendedSource, robot_id: int, answer: Callable[[GaitSetFrame], None],
+                 seed: int = 0, clock_ns: Callable[[], int] = now_ns, start: bool = True):
+        self.params = params
+        self.source = source
+        self.robot_id = robot_id
+        self.answer = answer
+        self.seed = seed
+        self.clock_ns = clock_ns
+        self.counters = ReconfigCounters()
+        self._ctx = mp.get_context("spawn")
+        self._req_q = self._res_q = self._proc = None
+        self._running = None      # request being evolved
+        self._waiting = None      # next request
+        self._swapping = None     # request whose network is offered / fading in
+        self.worker_ready = False
+        source.on_swapped = self._swapped
+        if start:
+            self.start()
+
+    def start(self, wait_ready_s: float = 60.0) -> bool:
+        """Start the worker and wait until it has imported and warmed up (so its start-up CPU burst
+        is over before the tick loop runs); True when it said so in time."""
+        if self._proc is not None:
+            return self.worker_ready
+        self._req_q, self._res_q = self._ctx.Queue(), self._ctx.Queue()
+        self._proc = self._ctx.Process(target=_worker_main, args=(self._req_q, self._res_q, os.getpid()),
+                                       name="redbot-reconfig", daemon=True)
+        self._proc.start()
+        end = now_ns() + int(wait_ready_s * 1e9)
+        while not self.worker_ready and self._proc.is_alive() and now_ns() < end:
+            try:
+                msg = self._res_q.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            self.worker_ready = msg[0] == "ready"
+        return self.worker_ready
+
+    def _reply(self, req: GaitSetFrame, state: GaitSetState) -> None:
+        f = GaitSetFrame(self.robot_id, min(max(req.freq_hz, 0.0), 65.535), min(max(req.phase_deg, 0.0), 360.0),
+                         req.request_id, stamp_us_from_ns(self.clock_ns()), state)
+        self.counters.events.append({"request_id": req.request_id, "state": state.name, "t_ns": self.clock_ns(),
+                                     "freq_hz": req.freq_hz, "phase_deg": req.phase_deg})
+        try:
+            self.answer(f)
+        except Exception:
+            pass
+
+    def on_gait_set(self, frame: GaitSetFrame) -> None:
+        c = self.counters
+        c.requests += 1
+        c.last_request_id = frame.request_id
+        if check_request(frame.freq_hz, frame.phase_deg) is not None:
+            c.rejected += 1
+            self._reply(frame, GaitSetState.REJECTED)
+            return
+        if self._running is None:
+            self._dispatch(frame)
+        else:
+            if self._waiting is not None:
+                c.superseded += 1
+                self._reply(self._waiting, GaitSetState.REJECTED)
+            self._waiting = frame
+
+    def _dispatch(self, frame: GaitSetFrame) -> None:
+        self._running = frame
+        self.counters.accepted += 1
+        self._req_q.put((frame.request_id, self.params.to_dict(), frame.freq_hz, frame.phase_deg, self.seed))
+        self._reply(frame, GaitSetState.ACCEPTED)
+
+    def poll(self) -> None:
+        """Once per tick: take a finished evolution (non-blocking) and offer its network."""
+        if self._running is None or self._res_q is None:
+            return
+        try:
+            status, tag, payload = self._res_q.get_nowait()
+        except queue.Empty:
+            return
+        if status == "ready":
+            self.worker_ready = True
+            return
+        req, self._running = self._running, None
+        if status == "ok":
+            from controller.params import params_from_dict
+
+            st = pickle.loads(payload.stepper_pickle)
+            self.params = params_from_dict(payload.params_dict, "<evolved>")
+            self._swapping = (req, payload)
+            self.source.offer(st, payload.period_s, tag=req.request_id)
+        else:
+            self.counters.failed += 1
+            self.counters.events.append({"request_id": req.request_id, "error": payload})
+            self._reply(req, GaitSetState.FAILED)
+        if self._waiting is not None:
+            nxt, self._waiting = self._waiting, None
+            self._dispatch(nxt)
+
+    def _swapped(self, tag) -> None:
+        if self._swapping is None:
+            return
+        req, payload = self._swapping
+        self._swapping = None
+        self.counters.swapped += 1
+        self.counters.last_swapped_id = req.request_id
+        self._reply(req, GaitSetState.SWAPPED)
+        self.counters.events[-1].update(achieved_hz=payload.frequency_hz, achieved_phase_deg=payload.phase_deg,
+                                        evolve_wall_s=round(payload.wall_s, 3))
+
+    @property
+    def worker_pid(self) -> int | None:
+        return None if self._proc is None else self._proc.pid
+
+    def close(self, timeout_s: float = 0.5) -> None:
+        """Stop the worker (asked first, then terminated, then killed): no process is left behind."""
+        p, self._proc = self._proc, None
+        if p is None:
+            return
+        try:
+            self._req_q.put(None)
+        except (OSError, ValueError):
+            pass
+        p.join(timeout_s / 2)
+        if p.is_alive():
+            p.terminate()
+            p.join(timeout_s / 2)
+        if p.is_alive():
+            p.kill()
+            p.join(0.2)
+        for q in (self._req_q, self._res_q):
+            q.cancel_join_thread()
+            q.close()
+
+    def report(self) -> dict:
+        c = self.counters
+        return {"requests": c.requests, "rejected": c.rejected, "accepted": c.accepted, "superseded": c.superseded,
+                "swapped": c.swapped, "failed": c.failed, "last_request_id": c.last_request_id,
+                "last_swapped_id": c.last_swapped_id, "swaps": self.source.swaps, "events": c.events,
+                "frequency_hz": 1.0 / period_of(self.params)}
+
+
+def request_gait(transport, robot_id: int, freq_hz: float, phase_deg: float, request_id: int,
+                 wait_s: float = 0.0, match_timeout_s: float = 2.0) -> tuple[bool, list[GaitSetFrame]]:
+    """Send one GAIT_SET request (what `redbot-hil set` does); with wait_s > 0 collect the controller's
+    answers to it until SWAPPED, REJECTED or FAILED or until wait_s passes.
+
+    Returns (a subscriber was there when it was sent, the answers). Zenoh: sent after a subscriber
+    matches or match_timeout_s; CAN: at once."""
+    from bus.codec import Decoder, encode
+    from bus.ids import Function, make_id
+
+    frame = GaitSetFrame(robot_id, freq_hz, phase_deg, request_id, stamp_us_from_ns(now_ns()))
+    raw = encode(frame)
+    matched = transport.wait_matched([make_id(Function.GAIT_SET, robot_id)], match_timeout_s)
+    transport.send(raw)
+    answers: list[GaitSetFrame] = []
+    if wait_s <= 0:
+        return matched, answers
+    dec = Decoder(robot_id=robot_id)
+    end = now_ns() + int(wait_s * 1e9)
+    final = (GaitSetState.SWAPPED, GaitSetState.REJECTED, GaitSetState.FAILED)
+    while (left := end - now_ns()) > 0:
+        got = transport.recv(min(left / 1e9, 0.1))
+        f = None if got is None else dec.decode(got)
+        if isinstance(f, GaitSetFrame) and f.request_id == request_id and f.state != GaitSetState.REQUEST:
+            answers.append(f)
+            if f.state in final:
+                break
+    return matched, answers

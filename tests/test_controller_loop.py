@@ -1,0 +1,198 @@
+"""Controller tick logic without sockets: command rate, seq, clamping, timing frames, feedback and GAIT_SET input."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from bus.codec import decode, encode, encode_feedback
+from bus.config import ServoCalibration, load_config
+from bus.frames import (
+    SEQ_MOD, CommandAssembler, ControllerStatusFrame, GaitSetFrame, GaitSetState, ServoCommandFrame,
+    TickTimingFrame,
+)
+from controller.loop import ControllerCore, ServoMapper, status_every_ticks, ticks_per_command
+from controller.params import ServoMap, bundled_params_path, load_params
+from controller.servo_out import NetworkStepper
+
+CFG = load_config()
+PARAMS = load_params(bundled_params_path())
+
+
+class ScriptedSource:
+    """Joint angles given tick by tick (for the mapping edge cases; the real network is used elsewhere)."""
+
+    def __init__(self, joint_names, rows):
+        self.joint_names = list(joint_names)
+        self.rows = [np.asarray(r, dtype=float) for r in rows]
+        self.k = 0
+
+    def step(self):
+        r = self.rows[min(self.k, len(self.rows) - 1)]
+        self.k += 1
+        return r
+
+
+class Clock:
+    def __init__(self, t_ns=1_000_000_000):
+        self.t_ns = t_ns
+
+    def __call__(self):
+        return self.t_ns
+
+
+def make_core(source=None, tpc=20, servo_map=None, servos=CFG.servos, clock=None, on_gait_set=None):
+    sent = []
+    core = ControllerCore(source or NetworkStepper(PARAMS), servo_map or PARAMS.servo_map, servos, 1, tpc,
+                          sent.append, 1e-3, clock_ns=clock or Clock(), on_gait_set=on_gait_set)
+    return core, sent
+
+
+def commands_of(sent):
+    asm = CommandAssembler(4)
+    out = []
+    for raw in sent:
+        f = decode(raw, limits=CFG.servos)
+        if isinstance(f, ServoCommandFrame):
+            c = asm.add(f)
+            if c is not None:
+                out.append(c)
+    return out, asm
+
+
+def test_one_command_per_period_on_its_last_tick_with_seq_plus_one():
+    core, sent = make_core(tpc=20)
+    ticks_with_command = [k for k in range(1, 401) if core.tick() is not None]
+    assert ticks_with_command == list(range(20, 401, 20))
+    cmds, asm = commands_of(sent)
+    assert [c.seq for c in cmds] == list(range(20))
+    assert asm.counters["incomplete"] == 0 and len(sent) == 2 * 20   # two group frames per 4-servo command
+    assert core.counters.commands == 20 and core.counters.ticks == 400
+
+
+def test_pulses_follow_the_network_through_the_calibration():
+    core, sent = make_core(tpc=10)
+    ref = NetworkStepper(PARAMS)
+    expect = []
+    for k in range(1, 301):
+        core.tick()
+        a = ref.step()
+        if k % 10 == 0:
+            deg = dict(zip(ref.joint_names, np.degrees(a)))
+            expect.append([round(1500 + 10 * deg[s.name]) for s in CFG.servos])
+    cmds, _ = commands_of(sent)
+    got = [list(c.pulse_us) for c in cmds]
+    assert np.max(np.abs(np.array(got) - np.clip(expect, 700, 2300))) <= 1   # rounding only
+    assert len({tuple(g) for g in got}) > 10  # the network moves the joints
+
+
+def test_seq_wraps_on_the_wire_and_stamps_come_from_the_clock():
+    clock = Clock()
+    core, sent = make_core(tpc=1, clock=clock)
+    core.seq = SEQ_MOD - 2
+    for k in range(3):
+        clock.t_ns += 1_000_000
+        core.tick()
+    frames = [decode(r) for r in sent]
+    assert [f.seq for f in frames[::2]] == [SEQ_MOD - 1, 0, 1]
+    assert frames[-1].stamp_us == (clock.t_ns // 1000) % (1 << 24)
+    assert core.sent_ns[1] == clock.t_ns
+
+
+def test_angles_beyond_the_servo_range_are_clamped_and_nan_centres():
+    servos = (ServoCalibration(name="left_hip", min_us=1000, max_us=2000),
+              ServoCalibration(name="right_hip", sign=-1),
+              ServoCalibration(name="left_knee"), ServoCalibration(name="right_knee"))
+    names = ["left_hip", "left_knee", "right_hip", "right_knee"]
+    rows = [[math.radians(300), 0.1, math.radians(300), float("nan")], [-10.0, 0.0, -10.0, 0.0]]
+    core, sent = make_core(ScriptedSource(names, rows), tpc=1, servos=servos)
+    core.tick()
+    core.tick()
+    cmds, _ = commands_of(sent)
+    assert cmds[0].pulse_us == (2000, 700, round(1500 + 10 * math.degrees(0.1)), 1500)
+    assert cmds[1].pulse_us == (1000, 2300, 1500, 1500)
+    assert all(cmds[0].enabled)
+
+
+def test_servo_map_gain_offset_and_undriven_servo_held_at_centre():
+    names = ["left_hip", "left_knee", "right_hip", "right_knee"]
+    servos = tuple(CFG.servos) + (ServoCalibration(name="left_ankle", centre_us=1400, min_us=1000, max_us=2000),)
+    smap = {**PARAMS.servo_map, "left_hip": ServoMap("left_hip", gain=-2.0, offset_deg=5.0)}
+    m = ServoMapper(names, smap, servos)
+    deg = m.angles_deg(np.radians([10.0, 20.0, 30.0, 40.0]))
+    assert deg.tolist() == pytest.approx([-15.0, 30.0, 20.0, 40.0, 0.0])
+    assert m.pulses_us(deg).tolist() == [1350.0, 1800.0, 1700.0, 1900.0, 1400.0]
+    with pytest.raises(ValueError, match="'left_knee'.*'knee_x'"):
+        ServoMapper(names, {**PARAMS.servo_map, "left_knee": ServoMap("knee_x")}, CFG.servos)
+
+
+def test_resend_repeats_seq_and_pulses_with_a_new_stamp():
+    clock = Clock()
+    core, sent = make_core(tpc=5, clock=clock)
+    while core.tick() is None:
+        pass
+    first = [decode(r) for r in sent]
+    clock.t_ns += 1_000_000_000
+    assert core.resend() == 0
+    again = [decode(r) for r in sent[len(first):]]
+    assert [(f.seq, f.pulse_us) for f in again] == [(f.seq, f.pulse_us) for f in first]
+    assert again[0].stamp_us != first[0].stamp_us and core.counters.resends == 1
+
+
+def test_lateness_gives_timing_frames_missed_ticks_and_status():
+    core, sent = make_core()
+    lat_us = [0, 5, 1200, 3, 20000, 7, 8, 999]   # period 1000 us: 1200 and 20000 are missed
+    for us in lat_us:
+        core.record_lateness(us * 1000)
+    frames = [decode(r) for r in sent]
+    assert all(isinstance(f, TickTimingFrame) for f in frames) and [f.seq for f in frames] == [0, 1]
+    assert [list(f.lateness_us) for f in frames] == [[0, 5, 1200, 3], [16383, 7, 8, 999]]
+    st = core.status_frame()
+    assert isinstance(st, ControllerStatusFrame)
+    assert (st.missed_ticks, st.lateness_max_us) == (2, 20000)
+    core.record_lateness(40_000)
+    core.count_missed(5)
+    st2 = decode(encode(core.status_frame()))
+    assert (st2.missed_ticks, st2.lateness_max_us) == (2 + 5, 40)   # the max restarts at each status
+    assert status_every_ticks(1000.0) == 100 and ticks_per_command(1000.0, 50.0) == 20
+    with pytest.raises(ValueError):
+        ticks_per_command(1000.0, 300.0)
+
+
+def test_feedback_is_assembled_and_gives_loop_latency():
+    clock = Clock()
+    core, sent = make_core(tpc=1, clock=clock)
+    core.tick()                          # command seq 0 at t
+    t0 = clock.t_ns
+    for raw in encode_feedback(1, [0.1, 0.2, 0.3, 0.4], True, False, seq=0, stamp_us=0):
+        core.on_raw(type(raw)(raw.can_id, raw.data, t0 + 2_500_000))
+    fb = core.last_feedback
+    assert fb is not None and fb.seq == 0 and fb.contact_left
+    assert fb.angle_deg == pytest.approx((5.7, 11.5, 17.2, 22.9))
+    assert core.loop_latency_ns == [2_500_000]
+    assert core.feedback_answers(0) and not core.feedback_answers(1)
+    core.seq = SEQ_MOD + 3               # running seq beyond the wrap
+    assert not core.feedback_answers(core.seq)
+
+
+def test_gait_set_requests_reach_the_handler_answers_and_bad_frames_do_not():
+    got = []
+    core, _ = make_core(on_gait_set=got.append)
+    core.on_raw(encode(GaitSetFrame(1, 2.0, 45.0, 9, 0)))
+    core.on_raw(encode(GaitSetFrame(1, 2.0, 45.0, 9, 0, GaitSetState.SWAPPED)))   # an answer: not a request
+    core.on_raw(encode(GaitSetFrame(2, 2.0, 45.0, 10, 0)))                        # another robot's
+    bad = encode(GaitSetFrame(1, 2.0, 45.0, 11, 0))
+    core.on_raw(type(bad)(bad.can_id, bad.data[:7]))
+    assert [f.request_id for f in got] == [9]
+    assert core.decoder.counters["foreign_robot"] == 1 and core.decoder.counters["length"] == 1
+
+
+def test_a_failing_transport_does_not_stop_the_ticks():
+    def broken(raw):
+        raise OSError("bus down")
+
+    core = ControllerCore(NetworkStepper(PARAMS), PARAMS.servo_map, CFG.servos, 1, 2, broken, 1e-3)
+    for _ in range(10):
+        core.tick()
+    assert core.counters.commands == 5 and core.counters.send_errors == 10
