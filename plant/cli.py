@@ -96,15 +96,13 @@ def make_plant(config: Config, ankles_driven: bool):
 
 
 def open_recorder(path: str | None):
-    """A bus.recording sink for --record, or None."""
+    """A bus.recording.Recorder for --record (format from the extension: .log, .blf, ...), or None."""
     if path is None:
         return None
+    from bus.recording import Recorder
+
     try:
-        from bus import recording
-    except ImportError:
-        raise _usage_error("--record: bus.recording is not available in this version") from None
-    try:
-        return recording.open_recorder(path)
+        return Recorder(path)
     except (ValueError, OSError) as e:
         raise _usage_error(f"--record {path!r}: {e}") from None
 

@@ -10,6 +10,7 @@ import socket
 import subprocess
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +19,7 @@ from bus.codec import Decoder, encode_command
 from bus.config import load_config
 from bus.frames import FeedbackAssembler, FeedbackFrame, PlantStatusFrame
 from bus.ids import Function, make_id
+from bus.recording import read_log
 from bus.transport import open_transport
 
 ROBOT = 1
@@ -143,8 +145,8 @@ def test_same_sequence_bit_identical_different_sequence_differs(tmp_path: Path) 
     assert not np.array_equal(a1["qpos"][CHANGE_AT:], b["qpos"][CHANGE_AT:])
 
 
-def test_seconds_in_lockstep_is_plant_time(tmp_path: Path) -> None:
-    proc, port = start_plant(tmp_path / "t.npz", "--seconds", "0.5")
+def test_seconds_in_lockstep_is_plant_time_and_record_logs_the_frames(tmp_path: Path) -> None:
+    proc, port = start_plant(tmp_path / "t.npz", "--seconds", "0.5", "--record", str(tmp_path / "t.log"))
     try:
         assert wait_ready(proc) == "READY plant"
         s = LockstepSender(port)
@@ -159,3 +161,7 @@ def test_seconds_in_lockstep_is_plant_time(tmp_path: Path) -> None:
             proc.communicate()
     d = np.load(tmp_path / "t.npz")
     assert d["seq"].tolist() == list(range(25)) and abs(d["time_s"][-1] - 0.5) < 1e-9
+    functions = Counter(Function(raw.can_id >> 4) for raw in read_log(tmp_path / "t.log").frames)
+    assert functions[Function.SERVO_CMD_0] == functions[Function.SERVO_CMD_1] == 25  # received
+    assert functions[Function.FEEDBACK_0] == functions[Function.BODY_STATE] == 25    # sent
+    assert functions[Function.STATUS_PLANT] >= 1
