@@ -75,6 +75,15 @@ class StagedEvolution:
         self.rng = np.random.default_rng(seed)
         self.on_generation = on_generation
         roles = network.topology.roles
+        need = [f"{g}.{p}" for g in ("osc", "knee") for p in ("a", "tau")] + ["w.w_osc", "w.w_knee"]
+        missing = [n for n in need if n not in network.gene_names]
+        missing += [f"roles.{r}" for r in ("hip_left", "hip_right", "knee_left") if r not in roles]
+        if missing:
+            from controller.network import TopologyError
+
+            raise TopologyError(f"topology {network.topology.name!r} cannot be staged: the stages need the redbot "
+                                f"layout (groups 'osc', 'knee', weights 'w_osc', 'w_knee', hip/knee roles); "
+                                f"missing {missing}")
         self.hip, self.hip_r, self.knee = roles["hip_left"], roles["hip_right"], roles["knee_left"]
 
     # ---------------------------------------------------------------- simulation helpers

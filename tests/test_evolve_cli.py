@@ -55,6 +55,7 @@ def test_user_profile_csv_and_mse_fields(tmp_path, capsys):
     (["--freq", "1.0", "--phase", "-10"], "1..175 deg"),
     (["--freq", "1.0", "--phase", "45", "--profile", "/nonexistent/gait.csv"], "cannot read"),
     (["--freq", "1.0", "--phase", "45", "--topology", "nonesuch"], "unknown topology"),
+    (["--freq", "1.0", "--phase", "45", "--topology", "lewis12"], "cannot be staged"),
 ])
 def test_bad_arguments_give_one_line_and_exit_2(tmp_path, capsys, args, words):
     rc, out, err = run(["evolve", *args, "--out", str(tmp_path / "p.json")], capsys)
