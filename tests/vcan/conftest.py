@@ -18,7 +18,7 @@ HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
 
 
-def scenario(name: str, timeout_s: float = 120.0, *extra: str) -> uml.Scenario:
+def scenario(name: str, timeout_s: float = 90.0, *extra: str) -> uml.Scenario:
     return uml.Scenario(name, (sys.executable, str(HERE / "scenarios.py"), name, *extra), timeout_s)
 
 

@@ -262,7 +262,6 @@ def kill_group(pgid: int, grace_s: float = 3.0) -> list[int]:
 
 def run_native(scenarios: list[Scenario], workdir: Path, channel: str = CHANNEL, cwd: Path | None = None) -> GuestRun:
     """Run each scenario as a host process group on the host's own channel."""
-    results_dir = workdir
     leftovers: list[int] = []
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     for s in scenarios:
@@ -278,7 +277,7 @@ def run_native(scenarios: list[Scenario], workdir: Path, channel: str = CHANNEL,
             finally:
                 leftovers += kill_group(p.pid)
                 p.wait()
-    return GuestRun("native", collect(scenarios, results_dir, "native", None), leftover_pids=leftovers)
+    return GuestRun("native", collect(scenarios, workdir, "native", None), leftover_pids=leftovers)
 
 
 def run_uml(scenarios: list[Scenario], workdir: Path, *, cwd: Path, mem: str = "1G",
