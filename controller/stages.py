@@ -28,6 +28,7 @@ FREQ_RANGE_HZ = (0.5, 3.5)
 DISCARD_PERIODS = 2      # [C] start-up transient not scored
 MEASURE_PERIODS = 3      # [C] periods averaged
 T_RESET_FRACTION = 0.5   # seed A: t_reset ~ 50 % of the walking period
+REFERENCE_DT_S = 1e-4    # [C] the fine step the 1 ms GA results are re-checked at
 STAGE_LIMITS = {         # seed A: (max generations, stop threshold)
     "frequency": (10, 9e-6),
     "gait": (10, 1.0),
@@ -368,12 +369,15 @@ class EvolveResult:
     mse_hip_deg2: float | None = None
     mse_knee_deg2: float | None = None
     profile: dict | None = None  # shift, pre-evolution genes and MSEs (for Fig. 7b)
+    reference: dict | None = None  # the params file's "achieved" block (includes the 0.1 ms re-check)
 
     def to_json(self) -> dict:
         out = {"stages": [s.to_dict() for s in self.stages], "frequency_hz": self.frequency_hz,
                "frequency_paper_hz": self.frequency_paper_hz, "phase_deg": self.phase_deg}
         if self.mse_hip_deg2 is not None:
             out.update(mse_hip_deg2=self.mse_hip_deg2, mse_knee_deg2=self.mse_knee_deg2)
+        if self.reference is not None:
+            out.update({k: self.reference[k] for k in ("frequency_hz_at_reference_dt", "phase_deg_at_reference_dt")})
         return out
 
 
@@ -414,8 +418,13 @@ def evolve(freq_hz: float, phase_deg: float, profile=None, seed: int = 0, topolo
         mse_hip, mse_knee = prof_info["mse_hip_deg2"], prof_info["mse_knee_deg2"]
     m = ev.measure(g)[0]
     hc = m["hc"]
+    # The same network at the 0.1 ms reference step, so every run states how much its 1 ms result moves.
+    ref = StagedEvolution(net, freq_hz, phase_deg, dt_s=REFERENCE_DT_S, backend=backend).measure(g)[0]
     achieved = {"frequency_hz": hc.frequency_hz, "frequency_paper_hz": hc.frequency_paper_hz,
-                "phase_deg": m["phase_deg"], "mse_hip_deg2": mse_hip, "mse_knee_deg2": mse_knee}
+                "phase_deg": m["phase_deg"], "mse_hip_deg2": mse_hip, "mse_knee_deg2": mse_knee,
+                "reference_dt_s": REFERENCE_DT_S,
+                "frequency_hz_at_reference_dt": ref["hc"].frequency_hz if ref["hc"].oscillates else None,
+                "phase_deg_at_reference_dt": ref["phase_deg"] if math.isfinite(ref["phase_deg"]) else None}
     target = {"frequency_hz": freq_hz, "phase_deg": phase_deg,
               "profile": None if profile is None else profile.source, "period_term": period_term}
     if prof_info is not None:
@@ -426,7 +435,8 @@ def evolve(freq_hz: float, phase_deg: float, profile=None, seed: int = 0, topolo
                            stages=[s.to_dict() for s in stages], seed=seed)
     return EvolveResult(params=params, stages=stages, frequency_hz=hc.frequency_hz,
                         frequency_paper_hz=hc.frequency_paper_hz, phase_deg=m["phase_deg"],
-                        mse_hip_deg2=mse_hip, mse_knee_deg2=mse_knee, profile=prof_info)
+                        mse_hip_deg2=mse_hip, mse_knee_deg2=mse_knee, profile=prof_info,
+                        reference=achieved)
 
 
 SWEEP_FREQS_HZ = tuple(0.5 + 0.25 * k for k in range(13))   # seed A Figs 3 and 6

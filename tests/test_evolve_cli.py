@@ -30,6 +30,9 @@ def test_json_result_and_parameter_file(tmp_path, capsys):
     assert abs(d["phase_deg"] - 60.0) < 1.0 and abs(d["frequency_paper_hz"] - 2.0) < 0.04
     assert abs(d["frequency_hz"] - 2.0) < 0.1   # onset-to-onset: the seed's fitness does not pin it (docs)
     assert "mse_hip_deg2" not in d
+    # the same network re-simulated at the 0.1 ms reference step stays close to the 1 ms result
+    assert abs(d["phase_deg_at_reference_dt"] - d["phase_deg"]) < 2.0
+    assert abs(d["frequency_hz_at_reference_dt"] - d["frequency_hz"]) / d["frequency_hz"] < 0.05
     p = load_params(out_file)
     assert p.target["frequency_hz"] == 2.0 and p.achieved["phase_deg"] == pytest.approx(d["phase_deg"])
     assert p.t_reset_s == pytest.approx(0.25)
