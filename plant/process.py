@@ -14,7 +14,8 @@
 Input checks: the Decoder (with each servo's limits) rejects and counts a frame with an out-of-range pulse, so
 such a command never completes and never reaches a servo. Watchdog (plant/watchdog.py, real time only: in lock
 step plant time stands still without commands): no valid command for plant.watchdog_periods command periods ->
-Plant.force_safe() (the configured safe state), counted, STATUS_PLANT says TRIPPED; the next command resumes.
+Plant.force_safe() (the configured safe state), counted, STATUS_PLANT says TRIPPED; the next command resumes,
+whatever its seq (a restarted controller counts from 0 again).
 ESTOP engage: every servo limp at once (force_safe(limp=True)) and commands are answered but not applied until
 an ESTOP release; then the servos stay limp until a command drives them. STATUS_PLANT goes out at 10 Hz of
 wall time and at once on every watchdog or ESTOP change. In lock step a repeated command (the controller's
@@ -174,6 +175,14 @@ class PlantProcess:
                 self.publish_status()
         return t
 
+    def _forget_sender(self) -> None:
+        """After a watchdog trip: accept any seq next, so a restarted sender (seq from 0) is followed at once
+        instead of its first 64 commands being called stale."""
+        counters = self.assembler.counters
+        self.assembler.flush()
+        self.assembler = CommandAssembler(self.n_servos)
+        self.assembler.counters = counters
+
     # -- sending --------------------------------------------------------------------------------
     def _send(self, raw: RawFrame) -> None:
         try:
@@ -272,6 +281,7 @@ class PlantProcess:
             answers.clear()
             if self.watchdog.check(self.state.time_s):
                 plant.force_safe()
+                self._forget_sender()
                 self.publish_status()
             t = now_ns()
             self._status_due(t)

@@ -218,6 +218,9 @@ def test_watchdog_trips_after_its_periods_of_plant_time_and_resumes(tmp_path: Pa
         tripped = s.last_status()
         assert tripped.state == ProcessState.SAFE and tripped.watchdog_events >= 1
         assert s.wait(lambda: s.last_status().sim_time_ms >= tripped.sim_time_ms + 500)
+        s.seq, s.assembler = 0, FeedbackAssembler(4)  # a restarted controller: seq from 0 again
+        s.body.clear()
+        s.feedback.clear()
         first = s.command(CROUCH)  # resume; it was limp meanwhile, so the robot lies low when this is answered
         assert s.wait(lambda: first in s.body)
         assert s.body[first].height_mm < 120  # crouching it stands about 190 mm high
