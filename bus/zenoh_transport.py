@@ -61,6 +61,8 @@ _PRIORITY_BY_TOPIC = {
 TX_QUEUE_BATCHES = 16        # per priority lane (default 2: with express, 2 frames)
 WAIT_BEFORE_DROP_US = 20_000  # DROP publishers (benchmark variant): wait this long for space (default 1 ms)
 WAIT_BEFORE_CLOSE_US = 1_000_000  # BLOCK: a link blocked this long is closed, so a sender never blocks longer
+LEASE_MS = 2_000  # a silent peer is declared gone after this (default 10 s)
+CLOSE_WAIT_S = 0.9  # close() waits this long for the session to finish closing, then lets it finish alone
 RECEIVE_PATHS = ("callback", "callback-thread", "fifo", "ring")
 _STOP = object()  # queued by close() to wake a blocked recv
 
@@ -104,6 +106,7 @@ def session_config(mode: str = "peer", connect: Iterable[str] = (), listen: Iter
         cfg.insert_json5(f"transport/link/tx/queue/size/{lane}", str(TX_QUEUE_BATCHES))
     cfg.insert_json5("transport/link/tx/queue/congestion_control/drop/wait_before_drop", str(WAIT_BEFORE_DROP_US))
     cfg.insert_json5("transport/link/tx/queue/congestion_control/block/wait_before_close", str(WAIT_BEFORE_CLOSE_US))
+    cfg.insert_json5("transport/link/tx/lease", str(LEASE_MS))
     if low_latency:
         cfg.insert_json5("transport/unicast/lowlatency", "true")
         cfg.insert_json5("transport/unicast/qos/enabled", "false")
@@ -269,6 +272,11 @@ class ZenohTransport(Transport):
     # -- close -----------------------------------------------------------------------------
     def _close(self) -> None:
         self._queue.put(_STOP)
+        closer = threading.Thread(target=self._close_session, name="zenoh-close")  # not daemon: exit waits for it
+        closer.start()
+        closer.join(CLOSE_WAIT_S)  # a stuck peer can hold session.close() until its lease ends
+
+    def _close_session(self) -> None:
         try:
             self.session.close()
         except zenoh.ZError:

@@ -160,6 +160,27 @@ def test_peer_that_disappears_mid_stream_gives_timeouts_not_errors(endpoint, pee
     assert time.monotonic() - t0 < 1.0
 
 
+def test_stuck_peer_neither_blocks_the_sender_for_long_nor_delays_close(endpoint, peer):
+    """A receiver that stops reading (SIGSTOP: the TCP buffers fill) stalls sends at most about 1 s."""
+    rx = subprocess.Popen([sys.executable, "-m", "bus.dump", "--listen", endpoint], stdout=subprocess.DEVNULL,
+                          stderr=subprocess.DEVNULL)
+    try:
+        with ZenohTransport(1, connect=[endpoint], subscribe=()) as tx:
+            assert tx.wait_matched([CMD], 20.0)
+            rx.send_signal(signal.SIGSTOP)
+            worst = 0.0
+            for i in range(100_000):
+                t0 = time.monotonic()
+                tx.send(RawFrame(CMD, payload(i)))
+                worst = max(worst, time.monotonic() - t0)
+            assert worst < 3.0  # bounded by the 1 s wait_before_close, never forever
+            t0 = time.monotonic()
+        assert time.monotonic() - t0 < 1.0
+    finally:
+        rx.kill()
+        rx.wait(timeout=10)
+
+
 def test_sender_survives_receiver_process_killed(endpoint):
     # the receiver is a separate process (a dump tool) that we kill while we stream to it
     rx = subprocess.Popen([sys.executable, "-m", "bus.dump", "--listen", endpoint], stdout=subprocess.DEVNULL,
