@@ -4,7 +4,6 @@ seq, BODY_STATE, out-of-range pulses rejected and never applied, watchdog trip a
 time from the --trajectory dump), ESTOP, SIGTERM, bad arguments."""
 from __future__ import annotations
 
-import math
 import select
 import signal
 import socket
