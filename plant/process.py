@@ -47,6 +47,8 @@ from plant.watchdog import CommandWatchdog
 STATUS_PERIOD_S = 0.1         # STATUS_PLANT at 10 Hz
 MAX_DRAIN = 256               # frames taken per physics step at most, so a flood cannot stall physics
 CATCH_UP_LIMIT_S = 0.1        # further behind the wall clock than this: skip the missed steps (counted)
+SPIN_S = 0.0                  # no busy-wait before a step: sleep overshoot (~0.1 ms) is harmless to physics, and
+                              # the spin would cost ~15 % of a core that the controller on the same host needs
 _ANGLE_MAX_RAD = math.radians(179.9)
 _SAT12 = 4095
 _U32 = 1 << 32
@@ -248,7 +250,7 @@ class PlantProcess:
     def run_realtime(self, stop: threading.Event, seconds: float | None = None) -> None:
         """Free-run on the wall clock until stop is set or `seconds` of wall time passed."""
         dt = self.physics_dt_s
-        dl = Deadlines(dt)
+        dl = Deadlines(dt, spin_s=SPIN_S)
         start = now_ns()
         end = None if seconds is None else start + int(seconds * NS_PER_S)
         late_ns, limit_ns = dl.period_ns, int(CATCH_UP_LIMIT_S * NS_PER_S)
