@@ -8,12 +8,15 @@ extended or CAN FD frames are counted as wire errors and skipped: the project sp
 11-bit frames only. python-can's `virtual` interface joins buses of the same channel name inside
 one process (for tests without a kernel CAN stack).
 
+Arrival times are python-can's receive stamps (the kernel's for socketcan) moved onto
+bus.clock, so a frame read late from the socket still carries the time it arrived.
 A missing or down interface gives CanInterfaceError naming the channel and the command that
 creates it; recv(None) wakes at least every 0.1 s so close() from another thread is prompt.
 """
 from __future__ import annotations
 
 import errno
+import time
 from typing import Iterable
 
 import can
@@ -77,6 +80,14 @@ def _error_for(channel: str, e: OSError) -> CanInterfaceError:
     return CanInterfaceError(f"CAN channel {channel!r}: {e}; {_hint(channel)}")
 
 
+def _arrival_ns(msg: can.Message) -> int:
+    """When the frame reached the bus, on bus.clock: python-can stamps wall-clock time (the kernel's
+    for socketcan); its age is subtracted from now_ns, so a frame read late keeps its arrival time."""
+    t = now_ns()
+    age_s = time.time() - (msg.timestamp or 0.0)
+    return t - int(age_s * 1e9) if 0.0 <= age_s < 60.0 else t
+
+
 class CanTransport(Transport):
     """RawFrames over a python-can bus (socketcan or virtual)."""
 
@@ -128,7 +139,7 @@ class CanTransport(Transport):
             except (OSError, ValueError):  # socket closed under us by close()
                 return None
             if msg is not None:
-                t = now_ns()
+                t = _arrival_ns(msg)
                 if msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id or msg.is_fd \
                         or msg.dlc > MAX_DLC or msg.arbitration_id > MAX_STD_ID:
                     self.counters.wire_errors += 1
