@@ -128,6 +128,7 @@ def run_plant(args: argparse.Namespace) -> int:
     trajectory = Trajectory() if args.trajectory else None
     proc = PlantProcess(config, plant, transport, trajectory)
     print("READY plant", flush=True)
+    rc = 0
     try:
         proc.run(stop, args.seconds)
     finally:
@@ -135,10 +136,14 @@ def run_plant(args: argparse.Namespace) -> int:
         if recorder is not None:
             recorder.close()
         if trajectory is not None:
-            trajectory.save(args.trajectory, proc.watchdog)
+            try:
+                trajectory.save(args.trajectory, proc.watchdog)
+            except OSError as e:
+                print(f"plant: error: --trajectory {args.trajectory!r}: {e.strerror or e}", file=sys.stderr)
+                rc = 2
         plant.close()
         print("plant: stopped " + json.dumps(proc.summary()), file=sys.stderr, flush=True)
-    return 0
+    return rc
 
 
 class _OneLineParser(argparse.ArgumentParser):
