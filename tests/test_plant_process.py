@@ -291,3 +291,19 @@ def test_redbot_hil_plant_subcommand_is_the_same_role() -> None:
     r = subprocess.run([str(exe), "plant", "--root", "sideways"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
     assert r.stderr.strip().splitlines() == ["redbot-hil plant: error: --root 'sideways': allowed: boom, planar"]
+
+
+def test_watchdog_state_machine_on_plant_time() -> None:
+    from plant.watchdog import CommandWatchdog
+
+    wd = CommandWatchdog(0.06)
+    assert wd.state == WatchdogState.IDLE and not wd.check(10.0)  # no command yet: nothing to time out
+    wd.command(1.0)
+    trips = [k for k in range(1, 100) if wd.check(1.0 + k * 0.001)]
+    assert trips == [60] and wd.state == WatchdogState.TRIPPED and wd.events == 1  # at 60 ms, once
+    assert wd.command(1.2) and wd.state == WatchdogState.OK  # resumes, and says so
+    assert not wd.command(1.21)
+    assert not wd.check(1.21 + 0.059) and wd.check(1.21 + 0.06)
+    assert wd.events == 2 and wd.trips_s == pytest.approx([1.06, 1.27]) and wd.resumes_s == [1.2]
+    with pytest.raises(ValueError, match="timeout_s"):
+        CommandWatchdog(0.0)
