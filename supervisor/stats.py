@@ -47,6 +47,24 @@ class Recorder:
         self._buf[self._n] = v
         self._n += 1
 
+    def record_many_ns(self, values_ns) -> None:
+        """Record an array of durations at once (negative ones counted, as in record_ns)."""
+        v = np.asarray(values_ns, dtype=np.int64).ravel()
+        neg = int((v < 0).sum())
+        self.negative += neg
+        if neg:
+            v = v[v >= 0]
+        need = self._n + v.size
+        if need > len(self._buf):
+            size = len(self._buf)
+            while size < need:
+                size *= 2
+            buf = np.empty(size, dtype=np.int64)
+            buf[: self._n] = self._buf[: self._n]
+            self._buf = buf
+        self._buf[self._n: need] = v
+        self._n = need
+
     @property
     def count(self) -> int:
         return self._n
