@@ -1,0 +1,135 @@
+"""Live re-configuration: request checks, the phase mark, a swap without a jump, and the worker process round trip."""
+from __future__ import annotations
+
+import math
+import pickle
+
+import numpy as np
+import pytest
+
+from bus.frames import GaitSetFrame, GaitSetState
+from controller.params import bundled_params_path, load_params
+from controller.reconfig import (
+    BlendedSource, Reconfigurator, RisingCrossing, check_request, evolve_stepper, mark_joint, period_of,
+)
+from controller.servo_out import NetworkStepper
+
+PARAMS = load_params(bundled_params_path())
+TPC = 20  # ticks per command at 1 kHz / 50 Hz
+
+
+@pytest.fixture(scope="module")
+def evolved_2hz():
+    return evolve_stepper(PARAMS, 2.0, 45.0, seed=0)
+
+
+def test_requests_outside_the_network_range_are_named():
+    assert check_request(2.0, 45.0) is None and check_request(0.5, 1.0) is None and check_request(3.5, 175.0) is None
+    assert "0.5..3.5 Hz" in check_request(0.49, 45.0)
+    assert "0.5..3.5 Hz" in check_request(3.51, 45.0)
+    assert "1..175 deg" in check_request(2.0, 0.0)
+    assert check_request(float("nan"), 45.0) is not None
+
+
+def test_rising_crossing_marks_one_phase_per_cycle():
+    period = 400
+    mark = RisingCrossing(0, period)
+    t = np.arange(4000)
+    hits = [k for k in t if mark.update([math.sin(2 * math.pi * k / period) + 0.3])]
+    assert len(hits) >= 8
+    assert all(k % period <= 1 for k in hits)          # the upward zero crossing of the sine (+ rounding)
+    assert mark_joint(["left_knee", "left_hip"]) == 1 and mark_joint(["a", "b"]) == 0
+
+
+def test_evolved_network_runs_at_the_new_frequency(evolved_2hz):
+    assert abs(evolved_2hz.frequency_hz - 2.0) <= 0.04
+    assert evolved_2hz.params_dict["target"]["frequency_hz"] == 2.0
+    st = pickle.loads(evolved_2hz.stepper_pickle)
+    assert st.joint_names == NetworkStepper(PARAMS).joint_names
+
+
+def commanded(source, n_ticks, offer_at=None, offer=None):
+    out = []
+    for k in range(n_ticks):
+        if k == offer_at:
+            source.offer(*offer)
+        a = source.step()
+        if (k + 1) % TPC == 0:
+            out.append(np.degrees(a))
+    return np.array(out)
+
+
+def max_step(angles):
+    return np.abs(np.diff(angles, axis=0)).max(axis=0)
+
+
+def test_swap_has_no_step_larger_than_either_network_alone(evolved_2hz):
+    """The commanded angles across the swap change per command by no more than the old or new network does."""
+    old_alone = commanded(BlendedSource(NetworkStepper(PARAMS), period_of(PARAMS)), 6000)[50:]
+    new_alone = commanded(BlendedSource(pickle.loads(evolved_2hz.stepper_pickle), evolved_2hz.period_s), 4000)
+    normal = np.maximum(max_step(old_alone), max_step(new_alone))
+
+    src = BlendedSource(NetworkStepper(PARAMS), period_of(PARAMS))
+    swapped = []
+    src.on_swapped = swapped.append
+    seq = commanded(src, 6000, offer_at=2500,
+                    offer=(pickle.loads(evolved_2hz.stepper_pickle), evolved_2hz.period_s, "req"))
+    assert swapped == ["req"] and len(src.swaps) == 1
+    sw = src.swaps[0]
+    assert 2500 < sw["blend_start_tick"] <= 2500 + 1.1 * period_of(PARAMS) * 1000   # within one old cycle
+    assert sw["done_tick"] - sw["blend_start_tick"] == 299                          # 0.3 s cross-fade
+    first, last = sw["blend_start_tick"] // TPC - 2, sw["done_tick"] // TPC + 3
+    across = max_step(seq[first:last])
+    assert np.all(across <= normal), (across, normal)
+    assert src.current is not None and not src.busy
+
+    # control: the same swap at an arbitrary phase and without the cross-fade does jump
+    late = BlendedSource(NetworkStepper(PARAMS), period_of(PARAMS), blend_s=1e-3)
+    late._mark.update = lambda a: late.ticks == 2600
+    naive = commanded(late, 4000, offer_at=2500,
+                      offer=(pickle.loads(evolved_2hz.stepper_pickle), evolved_2hz.period_s, "y"))
+    assert late.swaps[0]["blend_start_tick"] == 2601
+    assert np.any(max_step(naive[2600 // TPC - 2: 2600 // TPC + 3]) > normal)
+
+
+def test_offer_of_a_network_with_other_joints_is_refused(evolved_2hz):
+    src = BlendedSource(NetworkStepper(PARAMS), period_of(PARAMS))
+    st = pickle.loads(evolved_2hz.stepper_pickle)
+    st.joint_names = ["a", "b", "c", "d"]
+    with pytest.raises(ValueError, match="joints"):
+        src.offer(st, 0.5)
+
+
+def test_reconfigurator_worker_rejects_evolves_and_swaps():
+    """A real spawn worker: a bad request is answered REJECTED and counted; a good one ACCEPTED, then SWAPPED."""
+    answers = []
+    src = BlendedSource(NetworkStepper(PARAMS), period_of(PARAMS))
+    rc = Reconfigurator(PARAMS, src, 1, answers.append, start=False)
+    try:
+        assert rc.start(wait_ready_s=120.0)
+        rc.on_gait_set(GaitSetFrame(1, 4.0, 45.0, 1, 0))
+        rc.on_gait_set(GaitSetFrame(1, 1.0, 200.0, 2, 0))
+        rc.on_gait_set(GaitSetFrame(1, 2.5, 45.0, 3, 0))
+        assert [(a.request_id, a.state) for a in answers] == [
+            (1, GaitSetState.REJECTED), (2, GaitSetState.REJECTED), (3, GaitSetState.ACCEPTED)]
+        assert rc.counters.rejected == 2 and rc.counters.accepted == 1
+        for _ in range(200_000):   # tick until the swap is done (the worker takes a few seconds)
+            src.step()
+            rc.poll()
+            if rc.counters.swapped or rc.counters.failed:
+                break
+            if src.ticks % 1000 == 0:
+                import time
+                time.sleep(0.05)   # let the worker run on a busy machine
+        assert rc.counters.swapped == 1, rc.counters.events
+        assert answers[-1].state == GaitSetState.SWAPPED and answers[-1].request_id == 3
+        assert answers[-1].freq_hz == pytest.approx(2.5)
+        assert abs(1.0 / period_of(rc.params) - 2.5) < 0.05
+        rep = rc.report()
+        assert rep["last_swapped_id"] == 3 and rep["swaps"][0]["tag"] == 3
+    finally:
+        pid = rc.worker_pid
+        rc.close()
+    import os
+    with pytest.raises(ProcessLookupError):
+        os.kill(pid, 0)
