@@ -17,6 +17,8 @@ SUBCOMMAND_MODULES = (
     "controller.cli",
     "bus.cli",
     "plant.cli",
+    "supervisor.cli",
+    "redbot_hil.run_cli",
 )
 
 

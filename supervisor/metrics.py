@@ -325,6 +325,13 @@ class LoopMetrics:
         cur = 0 if self._x_first_mm is None else self._x_last_mm - self._x_first_mm
         return (self._distance_done_mm + cur) / 1000.0
 
+    def duration_s(self) -> float:
+        """The loop's running time: first to last command seen (all frames when there was no command)."""
+        c = self.streams.get("SERVO_CMD_0")
+        if c is not None and c.received > 1:
+            return (c.last_rx_ns - c.first_rx_ns) / NS_PER_S
+        return (self.last_rx_ns - self.first_rx_ns) / NS_PER_S if self.first_rx_ns else 0.0
+
     def frames_lost(self) -> int:
         return sum(s.missing for s in self.streams.values())
 
@@ -350,7 +357,8 @@ class LoopMetrics:
         outages = [{"stream": name, "from_ns": a, "to_ns": b, "gap_ms": (b - a) / 1e6}
                    for name, s in self.streams.items() for a, b in s.outages]
         out = {
-            "duration_s": (self.last_rx_ns - self.first_rx_ns) / NS_PER_S if self.first_rx_ns else 0.0,
+            "duration_s": self.duration_s(),
+            "observed_s": (self.last_rx_ns - self.first_rx_ns) / NS_PER_S if self.first_rx_ns else 0.0,
             "distance_m": self.distance_m,
             "fell": self.fell,
             "fell_at_ns": self.fell_at_ns,

@@ -52,6 +52,7 @@ def test_command_jitter_is_the_arrival_gap_minus_the_period():
     assert r["command_jitter_us"]["max"] == pytest.approx(max(expected))
     assert r["command_jitter_us"]["p50"] == pytest.approx(expected[len(expected) // 2])
     assert r["late_commands"] == 0
+    assert r["duration_s"] == pytest.approx(0.1001)      # first to last command: 5 periods + 100 us
     assert r["command_latency_us"]["p50"] == pytest.approx(100.0, abs=1.0)
 
 
@@ -200,3 +201,23 @@ def test_rejected_frames_are_counted_and_the_report_is_json():
     assert r["frames_received"] == 2 and r["frames_rejected"] == 2
     assert r["tick_lateness_us"]["p99"] is None          # no samples: null, not NaN
     json.loads(json.dumps(r, allow_nan=False))
+
+
+def test_cyclictest_histogram_percentiles_and_late_count():
+    from supervisor.baseline import parse_histogram
+
+    lines = ["# Histogram"] + [f"{b:06d} {c:06d}" for b, c in [(0, 0), (5, 90), (20, 7), (1000, 1), (1500, 1)]]
+    lines += [f"{b:06d} 000000" for b in range(1501, 2000)]
+    lines += ["# Total: 000000099", "# Min Latencies: 00005", "# Avg Latencies: 00030",
+              "# Max Latencies: 25000", "# Histogram Overflows: 00001",
+              "# Histogram Overflow at cycle number:", "# Thread 0: 00042"]
+    b = parse_histogram("\n".join(lines))
+    assert b["samples"] == 100 and b["overflows"] == 1
+    assert b["p50_us"] == 5 and b["p90_us"] == 5 and b["p99_us"] == 1500
+    assert b["late_over_1ms"] == 2            # the 1500 us bin and the overflow; 1000 us is not later than 1 ms
+    assert b["max_us"] == 25000 and b["hist_max_us"] == 1999
+    lines[-3] = "# Histogram Overflows: 00010"     # now p99 lies among the overflows: no figure, a bound
+    b = parse_histogram("\n".join(lines))
+    assert b["p99_us"] is None and b["p99_at_least_us"] == 2000
+    with pytest.raises(ValueError):
+        parse_histogram("# nothing here")

@@ -1,0 +1,113 @@
+"""`redbot-hil supervisor` / `python -m supervisor`: the supervisor role (supervisor/process.py).
+
+Flags: the shared role flags (bus/roleargs.py) plus `--seconds S`, `--report FILE` (JSON, default
+config supervisor.report), `--plot DIR` (PNGs), `--baseline` (cyclictest in the same window, also
+config supervisor.baseline), `--baseline-priority N` (0 = SCHED_OTHER; default SCHED_FIFO 50 when
+permitted), `--json` (the report as one JSON line on stdout at exit), `--record FILE`.
+Prints `READY supervisor` once subscribed; SIGTERM/SIGINT: stop, write the report, exit 0.
+Bad input: one line on stderr, exit code 2.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import signal
+import sys
+import threading
+from pathlib import Path
+
+
+def add_supervisor_args(p: argparse.ArgumentParser) -> None:
+    from bus.roleargs import add_common_args
+
+    add_common_args(p)
+    g = p.add_argument_group("supervisor")
+    g.add_argument("--seconds", type=float, metavar="S", help="stop after S s of wall time (default: until SIGTERM)")
+    g.add_argument("--report", metavar="FILE", help="write the JSON report here at exit (default: supervisor.report)")
+    g.add_argument("--plot", metavar="DIR", help="write latency_histogram.png and tick_lateness.png here")
+    g.add_argument("--baseline", action="store_true", help="run cyclictest (rt-tests) in the same window")
+    g.add_argument("--baseline-priority", type=int, metavar="N",
+                   help="cyclictest SCHED_FIFO priority, 0 = SCHED_OTHER (default 50 when permitted)")
+    g.add_argument("--json", action="store_true", help="print the report as one JSON line on stdout at exit")
+    g.add_argument("--record", metavar="FILE", help="record every frame received (bus.recording)")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the `supervisor` subcommand, and `run` (redbot_hil/run.py)."""
+    p = sub.add_parser("supervisor", help="watch the bus: tick lateness, jitter, latency, gaps, watchdog, walk",
+                       description="Supervisor role: subscribes to every topic of the robot and reports at exit.")
+    add_supervisor_args(p)
+    p.set_defaults(func=run_supervisor)
+
+
+def _usage(msg: str) -> Exception:
+    from redbot_hil.cli import UsageError
+
+    return UsageError(msg)
+
+
+def check_args(args: argparse.Namespace) -> None:
+    if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds > 0):
+        raise _usage(f"--seconds {args.seconds!r}: must be a number > 0")
+    if args.baseline_priority is not None and not 0 <= args.baseline_priority <= 99:
+        raise _usage(f"--baseline-priority {args.baseline_priority}: must be 0..99")
+    for flag in ("report", "record"):
+        path = getattr(args, flag)
+        if path is not None and not Path(path).resolve().parent.is_dir():
+            raise _usage(f"--{flag} {path!r}: directory {str(Path(path).resolve().parent)!r} does not exist")
+    if args.plot is not None:
+        try:
+            Path(args.plot).mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise _usage(f"--plot {args.plot!r}: cannot create the directory ({e.strerror})") from None
+
+
+def run_supervisor(args: argparse.Namespace) -> int:
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    from bus.roleargs import config_from_args
+
+    config = config_from_args(args)
+    check_args(args)
+    from bus.transport import TransportError, open_transport
+    from supervisor.baseline import Cyclictest
+    from supervisor.process import SupervisorProcess
+
+    recorder = None
+    if args.record:
+        from bus.recording import Recorder
+
+        try:
+            recorder = Recorder(args.record)
+        except (ValueError, OSError) as e:
+            raise _usage(f"--record {args.record!r}: {e}") from None
+    try:
+        transport = open_transport(config, "supervisor", record_to=recorder)
+    except (TransportError, ValueError) as e:
+        if recorder is not None:
+            recorder.close()
+        raise _usage(f"--transport {config.transport.kind}: {str(e).splitlines()[0]}") from None
+    baseline = None
+    if args.baseline or config.supervisor.baseline:
+        baseline = Cyclictest(interval_us=round(1e6 / config.controller.tick_hz), priority=args.baseline_priority)
+    proc = SupervisorProcess(config, transport, baseline=baseline, plot_dir=args.plot, report_path=args.report)
+    print("READY supervisor", flush=True)
+    try:
+        proc.run(stop, args.seconds)
+    finally:
+        transport.close()
+        if recorder is not None:
+            recorder.close()
+    report = proc.finish()
+    if args.json:
+        print(json.dumps(report, allow_nan=False), flush=True)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`python -m supervisor` == `redbot-hil supervisor`."""
+    from redbot_hil.cli import main as cli_main
+
+    return cli_main(["supervisor", *(sys.argv[1:] if argv is None else argv)])

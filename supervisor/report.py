@@ -1,0 +1,125 @@
+"""The supervisor's report: JSON file, a human-readable table (rich) and PNG plots (matplotlib, Agg).
+
+    write_json(report, path)                       one JSON object (NaN never appears: the metrics give None)
+    render_table(report) -> rich.table.Table       the headline figures, baseline beside ours when present
+    print_table(report, file=None)
+    write_plots(metrics, out_dir, baseline=None) -> list[str]
+        latency_histogram.png   one-way (command, feedback) and loop latency histograms
+        tick_lateness.png       every tick's lateness over time (TICK_TIMING), the 1-period miss line,
+                                and cyclictest's p99 from the same window when given
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+
+def write_json(report: dict, path: str | Path) -> None:
+    p = Path(path)
+    tmp = p.with_name(p.name + ".tmp")
+    tmp.write_text(json.dumps(report, indent=1, allow_nan=False) + "\n")
+    tmp.replace(p)   # a reader never sees half a report
+
+
+def _us(d: dict | None, key: str) -> str:
+    v = None if not d else d.get(key)
+    return "-" if v is None else f"{v:,.1f}"
+
+
+def render_table(report: dict):
+    from rich.table import Table
+
+    t = Table(title="redbot-hil run: supervisor report", show_lines=False)
+    t.add_column("figure")
+    t.add_column("value", justify="right")
+    b = report.get("baseline") or {}
+    has_b = bool(b.get("available"))
+    if has_b:
+        t.add_column("cyclictest (same window)", justify="right")
+    rows: list[tuple] = [
+        ("duration_s", f"{report.get('duration_s', 0):.2f}"),
+        ("distance_m", "-" if report.get("distance_m") is None else f"{report['distance_m']:.3f}"),
+        ("fell", str(report.get("fell"))),
+        ("ticks", str(report.get("ticks"))),
+        ("missed_ticks (> 1 period)", str(report.get("missed_ticks")), str(b.get("late_over_1ms", "-"))),
+    ]
+    tl = report.get("tick_lateness_us")
+    for k in ("p50", "p99", "p99.9", "max"):
+        rows.append((f"tick lateness {k} (us)", _us(tl, k), "-" if not has_b else str(b.get(f"{k}_us", "-"))))
+    for name, key in (("command jitter", "command_jitter_us"), ("one-way latency", "latency_us"),
+                      ("loop latency", "loop_latency_us")):
+        d = report.get(key)
+        rows.append((f"{name} p50 / p99 / max (us)", f"{_us(d, 'p50')} / {_us(d, 'p99')} / {_us(d, 'max')}"))
+    rows += [
+        ("late commands", str(report.get("late_commands"))),
+        ("frames sent / received / lost", f"{report.get('frames_sent')} / {report.get('frames_received')} / "
+                                          f"{report.get('frames_lost')}"),
+        ("frames rejected", str(report.get("frames_rejected"))),
+        ("watchdog events", str(report.get("watchdog_events"))),
+    ]
+    for r in rows:
+        t.add_row(*(r + ("",) * (3 - len(r)) if has_b else r[:2]))
+    if b and not has_b:
+        t.caption = f"baseline: {b.get('error')}"
+    elif has_b:
+        t.caption = f"baseline: cyclictest {b.get('policy')}, {b.get('samples')} wake-ups; latencies: same-host clock"
+    else:
+        t.caption = "latencies compare sender stamps with arrivals on this host's CLOCK_MONOTONIC (same host only)"
+    return t
+
+
+def print_table(report: dict, file=None) -> None:
+    from rich.console import Console
+
+    Console(file=file).print(render_table(report))
+
+
+def write_plots(metrics, out_dir: str | Path, baseline: dict | None = None) -> list[str]:
+    """PNGs from a supervisor.metrics.LoopMetrics; returns the paths written."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+
+    lat = metrics.latency_values_us()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for name, v in lat.items():
+        if v.size:
+            hi = max(float(np.percentile(v, 99.9)), 1.0)
+            ax.hist(np.clip(v, 0, hi), bins=100, range=(0, hi), histtype="step", label=f"{name} (n={v.size})")
+    ax.set_yscale("log")
+    ax.set_xlabel("latency (us); same-host clock; values above p99.9 in the last bin")
+    ax.set_ylabel("frames")
+    ax.set_title("one-way (command, feedback) and loop latency")
+    if any(v.size for v in lat.values()):
+        ax.legend()
+    fig.tight_layout()
+    p = out / "latency_histogram.png"
+    fig.savefig(p, dpi=100)
+    plt.close(fig)
+    paths.append(str(p))
+
+    t_ns, us = metrics.tick_series()
+    fig, ax = plt.subplots(figsize=(9, 4))
+    if t_ns.size:
+        ax.plot((t_ns - t_ns[0]) / 1e9, us, ".", ms=1.5, label=f"tick lateness (n={us.size})")
+        ax.axhline(metrics.tick_period_ns / 1e3, color="r", lw=0.8, label="one period (miss above)")
+        if baseline and baseline.get("available") and baseline.get("p99_us") is not None:
+            ax.axhline(baseline["p99_us"], color="k", ls="--", lw=0.8, label="cyclictest p99 (same window)")
+        ax.set_yscale("symlog", linthresh=100)
+        ax.legend(loc="upper right")
+    ax.set_xlabel("time since first tick (s)")
+    ax.set_ylabel("lateness (us)")
+    ax.set_title("controller tick lateness over time (TICK_TIMING)")
+    fig.tight_layout()
+    p = out / "tick_lateness.png"
+    fig.savefig(p, dpi=100)
+    plt.close(fig)
+    paths.append(str(p))
+    return paths
