@@ -12,8 +12,17 @@ answering k, resending k after each 1 s without it (counted); no deadlines, no T
 `--seconds` is then plant time (commands x command period).
 
 Wake-up: `Deadlines` sleeps until `spin_us` before the deadline, then busy-waits. Measured on
-this host (2 shared cores, 1 kHz, 10 s runs, controller alone, bench/bench_reconfig.py --spin):
-see SPIN_US_DEFAULT below for the figures that set it.
+this host (2 cores shared with other jobs, load ~3-5, 1 kHz, controller alone, 8 s per run, two
+runs each; `bench/bench_reconfig.py --spin`):
+
+    spin_us   lateness p50 / p90 (us)   p99 (us)      missed ticks / 8 s   CPU (core fraction)
+    0         92-93 / 147-148           2364-4101     583-809              0.16
+    50        54 / 99-114               3122-3717     626-886              0.19
+    200       0 / 0                     2340-2995     424-725              0.24-0.26
+
+So the spin removes time.sleep's overshoot (p50 92 us -> 0, p90 147 us -> 0) for ~8 % of a core;
+the tail (p99, misses) is preemption by other processes, which no spin fixes (SCHED_FIFO or an
+idle machine does). Default 200 us.
 
 SCHED_FIFO (controller.sched_fifo or --sched-fifo): requested with os.sched_setscheduler; the
 report says whether it took (it needs CAP_SYS_NICE / an rtprio limit). gc.freeze() after start-up
@@ -30,6 +39,7 @@ import os
 import signal
 import sys
 import threading
+import time
 from dataclasses import asdict
 from pathlib import Path
 
@@ -39,9 +49,7 @@ from bus.clock import NS_PER_S, Deadlines, now_ns
 from bus.codec import encode
 from controller.loop import ControllerCore, status_every_ticks, ticks_per_command
 
-# Wake-up spin before each deadline. Measured (see module docstring): sleeping to the deadline
-# without a spin wakes 50-80 us late (time.sleep overshoot, p50), a 200 us spin brings p50 to ~1 us
-# and p99 down by about the same amount, at the price of ~20 % of a core at 1 kHz.
+# Wake-up spin before each deadline (measured, module docstring): p50 lateness 92 us -> 0 for ~8 % of a core.
 SPIN_US_DEFAULT = 200.0
 STALL_PERIODS = 10          # later than this: skip the missed deadlines instead of catching up
 LOCKSTEP_TIMEOUT_S = 1.0    # resend a command whose feedback has not come in this long
@@ -223,6 +231,7 @@ class ControllerProcess:
         gc.freeze()
         print("READY controller", file=self.out, flush=True)
         self.t_start_ns = now_ns()
+        self._cpu0 = time.process_time()
         try:
             if self.mode == "lockstep":
                 self.run_lockstep()
@@ -230,6 +239,7 @@ class ControllerProcess:
                 self.run_realtime()
         finally:
             self.t_end_ns = now_ns()
+            self._cpu_s = time.process_time() - self._cpu0
             self.close()
         print(json.dumps(self.report()), file=self.out, flush=True)
         return 0
@@ -251,13 +261,15 @@ class ControllerProcess:
                     "max": float(a.max())}
         return {
             "role": "controller", "mode": self.mode, "duration_s": (self.t_end_ns - self.t_start_ns) / NS_PER_S,
+            "cpu_s": round(getattr(self, "_cpu_s", 0.0), 3),
             "tick_hz": self.tick_hz, "command_hz": self.command_hz, "spin_us": self.spin_us, **asdict(c),
             "tick_lateness_us": self.lateness.summary() if self.mode == "realtime" else None,
             "loop_latency_us": loop, "loop_lost": self.loop_lost, "loop_resumed": self.loop_resumed,
             "last_feedback_seq": None if self.core.last_feedback is None else self.core.last_feedback.seq,
             "decoder": dict(self.core.decoder.counters), "assembler": dict(self.core.assembler.counters),
             "transport": self.transport.counters.as_dict(), "sched_fifo": self.sched,
-            "reconfig": None if self.reconf is None else self.reconf.report(),
+            "reconfig": None if self.reconf is None else {"worker_ready": self.reconf.worker_ready,
+                                                          **self.reconf.report()},
         }
 
 
