@@ -25,6 +25,7 @@ import ctypes
 import json
 import math
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -292,7 +293,8 @@ class RoleProcess:
                     break
                 tail = self.stderr_tail()
                 if code == 2:   # the role refused its input (port in use, bad file, config out of range)
-                    raise _usage(f"{self.role}: {tail or 'exit code 2'}")
+                    line = re.sub(r"^(redbot-hil |python -m )?\w+: error: ", "", self.stderr_tail(1))
+                    raise _usage(f"{self.role}: {line or 'exit code 2'}")
                 raise RoleError(f"{self.role} exited with code {code} before READY: {tail}")
             if time.monotonic() > deadline:
                 raise RoleError(f"{self.role} not READY after {timeout_s:g} s: {self.stderr_tail() or 'no stderr'}")

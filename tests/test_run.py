@@ -1,0 +1,187 @@
+"""`redbot-hil run`: three real role processes over real Zenoh on loopback, the report, bad input, clean stops."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+RUN = [sys.executable, "-m", "redbot_hil", "run"]
+REQUIRED_KEYS = ("distance_m", "fell", "duration_s", "ticks", "missed_ticks", "tick_lateness_us", "latency_us",
+                 "loop_latency_us", "command_jitter_us", "frames_sent", "frames_received", "frames_lost",
+                 "watchdog_events", "deadline_misses", "late_commands", "streams", "latency_clock")
+
+
+def children_of(pid: int) -> list[int]:
+    """PIDs whose parent is pid (from /proc)."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(d.name))
+    return out
+
+
+def gone(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    try:   # a zombie is gone for our purpose (it runs nothing) but should have been reaped by its parent
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
+    except OSError:
+        return True
+
+
+@pytest.fixture
+def run_proc():
+    """Start `redbot-hil run ...` and end it (and any role it left) by PID in teardown."""
+    started: list[subprocess.Popen] = []
+    roles: set[int] = set()
+
+    def start(*args: str) -> subprocess.Popen:
+        p = subprocess.Popen([*RUN, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        started.append(p)
+        return p
+
+    start.roles = roles
+    yield start
+    for p in started:
+        roles.update(children_of(p.pid))
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    for pid in roles:
+        if not gone(pid):
+            os.kill(pid, signal.SIGKILL)
+
+
+def test_a_short_realtime_run_reports_every_figure(run_proc):
+    p = run_proc("--seconds", "5", "--json")
+    out, err = p.communicate(timeout=180)
+    assert p.returncode == 0, err
+    lines = [ln for ln in out.splitlines() if ln.strip()]
+    assert len(lines) == 1, out                   # one JSON object, nothing else on stdout
+    r = json.loads(lines[0])
+    for k in REQUIRED_KEYS:
+        assert k in r, k
+    for k in ("tick_lateness_us", "latency_us", "loop_latency_us"):
+        assert {"p50", "p99", "max"} <= set(r[k]) and r[k]["count"] > 0, k
+    assert 4.0 < r["duration_s"] < 8.0            # the loop ran for the asked 5 s (plus stopping)
+    # loopback TCP is reliable: nothing lost, every stream seen, nobody restarted
+    assert r["frames_lost"] == 0, r["streams"]
+    assert r["frames_sent"] == r["frames_received"]
+    for name in ("SERVO_CMD_0", "SERVO_CMD_1", "FEEDBACK_0", "FEEDBACK_1", "BODY_STATE", "TICK_TIMING"):
+        assert r["streams"][name]["received"] > 0 and r["streams"][name]["restarts"] == 0, name
+    # the supervisor's tick count agrees with the controller's own (it misses at most the last partial batch)
+    ctrl = r["roles"]["controller"]["report"]
+    assert 0 <= ctrl["ticks"] - r["ticks"] < 8
+    assert r["fell"] is False and r["distance_m"] is not None
+    # every command the plant answered was matched to its feedback
+    assert r["loop_latency_us"]["count"] >= r["streams"]["FEEDBACK_0"]["received"] - 2
+    assert all(codes == [0] for codes in (r["roles"][k]["exit_codes"] for k in ("supervisor", "plant", "controller")))
+    assert all(gone(r["roles"][k]["pid"]) for k in ("supervisor", "plant", "controller"))
+
+
+def test_plain_run_prints_a_table(run_proc, tmp_path):
+    p = run_proc("--seconds", "2", "--plot", str(tmp_path / "plots"))
+    out, err = p.communicate(timeout=180)
+    assert p.returncode == 0, err
+    assert "tick lateness p99" in out and "frames sent / received / lost" in out
+    for name in ("latency_histogram.png", "tick_lateness.png"):
+        assert (tmp_path / "plots" / name).stat().st_size > 1000
+        assert (tmp_path / "plots" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _bad(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
+    return subprocess.run([*RUN, *args], capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.mark.parametrize("args, needle", [
+    (("--transport", "carrier-pigeon"), "--transport"),
+    (("--plant", "gazebo"), "--plant"),
+    (("--plant", "fmu:/nonexistent/robot.fmu"), "does not exist"),
+    (("--params", "/nonexistent/params.json"), "--params"),
+    (("-o", "controller.tick_hz=-5"), "controller.tick_hz"),
+    (("-o", "plant.watchdog_periods=0"), "plant.watchdog_periods"),
+    (("--seconds", "0"), "--seconds"),
+    (("--mode", "fast"), "--mode"),
+    (("--viewer",), "--viewer"),
+    (("--video", "out.mp4"), "--video"),
+])
+def test_bad_input_is_one_line_and_exit_code_2(args, needle):
+    env_display = os.environ.get("DISPLAY")
+    if args == ("--viewer",) and env_display:
+        pytest.skip("a display exists here: --viewer is not a bad-input case")
+    r = _bad("--seconds", "1", *args) if "--seconds" not in args else _bad(*args)
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], r.stderr
+    assert "Traceback" not in r.stderr and r.stdout == ""
+
+
+def test_a_params_file_that_is_not_one_is_refused(tmp_path):
+    bad = tmp_path / "params.json"
+    bad.write_text('{"format": "something else"}')
+    r = _bad("--seconds", "1", "--params", str(bad))
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "params" in r.stderr
+
+
+def test_a_port_in_use_is_refused_before_any_process_starts():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        busy = s.getsockname()[1]
+        free = []
+        for _ in range(2):
+            t = socket.socket()
+            t.bind(("127.0.0.1", 0))
+            free.append(t)
+        ports = [busy] + [t.getsockname()[1] for t in free]
+        for t in free:
+            t.close()
+        r = _bad("--seconds", "1", "--ports", ",".join(map(str, ports)))
+    assert r.returncode == 2 and f"port {busy}" in r.stderr and "in use" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_a_role_that_refuses_its_input_gives_exit_code_2(run_proc):
+    # a servo the model lacks: only the plant can tell (when it builds the model); it exits 2 before
+    # READY and run ends the role already running
+    p = run_proc("--seconds", "2", "-o", 'servos=[{name="tail"}]')
+    out, err = p.communicate(timeout=180)
+    assert p.returncode == 2, (out, err)
+    line, = err.strip().splitlines()
+    assert line.startswith("redbot-hil run: error: plant: --plant mujoco: servos ['tail']"), line
+    assert "Traceback" not in err
+    run_proc.roles.update(children_of(p.pid))
+    assert children_of(p.pid) == []
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_interrupting_run_ends_every_role(run_proc, sig, code):
+    p = run_proc("--seconds", "120", "--json")
+    deadline = time.monotonic() + 120
+    kids: list[int] = []
+    while time.monotonic() < deadline:          # wait until all three roles run
+        kids = children_of(p.pid)
+        if len(kids) >= 3 and all(Path(f"/proc/{k}/cmdline").exists() for k in kids):
+            break
+        time.sleep(0.2)
+    assert len(kids) >= 3, "the roles never started"
+    run_proc.roles.update(kids)
+    time.sleep(1.0)
+    p.send_signal(sig)
+    p.communicate(timeout=60)
+    assert p.returncode == code
+    assert all(gone(k) for k in kids)
