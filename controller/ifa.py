@@ -8,15 +8,15 @@ Neuron i (seed A, SEED-NOTES 1.2), with an exponential synapse as the coupling [
     s_i' = -s_i / tau_s
     if (time since neuron i last fired) > t_reset_i:  g_i <- 0      (seed A's modification)
 
-Integration [C]: exponential Euler on a fixed grid dt_s. Within a step the input current and g are held
-at their start-of-step values, so v follows its exact exponential path towards
-v_inf = (a + I + g d) / (b + g); the threshold crossing time is solved in closed form (a log), so spike
-times are sub-step exact for that path. After a spike the rest of the step is integrated from c with the
-incremented g. Coupling is charge-conserving: each step a neuron receives the exact step average of
-every presynaptic trace, plus the charge a presynaptic spike delivered between its sub-step time and
-the end of the previous step (so a spike's effect starts at most one step late, never lost). This keeps
-1 ms steps close to the 0.1 ms reference (bench/bench_stages.py). At most one spike per neuron per step. All networks of a population share one topology (edge list) and are integrated
-in one call, so one GA generation is one simulation.
+Integration [C]: fixed grid dt_s, event-driven inside each step. Over a step the input current of each
+neuron is the exact step average of its presynaptic traces and g is held, so v follows a closed-form
+exponential path towards v_inf = (a + I + g d) / (b + g). All neurons advance together to the earliest
+threshold crossing (solved in closed form, so spike times are sub-step exact for that path); that neuron
+fires, its targets' inputs rise at once for the rest of the step (by w times the mean of the new synaptic
+kernel over the remainder), and the search repeats until the step ends. So a spike acts within the step
+it happens in, as in continuous time. At most one spike per neuron per step. With this, 1 ms steps stay
+close to the 0.1 ms reference (tests/test_ifa.py, bench/bench_stages.py). All networks of a population
+share one topology (edge list) and are integrated in one call, so one GA generation is one simulation.
 
 Signature and array layout (P networks, N neurons, E edges; float64 unless noted):
 
@@ -40,8 +40,8 @@ Initial state: v = v0, g = 0, s = 0, time of last spike = 0.
 
 `backend="numba"` (default, compiled, cached) and `backend="numpy"` (pure NumPy, vectorised over the
 population and neurons, loops over time) run the same arithmetic and give the same spikes.
-`Stepper` advances one network one tick at a time with the same arithmetic (for the real-time
-controller).
+`Stepper` advances one network one tick at a time through the same compiled per-network step (for the
+real-time controller), so it gives the same spikes as simulate().
 """
 from __future__ import annotations
 
@@ -154,66 +154,111 @@ class Spikes:
         return self.times[net, neuron, :k].copy()
 
 
-def _in_edges(pre: np.ndarray, post: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """CSR layout of the incoming edges of each neuron: (start offsets (n+1,), edge order)."""
-    order = np.argsort(post, kind="stable").astype(np.int64)
+def _csr(key: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """CSR layout of edges grouped by `key` (pre or post index): (start offsets (n+1,), edge order)."""
+    order = np.argsort(key, kind="stable").astype(np.int64)
     starts = np.zeros(n + 1, dtype=np.int64)
-    np.add.at(starts, post + 1, 1)
+    np.add.at(starts, key + 1, 1)
     return np.cumsum(starts).astype(np.int64), order
 
 
-def _step_neuron(v, g, t_last, I, a, b, ginc, d, vth, c, t_reset, dec_g, tau, dt, t):
-    """One exponential-Euler step of one neuron (scalar arithmetic shared by all paths).
+def _net_steps(p, n0, n_steps, v, g, t_last, s, eff, I, vend, fired, rem, a, b, ginc, d, vth, c, t_reset, tau,
+               dec_g, w, pre, post, in_starts, in_order, out_starts, out_order, dt, tau_s, dec_s, f_avg, times, counts):
+    """Advance network p by steps n0 .. n0 + n_steps - 1, event by event; spike times go to times[p]/counts[p].
 
-    Returns (v, g, t_last, spike_time or -1.0, remaining_s after the spike)."""
-    if t - t_last > t_reset:
-        g = 0.0
-    k = b + g
-    drive = a + I + g * d
-    spike_t = -1.0
-    rem = 0.0
-    if v >= vth:
-        delta = 0.0
-        fired = True
-    else:
-        if k > 1e-12:
-            v_inf = drive / k
-            v_new = v_inf + (v - v_inf) * math.exp(-k * dt)
-        else:
-            v_inf = math.inf
-            v_new = v + drive * dt
-        fired = v_new > vth
-        if fired:
-            if k > 1e-12:
-                delta = math.log((v - v_inf) / (vth - v_inf)) / k
-            else:
-                delta = (vth - v) / drive
-            if delta < 0.0:
-                delta = 0.0
-            elif delta > dt:
-                delta = dt
-        else:
-            v = v_new
-            g = g * dec_g
-    if fired:
-        spike_t = t + delta
-        rem = dt - delta
-        g = g * math.exp(-delta / tau) + ginc
-        k2 = b + g
-        if k2 > 1e-12:
-            v_inf2 = (a + I + g * d) / k2
-            v = v_inf2 + (c - v_inf2) * math.exp(-k2 * rem)
-        else:
-            v = c + (a + I + g * d) * rem
-        g = g * math.exp(-rem / tau)
-        t_last = spike_t
-    return v, g, t_last, spike_t, rem
-
-
-def _loop(a, b, ginc, d, tau, vth, c, t_reset, v0, w, starts, order, pre, n_steps, dt, tau_s, times, counts):
-    """Reference loop over networks, steps and neurons (compiled by numba); fills times and counts in place."""
-    P, N = a.shape
+    Within a step the input of each neuron is held at the step average of its presynaptic traces;
+    neurons advance together to the earliest threshold crossing (closed form), that neuron fires
+    (v <- c, g += ginc), its targets' inputs rise for the rest of the step by w times the mean of the new
+    synaptic kernel over that remainder, and the search repeats until the step ends. At most one spike
+    per neuron per step. Parameter arrays are (networks, neurons), w is (networks, edges), both read at
+    row p; state arrays (v, g, t_last, s, eff) are this network's, 1-D, updated in place."""
+    N = v.shape[0]
     K = times.shape[2]
+    for stp in range(n0, n0 + n_steps):
+        t = stp * dt
+        for i in range(N):
+            acc = 0.0
+            for q in range(in_starts[i], in_starts[i + 1]):
+                e = in_order[q]
+                acc += w[p, e] * eff[pre[e]]
+            I[i] = acc
+            fired[i] = False
+            rem[i] = 0.0
+            if t - t_last[i] > t_reset[p, i]:
+                g[i] = 0.0
+        t_loc = 0.0
+        for _ in range(N + 1):
+            R = dt - t_loc
+            best = math.inf
+            j = -1
+            for i in range(N):
+                k = b[p, i] + g[i]
+                drive = a[p, i] + I[i] + g[i] * d[p, i]
+                if k > 1e-12:
+                    v_inf = drive / k
+                    vend[i] = v_inf + (v[i] - v_inf) * math.exp(-k * R)
+                else:
+                    v_inf = math.inf
+                    vend[i] = v[i] + drive * R
+                if fired[i]:
+                    continue
+                if v[i] >= vth[p, i]:
+                    delta = 0.0
+                elif vend[i] > vth[p, i]:
+                    if k > 1e-12:
+                        delta = math.log((v[i] - v_inf) / (vth[p, i] - v_inf)) / k
+                    else:
+                        delta = (vth[p, i] - v[i]) / drive
+                    if delta < 0.0:
+                        delta = 0.0
+                    elif delta > R:
+                        delta = R
+                else:
+                    continue
+                if delta < best:
+                    best = delta
+                    j = i
+            if j < 0:  # no (further) spike in this step: finish it
+                for i in range(N):
+                    v[i] = vend[i]
+                    g[i] = g[i] * (dec_g[i] if R == dt else math.exp(-R / tau[p, i]))
+                break
+            for i in range(N):  # everybody to the crossing time
+                k = b[p, i] + g[i]
+                drive = a[p, i] + I[i] + g[i] * d[p, i]
+                if k > 1e-12:
+                    v_inf = drive / k
+                    v[i] = v_inf + (v[i] - v_inf) * math.exp(-k * best)
+                else:
+                    v[i] = v[i] + drive * best
+                g[i] = g[i] * math.exp(-best / tau[p, i])
+            t_loc = t_loc + best
+            fired[j] = True
+            rem[j] = dt - t_loc
+            v[j] = c[p, j]
+            g[j] = g[j] + ginc[p, j]
+            t_last[j] = t + t_loc
+            n = counts[p, j]
+            if n < K:
+                times[p, j, n] = t + t_loc
+            counts[p, j] = n + 1
+            if rem[j] > 0.0:
+                h = tau_s / rem[j] * (1.0 - math.exp(-rem[j] / tau_s))
+                for q in range(out_starts[j], out_starts[j + 1]):
+                    e = out_order[q]
+                    I[post[e]] += w[p, e] * h
+        for i in range(N):
+            sn = s[i] * dec_s
+            if fired[i]:
+                sn += math.exp(-rem[i] / tau_s)
+            s[i] = sn
+            eff[i] = sn * f_avg
+
+
+def _loop(a, b, ginc, d, tau, vth, c, t_reset, v0, w, pre, post, in_starts, in_order, out_starts, out_order,
+          n_steps, dt, tau_s, times, counts):
+    """All networks, all steps (compiled by numba); fills times and counts in place."""
+    P, N = a.shape
     dec_s = math.exp(-dt / tau_s)
     f_avg = tau_s / dt * (1.0 - dec_s)
     v = np.empty(N)
@@ -221,7 +266,10 @@ def _loop(a, b, ginc, d, tau, vth, c, t_reset, v0, w, starts, order, pre, n_step
     t_last = np.empty(N)
     s = np.empty(N)
     eff = np.empty(N)
-    eff_new = np.empty(N)
+    I = np.empty(N)
+    vend = np.empty(N)
+    fired = np.zeros(N, dtype=np.bool_)
+    rem = np.empty(N)
     dec_g = np.empty(N)
     for p in range(P):
         for i in range(N):
@@ -231,91 +279,96 @@ def _loop(a, b, ginc, d, tau, vth, c, t_reset, v0, w, starts, order, pre, n_step
             s[i] = 0.0
             eff[i] = 0.0
             dec_g[i] = math.exp(-dt / tau[p, i])
-        for stp in range(n_steps):
-            t = stp * dt
-            for i in range(N):
-                I = 0.0
-                for q in range(starts[i], starts[i + 1]):
-                    e = order[q]
-                    I += w[p, e] * eff[pre[e]]
-                vi, gi, tli, st, rem = _STEP(v[i], g[i], t_last[i], I, a[p, i], b[p, i], ginc[p, i], d[p, i],
-                                             vth[p, i], c[p, i], t_reset[p, i], dec_g[i], tau[p, i], dt, t)
-                v[i] = vi
-                g[i] = gi
-                t_last[i] = tli
-                sn = s[i] * dec_s
-                q = 0.0
-                if st >= 0.0:
-                    sn += math.exp(-rem / tau_s)
-                    q = tau_s * (1.0 - math.exp(-rem / tau_s))
-                    n = counts[p, i]
-                    if n < K:
-                        times[p, i, n] = st
-                    counts[p, i] = n + 1
-                s[i] = sn
-                eff_new[i] = sn * f_avg + q / dt
-            for i in range(N):
-                eff[i] = eff_new[i]
+        _NET_STEPS(p, 0, n_steps, v, g, t_last, s, eff, I, vend, fired, rem, a, b, ginc, d, vth, c, t_reset, tau,
+                   dec_g, w, pre, post, in_starts, in_order, out_starts, out_order, dt, tau_s, dec_s, f_avg, times,
+                   counts)
 
 
 if numba is not None:
-    _STEP = numba.njit(cache=True)(_step_neuron)
+    _NET_STEPS = numba.njit(cache=True)(_net_steps)
     _LOOP = numba.njit(cache=True)(_loop)
 else:  # pragma: no cover
-    _STEP = _step_neuron
+    _NET_STEPS = _net_steps
     _LOOP = None
 
 
 def _simulate_numpy(pop: Population, n_steps: int, dt: float, times: np.ndarray, counts: np.ndarray) -> None:
-    """Vectorised over networks and neurons; the same arithmetic as _step_neuron, element-wise."""
+    """Vectorised over networks and neurons; the same event-by-event arithmetic as _net_step."""
     P, N = pop.a.shape
     K = times.shape[2]
     a, b, ginc, d, tau, vth, c, t_reset = pop.a, pop.b, pop.ginc, pop.d, pop.tau, pop.v_thresh, pop.c, pop.t_reset
+    tau_s = pop.tau_s
     v = pop.v0.copy()
     g = np.zeros((P, N))
     t_last = np.zeros((P, N))
     s = np.zeros((P, N))
-    dec_g = np.exp(-dt / tau)
-    dec_s = math.exp(-dt / pop.tau_s)
-    f_avg = pop.tau_s / dt * (1.0 - dec_s)
     eff = np.zeros((P, N))
-    edge_order = np.argsort(pop.post, kind="stable")
+    dec_g = np.exp(-dt / tau)
+    dec_s = math.exp(-dt / tau_s)
+    f_avg = tau_s / dt * (1.0 - dec_s)
+    in_order = np.argsort(pop.post, kind="stable")
+    out_order = np.argsort(pop.pre, kind="stable")
+    rows = np.arange(P)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         for stp in range(n_steps):
             t = stp * dt
             I = np.zeros((P, N))
-            # Same summation order as the loop: incoming edges of each neuron in edge-index order.
-            for e in edge_order:
+            for e in in_order:
                 I[:, pop.post[e]] += pop.w[:, e] * eff[:, pop.pre[e]]
             g = np.where(t - t_last > t_reset, 0.0, g)
-            k = b + g
-            drive = a + I + g * d
-            pos = k > 1e-12
-            v_inf = np.where(pos, drive / k, np.inf)
-            v_new = np.where(pos, v_inf + (v - v_inf) * np.exp(-k * dt), v + drive * dt)
-            already = v >= vth
-            fired = already | (v_new > vth)
-            delta = np.where(pos, np.log((v - v_inf) / (vth - v_inf)) / k, (vth - v) / drive)
-            delta = np.where(already, 0.0, np.clip(delta, 0.0, dt))
-            delta = np.where(fired, delta, 0.0)
-            rem = np.where(fired, dt - delta, 0.0)
-            g_f = g * np.exp(-delta / tau) + ginc
-            k2 = b + g_f
-            pos2 = k2 > 1e-12
-            v_inf2 = np.where(pos2, (a + I + g_f * d) / k2, 0.0)
-            v_f = np.where(pos2, v_inf2 + (c - v_inf2) * np.exp(-k2 * rem), c + (a + I + g_f * d) * rem)
-            v = np.where(fired, v_f, v_new)
-            g = np.where(fired, g_f * np.exp(-rem / tau), g * dec_g)
-            t_last = np.where(fired, t + delta, t_last)
-            s = s * dec_s + np.where(fired, np.exp(-rem / pop.tau_s), 0.0)
-            q = np.where(fired, pop.tau_s * (1.0 - np.exp(-rem / pop.tau_s)), 0.0)
-            eff = s * f_avg + q / dt
-            if fired.any():
-                pn, pi = np.nonzero(fired)
-                n = counts[pn, pi]
+            fired = np.zeros((P, N), dtype=bool)
+            rem = np.zeros((P, N))
+            t_loc = np.zeros(P)
+            active = np.ones(P, dtype=bool)
+            for _ in range(N + 1):
+                R = (dt - t_loc)[:, None]
+                k = b + g
+                drive = a + I + g * d
+                pos = k > 1e-12
+                v_inf = np.where(pos, drive / k, np.inf)
+                vend = np.where(pos, v_inf + (v - v_inf) * np.exp(-k * R), v + drive * R)
+                now = v >= vth
+                delta = np.where(pos, np.log((v - v_inf) / (vth - v_inf)) / k, (vth - v) / drive)
+                delta = np.where(now, 0.0, np.minimum(np.maximum(delta, 0.0), R))
+                cand = (~fired) & (now | (vend > vth)) & active[:, None]
+                delta = np.where(cand, delta, np.inf)
+                j = np.argmin(delta, axis=1)
+                best = delta[rows, j]
+                has = np.isfinite(best)
+                fin = active & ~has
+                if fin.any():
+                    gd = np.where(R == dt, dec_g, np.exp(-R / tau))
+                    v = np.where(fin[:, None], vend, v)
+                    g = np.where(fin[:, None], g * gd, g)
+                active = active & has
+                if not active.any():
+                    break
+                bl = np.where(active, best, 0.0)[:, None]
+                v_adv = np.where(pos, v_inf + (v - v_inf) * np.exp(-k * bl), v + drive * bl)
+                v = np.where(active[:, None], v_adv, v)
+                g = np.where(active[:, None], g * np.exp(-bl / tau), g)
+                t_loc = np.where(active, t_loc + best, t_loc)
+                pa = np.nonzero(active)[0]
+                jj = j[pa]
+                fired[pa, jj] = True
+                rem[pa, jj] = dt - t_loc[pa]
+                v[pa, jj] = c[pa, jj]
+                g[pa, jj] = g[pa, jj] + ginc[pa, jj]
+                t_last[pa, jj] = t + t_loc[pa]
+                n = counts[pa, jj]
                 ok = n < K
-                times[pn[ok], pi[ok], n[ok]] = t + delta[pn[ok], pi[ok]]
-                counts[pn, pi] = n + 1
+                times[pa[ok], jj[ok], n[ok]] = t + t_loc[pa[ok]]
+                counts[pa, jj] = n + 1
+                new = np.zeros((P, N), dtype=bool)
+                new[pa, jj] = True
+                r_new = rem[rows, j]
+                h = np.where(r_new > 0.0, tau_s / r_new * (1.0 - np.exp(-r_new / tau_s)), 0.0)
+                for e in out_order:
+                    m = new[:, pop.pre[e]] & (r_new > 0.0)
+                    if m.any():
+                        I[m, pop.post[e]] += pop.w[m, e] * h[m]
+            s = s * dec_s + np.where(fired, np.exp(-rem / tau_s), 0.0)
+            eff = s * f_avg
 
 
 def simulate(pop: Population, duration_s: float, dt_s: float = DEFAULTS.dt_s, backend: str = "numba",
@@ -331,9 +384,10 @@ def simulate(pop: Population, duration_s: float, dt_s: float = DEFAULTS.dt_s, ba
     times = np.full((P, N, K), np.nan)
     counts = np.zeros((P, N), dtype=np.int64)
     if backend == "numba" and numba is not None:
-        starts, order = _in_edges(pop.pre, pop.post, N)
-        _LOOP(pop.a, pop.b, pop.ginc, pop.d, pop.tau, pop.v_thresh, pop.c, pop.t_reset, pop.v0, pop.w,
-                    starts, order, pop.pre, n_steps, dt_s, pop.tau_s, times, counts)
+        in_starts, in_order = _csr(pop.post, N)
+        out_starts, out_order = _csr(pop.pre, N)
+        _LOOP(pop.a, pop.b, pop.ginc, pop.d, pop.tau, pop.v_thresh, pop.c, pop.t_reset, pop.v0, pop.w, pop.pre,
+              pop.post, in_starts, in_order, out_starts, out_order, n_steps, dt_s, pop.tau_s, times, counts)
     elif backend in ("numpy", "numba"):
         _simulate_numpy(pop, n_steps, dt_s, times, counts)
     else:
@@ -342,10 +396,8 @@ def simulate(pop: Population, duration_s: float, dt_s: float = DEFAULTS.dt_s, ba
 
 
 class Stepper:
-    """One network advanced one tick at a time; the same spikes as simulate() for that network.
-
-    `step()` advances dt_s and returns the indices of the neurons that fired in that tick together with
-    their exact spike times."""
+    """One network advanced one tick at a time; the same spikes as simulate() for that network
+    (it runs the same compiled per-network step)."""
 
     def __init__(self, pop: Population, dt_s: float = DEFAULTS.dt_s) -> None:
         if pop.n_networks != 1:
@@ -355,19 +407,21 @@ class Stepper:
         self.pop = pop
         self.dt_s = float(dt_s)
         n = pop.n_neurons
-        self._p = {name: getattr(pop, name)[0].tolist() for name in NEURON_FIELDS}
-        self._w = pop.w[0].tolist()
-        self._pre = pop.pre.tolist()
-        starts, order = _in_edges(pop.pre, pop.post, n)
-        self._in = [order[starts[i]:starts[i + 1]].tolist() for i in range(n)]
-        self.v = list(self._p["v0"])
-        self.g = [0.0] * n
-        self.t_last = [0.0] * n
-        self.s = [0.0] * n
-        self._dec_g = [math.exp(-self.dt_s / tau) for tau in self._p["tau"]]
+        self._p = [getattr(pop, name) for name in ("a", "b", "ginc", "d", "v_thresh", "c", "t_reset", "tau")]
+        self._w = pop.w
+        self._in = _csr(pop.post, n)
+        self._out = _csr(pop.pre, n)
+        self.v = pop.v0[0].copy()
+        self.g = np.zeros(n)
+        self.t_last = np.zeros(n)
+        self.s = np.zeros(n)
+        self.eff = np.zeros(n)
+        self._scratch = (np.empty(n), np.empty(n), np.zeros(n, dtype=np.bool_), np.empty(n))
+        self._times = np.full((1, n, 1), np.nan)
+        self._counts = np.zeros((1, n), dtype=np.int64)
+        self._dec_g = np.exp(-self.dt_s / pop.tau[0])
         self._dec_s = math.exp(-self.dt_s / pop.tau_s)
         self._f_avg = pop.tau_s / self.dt_s * (1.0 - self._dec_s)
-        self.eff = [0.0] * n
         self.n_steps = 0
 
     @property
@@ -377,25 +431,12 @@ class Stepper:
 
     def step(self) -> list[tuple[int, float]]:
         """Advance one tick; return [(neuron index, spike time s), ...] for the spikes in this tick."""
-        p, dt, t = self._p, self.dt_s, self.n_steps * self.dt_s
-        out = []
-        eff_new = [0.0] * len(self.v)
-        for i in range(len(self.v)):
-            I = 0.0
-            for e in self._in[i]:
-                I += self._w[e] * self.eff[self._pre[e]]
-            v, g, tl, st, rem = _step_neuron(self.v[i], self.g[i], self.t_last[i], I, p["a"][i], p["b"][i],
-                                             p["ginc"][i], p["d"][i], p["v_thresh"][i], p["c"][i], p["t_reset"][i],
-                                             self._dec_g[i], p["tau"][i], dt, t)
-            self.v[i], self.g[i], self.t_last[i] = v, g, tl
-            sn = self.s[i] * self._dec_s
-            q = 0.0
-            if st >= 0.0:
-                sn += math.exp(-rem / self.pop.tau_s)
-                q = self.pop.tau_s * (1.0 - math.exp(-rem / self.pop.tau_s))
-                out.append((i, st))
-            self.s[i] = sn
-            eff_new[i] = sn * self._f_avg + q / dt
-        self.eff = eff_new
+        I, vend, fired, rem = self._scratch
+        a, b, ginc, d, vth, c, t_reset, tau = self._p
+        self._counts[:] = 0
+        _NET_STEPS(0, self.n_steps, 1, self.v, self.g, self.t_last, self.s, self.eff, I, vend, fired, rem, a, b, ginc,
+                   d, vth, c, t_reset, tau, self._dec_g, self._w, self.pop.pre, self.pop.post, self._in[0], self._in[1],
+                   self._out[0], self._out[1], self.dt_s, self.pop.tau_s, self._dec_s, self._f_avg, self._times,
+                   self._counts)
         self.n_steps += 1
-        return out
+        return [(int(i), float(self._times[0, i, 0])) for i in np.nonzero(self._counts[0])[0]]

@@ -110,3 +110,24 @@ def test_bad_backend_and_duration_are_rejected():
         ifa.simulate(single(), 0.1, backend="cuda")
     with pytest.raises(ValueError, match="duration_s"):
         ifa.simulate(single(), float("nan"))
+
+
+def test_1_ms_steps_match_the_0p1_ms_reference_on_a_half_centre_with_a_knee():
+    # CPG1/CPG2 half-centre plus a knee neuron charged by CPG1 (the gait stage's structure)
+    base = dict(a=130.0, b=1.0, ginc=3.0, d=-1.0, tau=1.0, v_thresh=1.0, c=0.0, t_reset=0.5)
+    arr = {k: np.array([[v, v, v]]) for k, v in base.items()}
+    arr["a"][0, 2], arr["ginc"][0, 2], arr["tau"][0, 2] = 0.5, 1.0, 0.5
+    arr["v0"] = np.array([[0.0, -1.0, 0.0]])
+    pop = ifa.Population(**arr, pre=[0, 1, 0], post=[1, 0, 2], w=np.array([[-400.0, -400.0, 6.0]]))
+    res = {}
+    for dt in (1e-3, 1e-4):
+        sp = ifa.simulate(pop, 6.0, dt_s=dt)
+        t1, t3 = sp.train(0, 0), sp.train(0, 2)
+        on1 = t1[1:][np.diff(t1) > 0.2]
+        on1 = on1[on1 > 2.0]
+        delay = [t3[t3 > o][0] - o for o in on1]
+        res[dt] = (np.diff(on1).mean(), np.mean(delay), sp.counts[0, 0])
+    (p1, d1, n1), (p2, d2, n2) = res[1e-3], res[1e-4]
+    assert p1 == pytest.approx(p2, rel=0.01)        # period within 1 %
+    assert d1 == pytest.approx(d2, abs=1e-3)        # knee onset delay within 1 ms
+    assert n1 == pytest.approx(n2, rel=0.02)        # spike counts within 2 %
