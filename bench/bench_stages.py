@@ -63,8 +63,27 @@ def bench_stages(net: Network, seeds: int) -> list[dict]:
                      "frequency_converged": [p[0].converged for p in per_seed],
                      "gait_generations": [p[1].generations for p in per_seed],
                      "gait_converged": [p[1].converged for p in per_seed],
-                     "wall_s": [p[2] for p in per_seed], "genes_seed0": per_seed[0][3]})
+                     "wall_s": [p[2] for p in per_seed], "genes_seed0": per_seed[0][3],
+                     "genes": [p[3] for p in per_seed]})
     return rows
+
+
+def dt_spread(net: Network, rows: list[dict]) -> dict:
+    """Every evolved network re-measured at 0.1 ms: worst and median frequency and phase change."""
+    df, dp = [], []
+    for r in rows:
+        for g in r["genes"]:
+            m1 = StagedEvolution(net, r["target_hz"], 45.0).measure(g)[0]
+            m2 = StagedEvolution(net, r["target_hz"], 45.0, dt_s=1e-4).measure(g)[0]
+            if m1["hc"].oscillates and m2["hc"].oscillates:
+                df.append(abs(m2["hc"].frequency_hz / m1["hc"].frequency_hz - 1.0))
+                dp.append(abs(m2["phase_deg"] - m1["phase_deg"]))
+            else:
+                df.append(float("inf"))
+                dp.append(float("inf"))
+    return {"n": len(df), "freq_rel_median": statistics.median(df), "freq_rel_max": max(df),
+            "freq_rel_over_2pct": sum(x > 0.02 for x in df), "phase_median_deg": statistics.median(dp),
+            "phase_max_deg": max(dp)}
 
 
 def dt_check(net: Network, rows: list[dict]) -> list[dict]:
@@ -144,10 +163,16 @@ def main() -> None:
                   f"without {n['converged']!s:5} ({n['generations']:2}, best {n['fitness']:.2g})")
         print(f"converged: with reset {sum(a['with_reset']['converged'] for a in abl)}/13, "
               f"without {sum(a['no_reset']['converged'] for a in abl)}/13")
+    spread = dt_spread(net, rows)
+    print(f"all {spread['n']} evolved networks at 0.1 ms: frequency change median {spread['freq_rel_median']:.1%}, "
+          f"max {spread['freq_rel_max']:.1%} ({spread['freq_rel_over_2pct']} over 2 %); phase change median "
+          f"{spread['phase_median_deg']:.2f} deg, max {spread['phase_max_deg']:.2f} deg")
     if args.json:
         for r in rows:
             r.pop("genes_seed0")
-        print(json.dumps({"simulation": sim, "stages": rows, "dt_check": dts, "ablation_no_reset": abl}))
+            r.pop("genes")
+        print(json.dumps({"simulation": sim, "stages": rows, "dt_check": dts, "dt_spread": spread,
+                          "ablation_no_reset": abl}))
 
 
 if __name__ == "__main__":

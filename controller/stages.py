@@ -6,7 +6,7 @@ neurons the stage's fitness reads, plus what feeds them), so a stage is fast.
 
 Trial solutions ("reasonable initial conditions", seed A section IV) [C]: the frequency trial is the
 1 Hz half-centre of SEED-NOTES 1.2 time-scaled to the target period (ginc ~ 1/T, tau ~ T,
-t_reset = T/2, and above 1 Hz also a, b ~ 1/T); the knee trial sets the knee neuron's drive so that its charge time
+t_reset = T/2; a, b at twice the 1 Hz values, and ~ 1/T above 2 Hz); the knee trial sets the knee neuron's drive so that its charge time
 from the hip burst onset is about the desired delay; the pools start from a spread of delays with gains
 that give a human-sized range. The GA then does the fine tuning.
 """
@@ -138,11 +138,12 @@ class StagedEvolution:
         """The 1 Hz half-centre of SEED-NOTES 1.2 (a 130, b 1, ginc 3, tau 1 s, w -400) time-scaled to T."""
         g = genes.copy()
         T = self.period_s
-        # Adaptation scales with the period (tau ~ T, ginc ~ 1/T). Above 1 Hz the membrane rates (a, b) scale
+        # Adaptation scales with the period (tau ~ T, ginc ~ 1/T). Above 2 Hz the membrane rates (a, b) scale
         # with 1/T as well, so the dynamics are the 1 Hz ones sped up (only the fixed 10 ms synapse does not
-        # scale; the weight stays because the synaptic trace grows with the firing rate). Below 1 Hz the
-        # neurons keep their ~125 Hz firing, which measured better than slowing them (docs/reproduction.md).
-        rate = max(1.0, 1.0 / T)
+        # scale; the weight stays because the synaptic trace grows with the firing rate). Below 2 Hz they stay
+        # at twice the 1 Hz values: a scan of trial fitness over 0.5-3.5 Hz (a, b x 1, 1.5, 2; tau x 0.9-1.1)
+        # found this the most uniformly good rule.
+        rate = max(2.0, 1.0 / T)
         for p, v in (("a", 130.0 * rate), ("b", 1.0 * rate), ("ginc", 3.0 / T), ("d", -1.0), ("tau", 1.0 * T),
                      ("v_thresh", 1.0)):
             g[self.net.gene(f"osc.{p}")] = v
