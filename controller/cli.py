@@ -18,6 +18,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="GA seed (same seed, same result)")
     p.add_argument("--topology", default="redbot", metavar="NAME|FILE.json", help="network description")
     p.add_argument("--out", default="evolved_params.json", metavar="FILE", help="parameter file to write")
+    p.add_argument("--dt-ms", type=float, default=1.0, metavar="MS",
+                   help="integration step the network is evolved (and later run) at, 0.05..1 ms (default 1)")
     p.add_argument("--period-term", action="store_true",
                    help="extension beyond seed A: also score the measured period, so the onset-to-onset "
                         "frequency matches the target more closely")
@@ -74,6 +76,8 @@ def run_evolve(args: argparse.Namespace) -> int:
         check_targets(args.freq, args.phase)
     except ValueError as e:
         raise UsageError(str(e)) from None
+    if not (0.05 <= args.dt_ms <= 1.0):
+        raise UsageError(f"--dt-ms {args.dt_ms} is not allowed: use 0.05..1 ms")
     profile = None
     if args.profile is not None:
         try:
@@ -90,7 +94,7 @@ def run_evolve(args: argparse.Namespace) -> int:
     try:
         with _Progress(show) as progress:
             res = evolve(args.freq, args.phase, profile=profile, seed=args.seed, topology=args.topology,
-                         on_generation=progress, period_term=args.period_term)
+                         on_generation=progress, period_term=args.period_term, dt_s=args.dt_ms * 1e-3)
     except TopologyError as e:
         raise UsageError(str(e)) from None
     except EvolutionError as e:
