@@ -15,8 +15,9 @@ installed: {"available": False, "error": "rt-tests not installed (no cyclictest 
 One sample = one wake-up's latency (actual minus programmed, us, 1 us bins). Samples beyond the
 histogram's range are counted in `overflows` (cyclictest keeps only their number and the max); a
 percentile that falls among them is reported as None with `p99_at_least_us`. `late_over_1ms`:
-wake-ups later than 1000 us, the figure the controller's missed ticks (lateness > one 1 ms period)
-are compared with.
+wake-ups later than 1000 us, the figure the controller's late ticks (lateness > one 1 ms period)
+are compared with. `wakeups_expected` (window / interval) beside `samples` shows how many periods
+cyclictest itself never woke for (a host that stalls it for tens of ms).
 """
 from __future__ import annotations
 
@@ -27,6 +28,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -141,6 +143,7 @@ class Cyclictest:
             cmd[3:3] = ["-p", str(prio)]
             self.policy = f"SCHED_FIFO {prio}"
         self.cmd = cmd
+        self.start_ns = time.monotonic_ns()
         try:
             self.proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                          preexec_fn=_die_with_parent)
@@ -152,6 +155,9 @@ class Cyclictest:
         if self.error is not None or self.proc is None:
             return {**base, "available": False, "error": self.error or "cyclictest was not started: no controller ticks (TICK_TIMING) were seen"}
         p = self.proc
+        window_s = (time.monotonic_ns() - self.start_ns) / 1e9
+        base["window_s"] = window_s
+        base["wakeups_expected"] = int(window_s * 1e6 / self.interval_us)
         if p.poll() is None:
             p.send_signal(signal.SIGTERM)
         try:

@@ -106,8 +106,23 @@ def run_supervisor(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    """`python -m supervisor` == `redbot-hil supervisor`."""
-    from redbot_hil.cli import main as cli_main
+class _OneLineParser(argparse.ArgumentParser):
+    """argparse, but a bad argument is one line on stderr (exit code 2), like every other bad input."""
 
-    return cli_main(["supervisor", *(sys.argv[1:] if argv is None else argv)])
+    def error(self, message: str):
+        self.exit(2, f"supervisor: error: {message}\n")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`python -m supervisor` (same flags and exit codes as `redbot-hil supervisor`)."""
+    from bus.config import ConfigError
+    from redbot_hil.cli import UsageError
+
+    parser = _OneLineParser(prog="python -m supervisor", description="Supervisor role of redbot-hil.")
+    add_supervisor_args(parser)
+    args = parser.parse_args(argv)
+    try:
+        return run_supervisor(args)
+    except (UsageError, ConfigError) as e:
+        print(f"supervisor: error: {e}", file=sys.stderr)
+        return 2

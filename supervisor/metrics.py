@@ -9,7 +9,8 @@
 
 What is measured (docs/supervisor.md):
 - tick lateness: every controller tick's wake-up minus deadline, from TICK_TIMING (4 ticks per frame,
-  whole us, saturating at 16383 us). A missed tick is one later than one tick period.
+  whole us, saturating at 16383 us). A missed tick is one later than one tick period, or a deadline
+  that never ran (skipped after a stall: the TICK_TIMING window minus the ticks it holds).
 - command inter-arrival jitter: |arrival gap - d * command period| between SERVO_CMD_0 frames whose
   seq differ by d >= 1. A late command (deadline miss) arrives more than one command period after
   it was due (due = previous arrival + d * period).
@@ -332,6 +333,16 @@ class LoopMetrics:
             return (c.last_rx_ns - c.first_rx_ns) / NS_PER_S
         return (self.last_rx_ns - self.first_rx_ns) / NS_PER_S if self.first_rx_ns else 0.0
 
+    def skipped_ticks(self) -> int:
+        """Deadlines that never ran (the controller skips them after a stall): the ticks the TICK_TIMING
+        window should hold at the tick rate minus those measured or lost in transit. An estimate within
+        a few ticks (it rests on arrival times)."""
+        tt = self.streams.get("TICK_TIMING")
+        if tt is None or tt.received < 2:
+            return 0
+        span = round((tt.last_rx_ns - tt.first_rx_ns) / self.tick_period_ns) + TIMING_TICKS
+        return max(0, span - self.tick_lateness.count - tt.missing * TIMING_TICKS)
+
     def frames_lost(self) -> int:
         return sum(s.missing for s in self.streams.values())
 
@@ -348,7 +359,8 @@ class LoopMetrics:
             self._ctrl_missed_base + (self._ctrl_missed_last or 0)
         ctrl_ticks = None if self._ctrl_ticks_last is None else \
             self._ctrl_ticks_base + self._ctrl_ticks_last - (self._ctrl_ticks_first or 0)
-        missed = max(self.late_ticks, ctrl_missed or 0)
+        skipped = self.skipped_ticks()
+        missed = self.late_ticks + skipped
         both = Recorder()
         both.record_many_ns(self.command_latency.values_ns())
         both.record_many_ns(self.feedback_latency.values_ns())
@@ -368,7 +380,9 @@ class LoopMetrics:
             "ticks_unmeasured": (tt.missing * TIMING_TICKS) if tt else 0,
             "missed_ticks": missed,
             "missed_ticks_timing": self.late_ticks,
+            "skipped_ticks": skipped,
             "missed_ticks_controller": ctrl_missed,
+            "missed_ticks_controller_saturated": ctrl_missed is not None and (self._ctrl_missed_last or 0) >= 4095,
             "ticks_controller": ctrl_ticks,
             "saturated_ticks": self.saturated_ticks,
             "tick_lateness_us": _summary(self.tick_lateness),

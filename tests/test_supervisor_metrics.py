@@ -121,14 +121,28 @@ def test_tick_lateness_and_missed_ticks_from_tick_timing():
     assert list(t[:4]) == [T0 - 3 * MS, T0 - 2 * MS, T0 - MS, T0]
 
 
-def test_controller_status_missed_count_wins_when_it_saw_more():
+def test_deadlines_skipped_after_a_stall_are_missed_ticks():
+    m = LoopMetrics(tick_hz=1000)
+    for b in range(5):
+        m.feed(arrive(TickTimingFrame(1, (1, 2, 3, 4), b), T0 + b * 4 * MS))
+    # the controller stalled and skipped 46 deadlines: the next frame (seq 5, nothing lost) comes 50 ms later
+    m.feed(arrive(TickTimingFrame(1, (1, 2, 3, 4), 5), T0 + 66 * MS))
+    r = m.report()
+    assert r["streams"]["TICK_TIMING"]["missing"] == 0
+    assert r["ticks"] == 24 and r["skipped_ticks"] == 46
+    assert r["missed_ticks"] == 46 and r["missed_ticks_timing"] == 0
+
+
+def test_controller_status_counts_are_reported_beside_ours():
     m = LoopMetrics(tick_hz=1000)
     m.feed(arrive(TickTimingFrame(1, (1, 2, 3, 4), 0), T0))
     m.feed(arrive(ControllerStatusFrame(1, ProcessState.RUNNING, 0, 50, 100), T0 + MS))
-    m.feed(arrive(ControllerStatusFrame(1, ProcessState.RUNNING, 40, 900, 200), T0 + 100 * MS))  # skipped deadlines
+    m.feed(arrive(ControllerStatusFrame(1, ProcessState.RUNNING, 40, 900, 200), T0 + 100 * MS))
     r = m.report()
-    assert r["missed_ticks_timing"] == 0 and r["missed_ticks_controller"] == 40 and r["missed_ticks"] == 40
+    assert r["missed_ticks_controller"] == 40 and r["missed_ticks_controller_saturated"] is False
     assert r["ticks_controller"] == 100 and r["controller_lateness_max_us"] == 900
+    m.feed(arrive(ControllerStatusFrame(1, ProcessState.RUNNING, 4095, 900, 300), T0 + 200 * MS))
+    assert m.report()["missed_ticks_controller_saturated"] is True
 
 
 def test_loop_latency_matches_feedback_to_the_command_it_answers():
