@@ -75,6 +75,7 @@ class SeqStream:
         self.late = 0            # behind the last seq by <= window: late or duplicate
         self.restarts = 0
         self.last_seq: int | None = None
+        self.first_seq: int | None = None     # frames before it (a sender that started first) are not counted
         self.last_rx_ns = 0
         self.first_rx_ns = 0
         self.outages: list[tuple[int, int]] = []   # (last arrival before, first arrival after), ns
@@ -83,7 +84,7 @@ class SeqStream:
         """One arrival; returns the seq step d (1 = in order, 0 for the first frame or a restart, < 0 late)."""
         self.received += 1
         if self.last_seq is None:
-            self.last_seq, self.last_rx_ns, self.first_rx_ns = seq, rx_ns, rx_ns
+            self.last_seq, self.last_rx_ns, self.first_rx_ns, self.first_seq = seq, rx_ns, rx_ns, seq
             return 0
         dt = rx_ns - self.last_rx_ns
         if self.period_ns and dt > max(OUTAGE_PERIODS * self.period_ns, OUTAGE_MIN_S * NS_PER_S):
@@ -111,7 +112,7 @@ class SeqStream:
 
     def as_dict(self) -> dict:
         return {"received": self.received, "missing": self.missing, "gaps": self.gaps, "late": self.late,
-                "restarts": self.restarts}
+                "restarts": self.restarts, "first_seq": self.first_seq}
 
 
 def _summary(rec: Recorder) -> dict:
@@ -155,6 +156,8 @@ class LoopMetrics:
         self._ctrl_ticks_last: int | None = None
         self._ctrl_ticks_base = 0
         self.controller_lateness_max_us = 0
+        self._ctrl_ticks_abs_base = 0
+        self._ctrl_at_status: tuple[int, int, int] | None = None   # (ticks counted, measured, lost) at a status
         # plant
         self.plant_status = 0
         self._wd_base = 0
@@ -304,6 +307,7 @@ class LoopMetrics:
     def _on_controller_status(self, f: ControllerStatusFrame) -> None:
         self.controller_status += 1
         if self._ctrl_ticks_last is not None and f.ticks < self._ctrl_ticks_last:   # controller restarted
+            self._ctrl_ticks_abs_base += self._ctrl_ticks_last
             self._ctrl_ticks_base += self._ctrl_ticks_last - (self._ctrl_ticks_first or 0)
             self._ctrl_ticks_first = 0
             self._ctrl_missed_base += self._ctrl_missed_last or 0
@@ -313,6 +317,9 @@ class LoopMetrics:
         self._ctrl_ticks_last = f.ticks
         self._ctrl_missed_last = f.missed_ticks
         self.controller_lateness_max_us = max(self.controller_lateness_max_us, f.lateness_max_us)
+        tt = self.streams.get("TICK_TIMING")
+        if tt is not None:
+            self._ctrl_at_status = (self._ctrl_ticks_abs_base + f.ticks, self.tick_lateness.count, tt.missing)
 
     # -- output -----------------------------------------------------------------------------------
     @property
@@ -334,14 +341,21 @@ class LoopMetrics:
         return (self.last_rx_ns - self.first_rx_ns) / NS_PER_S if self.first_rx_ns else 0.0
 
     def skipped_ticks(self) -> int:
-        """Deadlines that never ran (the controller skips them after a stall): the ticks the TICK_TIMING
-        window should hold at the tick rate minus those measured or lost in transit. An estimate within
-        a few ticks (it rests on arrival times)."""
+        """Deadlines that never woke the controller (it skips them after a stall), at least: the larger of
+        (a) the ticks the TICK_TIMING arrival window holds at the tick rate minus those measured or lost in
+        transit (blind to a stall before the first frame; a few ticks of arrival jitter), and (b) the
+        controller's tick counter at its last status minus the ticks measured by then (status and
+        TICK_TIMING share one topic, so they arrive in order; blind to what the controller did not count)."""
         tt = self.streams.get("TICK_TIMING")
         if tt is None or tt.received < 2:
             return 0
         span = round((tt.last_rx_ns - tt.first_rx_ns) / self.tick_period_ns) + TIMING_TICKS
-        return max(0, span - self.tick_lateness.count - tt.missing * TIMING_TICKS)
+        window = span - self.tick_lateness.count - tt.missing * TIMING_TICKS
+        counted = 0
+        if self._ctrl_at_status is not None:
+            ticks_total, seen, missing = self._ctrl_at_status
+            counted = ticks_total - seen - missing * TIMING_TICKS - (TIMING_TICKS - 1)   # a partial batch unsent
+        return max(0, window, counted)
 
     def frames_lost(self) -> int:
         return sum(s.missing for s in self.streams.values())

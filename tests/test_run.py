@@ -83,9 +83,11 @@ def test_a_short_realtime_run_reports_every_figure(run_proc):
     assert r["frames_sent"] == r["frames_received"]
     for name in ("SERVO_CMD_0", "SERVO_CMD_1", "FEEDBACK_0", "FEEDBACK_1", "BODY_STATE", "TICK_TIMING"):
         assert r["streams"][name]["received"] > 0 and r["streams"][name]["restarts"] == 0, name
-    # the supervisor's tick count agrees with the controller's own (it misses at most the last partial batch)
+    # every tick the controller timed reached the supervisor (but the last partial batch of < 4), and
+    # a tick late by more than a period for the supervisor (whole us) is one for the controller (ns)
     ctrl = r["roles"]["controller"]["report"]
-    assert 0 <= ctrl["ticks"] - r["ticks"] < 8
+    assert 0 <= ctrl["tick_lateness_us"]["n"] - r["ticks"] < 4
+    assert r["missed_ticks_timing"] <= ctrl["missed_ticks"]
     assert r["fell"] is False and r["distance_m"] is not None
     # every command the plant answered was matched to its feedback
     assert r["loop_latency_us"]["count"] >= r["streams"]["FEEDBACK_0"]["received"] - 2

@@ -133,6 +133,17 @@ def test_deadlines_skipped_after_a_stall_are_missed_ticks():
     assert r["missed_ticks"] == 46 and r["missed_ticks_timing"] == 0
 
 
+def test_a_stall_before_the_first_timing_frame_is_seen_through_the_controller_tick_counter():
+    m = LoopMetrics(tick_hz=1000)
+    for b in range(5):
+        m.feed(arrive(TickTimingFrame(1, (16383, 2, 3, 4) if b == 0 else (1, 2, 3, 4), b), T0 + b * 4 * MS))
+    # its status says 100 deadlines have passed; 20 ticks were timed: the first tick's stall skipped 80 - 3
+    m.feed(arrive(ControllerStatusFrame(1, ProcessState.RUNNING, 80, 16383, 100), T0 + 17 * MS))
+    r = m.report()
+    assert r["skipped_ticks"] == 100 - 20 - 3     # at least; up to 3 ticks may wait in an unsent batch
+    assert r["missed_ticks"] == 1 + 77
+
+
 def test_controller_status_counts_are_reported_beside_ours():
     m = LoopMetrics(tick_hz=1000)
     m.feed(arrive(TickTimingFrame(1, (1, 2, 3, 4), 0), T0))
