@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import random
 import socket
 import struct
 import subprocess
@@ -33,6 +34,8 @@ from bus.raw import RawFrame
 
 ROBOT = 1
 CMD_ID = make_id(Function.SERVO_CMD_0, ROBOT)
+CMD_IDS = [make_id(Function.SERVO_CMD_0 + j, ROBOT) for j in range(3)]  # one command tick = up to 3 frames
+END_ID = make_id(Function.ESTOP, ROBOT)  # tells the echo process to stop
 FB_ID = make_id(Function.FEEDBACK_0, ROBOT)
 STAMP = struct.Struct("<Q")
 IDLE_END_S = 1.0
@@ -65,9 +68,11 @@ def zenoh_echo(endpoint: str, variant: dict, sink: bool) -> None:
     if sink:
         _sink(lambda timeout: t.recv(timeout))
     else:
-        while (f := t.recv(None if blocking else IDLE_END_S * 5)) is not None and f.can_id == CMD_ID:
+        last = CMD_IDS[variant.get("k", 1) - 1]
+        while (f := t.recv(None if blocking else IDLE_END_S * 5)) is not None and f.can_id != END_ID:
             t1 = now_ns()
-            t.send(RawFrame(FB_ID, STAMP.pack(t1)))
+            if f.can_id == last:
+                t.send(RawFrame(FB_ID, STAMP.pack(t1)))
     t.close()
 
 
@@ -106,9 +111,10 @@ def zenoh_pingpong(n: int, variant: dict) -> dict:
     p = _spawn(["--echo", "zenoh", "--endpoint", ep, "--variant", json.dumps(variant)])
     timeout = None if variant["path"] == "fifo" else 1.0
     try:
-        t.wait_matched([CMD_ID], 10.0)
-        one, rtt, lost = _pingpong(lambda b: t.send(RawFrame(CMD_ID, b)), lambda: t.recv(timeout), n)
-        t.send(RawFrame(make_id(Function.SERVO_CMD_1, ROBOT), b"end"))
+        t.wait_matched(CMD_IDS + [END_ID], 10.0)
+        one, rtt, lost = _pingpong(lambda j, b: t.send(RawFrame(CMD_IDS[j], b)), lambda: t.recv(timeout), n,
+                                   variant.get("k", 1))
+        t.send(RawFrame(END_ID, b"end"))
     finally:
         _finish(p)
         t.close()
@@ -132,7 +138,7 @@ def zenoh_throughput(n: int, variant: dict) -> dict:
 
 
 # ------------------------------------------------------------------ raw UDP baseline
-def udp_echo(port: int, sink: bool) -> None:
+def udp_echo(port: int, sink: bool, k: int = 1) -> None:
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind(("127.0.0.1", 0))
     s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
@@ -151,7 +157,8 @@ def udp_echo(port: int, sink: bool) -> None:
     else:
         while (r := recv(IDLE_END_S * 5)) is not None:
             t1 = now_ns()
-            s.sendto(STAMP.pack(t1), r[1])
+            if r[0][8] == k - 1:
+                s.sendto(STAMP.pack(t1), r[1])
     s.close()
 
 
@@ -162,9 +169,9 @@ def _udp_server() -> tuple[socket.socket, int]:
     return s, s.getsockname()[1]
 
 
-def udp_pingpong(n: int) -> dict:
+def udp_pingpong(n: int, k: int = 1) -> dict:
     s, port = _udp_server()
-    p = _spawn(["--echo", "udp", "--port", str(port)])
+    p = _spawn(["--echo", "udp", "--port", str(port), "--k", str(k)])
     s.settimeout(5.0)
     _, peer = s.recvfrom(64)
     s.settimeout(1.0)
@@ -177,7 +184,7 @@ def udp_pingpong(n: int) -> dict:
             return None
 
     try:
-        one, rtt, lost = _pingpong(lambda b: s.sendto(b, peer), recv, n)
+        one, rtt, lost = _pingpong(lambda j, b: s.sendto(b + bytes([j]), peer), recv, n, k)
     finally:
         s.close()
         _finish(p)
@@ -191,7 +198,7 @@ def udp_throughput(n: int) -> dict:
     _, peer = s.recvfrom(64)
     t0 = now_ns()
     for _ in range(n):
-        s.sendto(STAMP.pack(now_ns()), peer)
+        s.sendto(STAMP.pack(now_ns()) + b"\0", peer)
     send_s = (now_ns() - t0) / 1e9
     r = _finish(p)
     s.close()
@@ -221,11 +228,14 @@ def virtual_floor(n: int) -> dict:
 
 
 # ------------------------------------------------------------------ shared
-def _pingpong(send, recv, n: int):
+def _pingpong(send, recv, n: int, frames: int = 1):
+    """n ping-pongs of `frames` frames each (one command tick); latency to the last frame's arrival."""
     one, rtt, lost = [], [], 0
     for k in range(n + n // 10):  # the first 10 % warm up and are not counted
         t0 = now_ns()
-        send(STAMP.pack(t0))
+        stamp = STAMP.pack(t0)
+        for j in range(frames):
+            send(j, stamp)
         f = recv()
         t2 = now_ns()
         if f is None:
@@ -252,11 +262,11 @@ def _tput(n: int, send_s: float, r: dict | None) -> dict:
             "recv_fps": (r["n"] - 1) / ((r["last_ns"] - r["first_ns"]) / 1e9)}
 
 
-CHOSEN = {"express": True, "path": "callback-thread", "cc": "BLOCK", "prio": None, "ll": False}
+CHOSEN = {"express": False, "path": "callback", "cc": "BLOCK", "prio": None, "ll": False}
 VARIANTS = {
-    "chosen: express, callback thread -> queue, BLOCK": CHOSEN,
-    "express=False (batched)": {**CHOSEN, "express": False},
-    "callback in the zenoh thread (indirect=False)": {**CHOSEN, "path": "callback"},
+    "chosen: batched, callback -> counted queue, BLOCK": CHOSEN,
+    "express=True (no batching)": {**CHOSEN, "express": True},
+    "callback in the zenoh thread (indirect=False)": {**CHOSEN, "path": "callback-direct"},
     "FifoChannel + blocking recv (no timeout)": {**CHOSEN, "path": "fifo"},
     "RingChannel + busy try_recv": {**CHOSEN, "path": "ring"},
     "priority DATA for commands": {**CHOSEN, "prio": "DATA"},
@@ -284,25 +294,34 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--port", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--variant", help=argparse.SUPPRESS)
     ap.add_argument("--sink", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--k", type=int, default=1, help=argparse.SUPPRESS)
+    ap.add_argument("--frames-per-tick", type=int, default=1, choices=(1, 2, 3),
+                    help="frames per ping (a 6-servo command tick is 3); latency is to the last one")
     ap.add_argument("--variants", action=argparse.BooleanOptionalAction, default=True, help="also measure QoS variants")
     a = ap.parse_args(argv)
     if a.echo == "zenoh":
         zenoh_echo(a.endpoint, json.loads(a.variant), a.sink)
         return 0
     if a.echo == "udp":
-        udp_echo(a.port, a.sink)
+        udp_echo(a.port, a.sink, a.k)
         return 0
 
-    print(f"bench_bus: {a.rounds} interleaved rounds x {a.n} ping-pongs per row, one frame in flight, "
+    print(f"bench_bus: {a.rounds} interleaved rounds x {a.n} ping-pongs per row, {a.frames_per_tick} frame(s) per ping, "
           f"one-way by shared CLOCK_MONOTONIC, microseconds; figures = median over rounds")
     print(f"host: {os.cpu_count()} cpus, load {os.getloadavg()[0]:.2f} (shared with other work: expect noise)")
     variants = VARIANTS if a.variants else {k: VARIANTS[k] for k in list(VARIANTS)[:1]}
     udp_r, zen_r, virt_r = [], {k: [] for k in variants}, []
-    for _ in range(a.rounds):
-        udp_r.append(udp_pingpong(a.n))
-        for name, v in variants.items():
-            zen_r[name].append(zenoh_pingpong(a.n, v))
-        virt_r.append(virtual_floor(a.n))
+    rng = random.Random(0)
+    for _ in range(a.rounds):  # rows in a new random order each round, so no row always runs first
+        jobs = [("udp", None)] + list(variants.items()) + [("virtual", None)]
+        rng.shuffle(jobs)
+        for name, v in jobs:
+            if name == "udp":
+                udp_r.append(udp_pingpong(a.n, a.frames_per_tick))
+            elif name == "virtual":
+                virt_r.append(virtual_floor(a.n))
+            else:
+                zen_r[name].append(zenoh_pingpong(a.n, {**v, "k": a.frames_per_tick}))
     rows = [("raw UDP 127.0.0.1 (baseline)", _merge(udp_r, udp_r))]
     rows += [(f"Zenoh {name}", _merge(r, udp_r)) for name, r in zen_r.items()]
     rows.append(("python-can virtual + codec, 1 process (floor)", _merge(virt_r, udp_r)))
@@ -317,8 +336,9 @@ def main(argv: list[str] | None = None) -> int:
     tu = udp_throughput(a.burst)
     tz = zenoh_throughput(a.burst, CHOSEN)
     td = zenoh_throughput(a.burst, VARIANTS["congestion DROP"])
-    for name, r in (("raw UDP", tu), ("Zenoh transport", tz), ("Zenoh, DROP", td)):
-        print(f"{name:20s} sent {r['sent']:6d} at {r['send_fps']:9.0f}/s, received {r['received']:6d} at {r['recv_fps']:9.0f}/s")
+    tb = zenoh_throughput(a.burst, VARIANTS["express=True (no batching)"])
+    for name, r in (("raw UDP", tu), ("Zenoh transport", tz), ("Zenoh, DROP", td), ("Zenoh, express", tb)):
+        print(f"{name:16s} sent {r['sent']:6d} at {r['send_fps']:9.0f}/s, received {r['received']:6d} at {r['recv_fps']:9.0f}/s")
     return 0
 
 

@@ -54,6 +54,10 @@ class ZenohConfig(_Model):
     connect: tuple[str, ...] = ()
     listen: tuple[str, ...] = ()
     multicast_scouting: bool = False
+    # Zenoh's low-latency unicast transport: about 2x lower one-way latency here, but no priority
+    # lanes, every peer/router must set it too, and a stuck peer can block a sender indefinitely
+    # (bus/zenoh_transport.py, docs/transports.md). Off by default.
+    low_latency: bool = False
 
     @field_validator("connect", "listen")
     @classmethod

@@ -5,27 +5,40 @@ Session: peer mode by default, multicast scouting OFF, explicit endpoints (`list
 `redbot/<robot id of its identifier>/<topic of its function>` (bus.ids, bus.transport.topic_of);
 payload: bus.raw.to_wire (2-byte LE identifier + the CAN data bytes), so a bridge is a copy.
 
-Publisher QoS and receive path were chosen by measurement (bench/bench_bus.py, two processes on
-one host, 8-byte command frames, one-way latency by the shared CLOCK_MONOTONIC; see
-docs/transports.md for the full table):
+Publisher QoS and receive path were chosen by measurement: bench/bench_bus.py, two processes on
+this 2-core shared host, ping-pong with one tick in flight, one-way latency by the shared
+CLOCK_MONOTONIC, medians over 5-8 interleaved rounds (the host is busy, so single runs vary 2x;
+docs/transports.md has the tables). Raw Python UDP on 127.0.0.1 measured 5 us p50 in the same
+runs; no Python Zenoh configuration came near 1.3x of that (best 32 us).
 
-- express=True: a put leaves at once instead of waiting for the batching window. (figures below)
-- priority=REAL_TIME for servo/cmd and ESTOP frames, INTERACTIVE_HIGH for feedback, DATA for
-  status: on an idle loopback priority changes nothing measurable (its own lane only matters
-  when a link is congested), so it encodes the intent that commands overtake status.
-- congestion_control=DROP: a full transmit queue never blocks the control loop (a dead or stuck
-  peer cannot stall the sender); the frame is lost, which for a periodic command is the right
-  failure (the next one supersedes it). Reliability stays RELIABLE (TCP, in order).
-- receive path: a callback that appends to a bounded queue.SimpleQueue, read with
-  `get(timeout)`. Zenoh's own channels cannot give this: FifoChannel blocks the Zenoh thread
-  when full (back-pressure up to the sender), RingChannel drops the oldest without telling
-  anyone, and neither has a receive with timeout (only a blocking recv and a try_recv to poll).
-  The callback counts a drop when the queue holds `queue_size` frames.
+- express=False (Zenoh's batching stays on): batching did not add latency (it only coalesces
+  frames while the link is busy): p50 65 vs 105 us with express (1 frame per ping, 8 rounds),
+  165 vs 175 us (3-frame command tick), p99 142 vs 401 us, and burst throughput 100-111 k vs
+  59-63 k frames/s.
+- congestion_control=BLOCK, reliability RELIABLE: with DROP, 20 k-frame bursts lost 1-10 % of
+  the frames on this loaded host even with a 16-batch queue and a 20 ms wait_before_drop; with
+  BLOCK none. BLOCK cannot block forever: the receive side never pushes back (see below) and
+  a link blocked for 1 s (wait_before_close) is closed; measured worst send with a SIGSTOPped
+  receiver: 1.0 s, then sends continue. Lease 2 s, so a vanished peer is noticed quickly.
+- priority=REAL_TIME for servo/cmd (ESTOP included), INTERACTIVE_HIGH for servo/state, DATA
+  for the rest: no measurable change on loopback (p50 within noise of DATA), kept so that
+  commands overtake status frames when a link is congested.
+- receive path: a Zenoh callback (run by zenoh-python in its own Python thread, indirect=True)
+  appends to a bounded queue.SimpleQueue read with get(timeout). The requirements decide
+  first: Zenoh's FifoChannel blocks Zenoh's receive thread when full (back-pressure to the
+  sender, drops nobody counts) and, like RingChannel, has no receive with a timeout; RingChannel
+  drops the oldest silently and needs polling. Measured p50: this path 50-100 us; callback in
+  the Zenoh thread (indirect=False) 54-147 us; FifoChannel + blocking recv 42-95 us (fastest,
+  but unusable for the reasons above); RingChannel + busy polling 62-2200 us (it burns a core).
+- low_latency (off; config transport.zenoh.low_latency): Zenoh's low-latency transport halves
+  the latency (34 us p50) but has no priority lanes, must be set on every peer and router, and
+  with a stuck receiver a send blocked for more than 60 s in our test. Not a safe default.
 
 A process never receives its own puts (publisher allowed_destination and subscriber
 allowed_origin are REMOTE), as a CAN socket does not, so a bridge cannot loop.
-A peer that disappears leaves a session that keeps running (recv times out, puts go nowhere);
-close() returns within 1 s.
+A peer that disappears leaves a session that keeps running (recv times out, puts go nowhere).
+close() returns within 1 s: Zenoh's own close can wait for a stuck peer's lease, so it runs in a
+(non-daemon) thread that close() waits for at most 0.9 s; process exit waits for it to finish.
 """
 from __future__ import annotations
 
@@ -63,7 +76,7 @@ WAIT_BEFORE_DROP_US = 20_000  # DROP publishers (benchmark variant): wait this l
 WAIT_BEFORE_CLOSE_US = 1_000_000  # BLOCK: a link blocked this long is closed, so a sender never blocks longer
 LEASE_MS = 2_000  # a silent peer is declared gone after this (default 10 s)
 CLOSE_WAIT_S = 0.9  # close() waits this long for the session to finish closing, then lets it finish alone
-RECEIVE_PATHS = ("callback", "callback-thread", "fifo", "ring")
+RECEIVE_PATHS = ("callback", "callback-direct", "fifo", "ring")  # first: the default (see module docstring)
 _STOP = object()  # queued by close() to wake a blocked recv
 
 
@@ -136,7 +149,7 @@ class ZenohTransport(Transport):
         any_robot: bool = False,
         queue_size: int = 4096,
         record_to: FrameSink | None = None,
-        express: bool = True,
+        express: bool = False,
         congestion_control: zenoh.CongestionControl = zenoh.CongestionControl.BLOCK,
         priority: zenoh.Priority | None = None,
         receive_path: str = "callback",
@@ -168,8 +181,8 @@ class ZenohTransport(Transport):
         keys = [] if self.topics == () else subscription_keys(self.robot_id, self.topics, any_robot)
         try:
             for key in keys:
-                if receive_path in ("callback", "callback-thread"):
-                    cb = zenoh.handlers.Callback(self._on_sample, indirect=receive_path == "callback-thread")
+                if receive_path in ("callback", "callback-direct"):
+                    cb = zenoh.handlers.Callback(self._on_sample, indirect=receive_path == "callback")
                     sub = self.session.declare_subscriber(key, cb, allowed_origin=zenoh.Locality.REMOTE)
                 else:
                     channel = zenoh.handlers.FifoChannel(queue_size) if receive_path == "fifo" else zenoh.handlers.RingChannel(queue_size)
