@@ -84,6 +84,7 @@ class Plan:
     workdir: Path
     report_path: Path
     trajectory_path: Path | None
+    gl: str | None = None                 # offscreen GL backend for --video
 
     def command(self, role: str) -> list[str]:
         """argv of one role: `python -m <role>` with the shared flags and its own."""
@@ -208,13 +209,14 @@ def prepare(opts: RunOptions) -> Plan:
             raise _usage("--viewer: no display here (DISPLAY and WAYLAND_DISPLAY are unset); "
                          "use --video FILE.gif to render offscreen")
         raise _usage("--viewer: the plant process has no viewer window yet; use --video FILE.gif")
-    trajectory = None
+    trajectory = gl = None
     if opts.video is not None:
         if not opts.video.lower().endswith(".gif"):
             raise _usage(f"--video {opts.video!r}: only .gif can be written here (no ffmpeg); name it FILE.gif")
         if not Path(opts.video).resolve().parent.is_dir():
             raise _usage(f"--video {opts.video!r}: directory does not exist")
-        if gl_backend() is None:
+        gl = gl_backend()
+        if gl is None:
             raise _usage("--video: no offscreen GL backend (EGL or OSMesa) works on this host")
     if cfg.transport.kind == "can":
         c = cfg.transport.can
@@ -240,7 +242,7 @@ def prepare(opts: RunOptions) -> Plan:
     workdir = Path(tempfile.mkdtemp(prefix="redbot-run-"))
     if opts.video is not None:
         trajectory = workdir / "trajectory.npz"
-    return Plan(opts, cfg, dict(zip(ROLES, ports)), workdir, workdir / "supervisor_report.json", trajectory)
+    return Plan(opts, cfg, dict(zip(ROLES, ports)), workdir, workdir / "supervisor_report.json", trajectory, gl)
 
 
 def _die_with_parent() -> None:
@@ -458,5 +460,5 @@ def run(opts: RunOptions, plan: Plan | None = None, progress=None) -> dict:
     if opts.video and plan.trajectory_path is not None:
         from supervisor.video import render_gif
 
-        rep["video"] = render_gif(plan.config, plan.trajectory_path, opts.video)
+        rep["video"] = render_gif(plan.config, plan.trajectory_path, opts.video, backend=plan.gl)
     return rep

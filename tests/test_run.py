@@ -187,3 +187,39 @@ def test_interrupting_run_ends_every_role(run_proc, sig, code):
     p.communicate(timeout=60)
     assert p.returncode == code
     assert all(gone(k) for k in kids)
+
+
+def test_video_is_rendered_offscreen(run_proc, tmp_path):
+    from redbot_hil.run import gl_backend
+
+    if gl_backend() is None:
+        pytest.skip("no offscreen GL backend (EGL or OSMesa) for MuJoCo on this host")
+    gif = tmp_path / "walk.gif"
+    p = run_proc("--seconds", "2", "--video", str(gif), "--json")
+    out, err = p.communicate(timeout=180)
+    assert p.returncode == 0, err
+    r = json.loads(out)
+    from PIL import Image
+
+    with Image.open(gif) as im:
+        assert im.format == "GIF" and im.n_frames == r["video"]["frames"] > 10
+
+
+def test_supervisor_alone_reports_an_empty_bus_and_refuses_a_busy_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    r = subprocess.run([sys.executable, "-m", "supervisor", "--seconds", "0.5", "--json",
+                        "--listen", f"tcp/127.0.0.1:{port}"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    ready, line = r.stdout.strip().splitlines()
+    assert ready == "READY supervisor"
+    rep = json.loads(line)
+    assert rep["frames_received"] == 0 and rep["ticks"] == 0 and rep["distance_m"] is None
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        busy = s.getsockname()[1]
+        r = subprocess.run([sys.executable, "-m", "supervisor", "--seconds", "0.5", "--listen", f"tcp/127.0.0.1:{busy}"],
+                           capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "in use" in r.stderr, r.stderr
