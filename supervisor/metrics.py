@@ -16,7 +16,8 @@ What is measured (docs/supervisor.md):
   it was due (due = previous arrival + d * period).
 - one-way latency: sender stamp (24-bit us of bus.clock) -> arrival, commands and feedback. The
   stamp and the arrival come from the same CLOCK_MONOTONIC only when sender and supervisor share a host.
-- loop latency: the command's stamp -> arrival of the FEEDBACK_0 frame answering its seq.
+- loop latency: the command's stamp -> arrival of the FEEDBACK_0 frame answering its seq (also when
+  the feedback reaches the supervisor before the command does: they travel on different links).
 - sequence gaps per frame type (each group frame has its own stream): missing frames are counted
   when a seq jumps forward by no more than the elapsed time allows; a jump backwards beyond the
   reorder window, or forwards further than time allows, is a sender restart (counted, not a loss).
@@ -42,6 +43,7 @@ REORDER_WINDOW = 64          # a seq this far behind the last one is late/duplic
 OUTAGE_PERIODS = 10          # an arrival gap longer than this many stream periods is reported as an outage
 OUTAGE_MIN_S = 0.1
 LOOP_MATCH_WINDOW = 1024     # commands remembered for loop-latency matching
+EARLY_FEEDBACK_NS = 1_000_000_000   # a feedback that arrives before its command is matched within 1 s
 
 
 def _clean(v):
@@ -146,6 +148,8 @@ class LoopMetrics:
         self.feedback_latency = Recorder()
         self.loop_latency = Recorder()
         self._cmd_stamps: OrderedDict[int, int] = OrderedDict()   # seq -> command stamp_us
+        self._fb_early: OrderedDict[int, int] = OrderedDict()     # seq -> arrival of feedback before its command
+        self._matched: set[int] = set()                           # seqs whose loop latency is recorded
         self._last_cmd_rx_ns = 0
         self._last_fb_rx_ns = 0
         # controller status
@@ -241,7 +245,13 @@ class LoopMetrics:
             self.command_jitter.record_ns(abs(gap))
             if gap > self.command_period_ns:
                 self.late_commands += 1
-        if f.seq not in self._cmd_stamps:
+        early = self._fb_early.pop(f.seq, None)
+        if early is not None and rx - early <= EARLY_FEEDBACK_NS:
+            # its feedback came first (the plant's link to us was faster than the controller's)
+            self.loop_latency.record_ns(latency_ns(f.stamp_us, early))
+            self._matched.add(f.seq)
+        elif f.seq not in self._cmd_stamps:
+            self._matched.discard(f.seq)
             self._cmd_stamps[f.seq] = f.stamp_us
             if len(self._cmd_stamps) > LOOP_MATCH_WINDOW:
                 self._cmd_stamps.popitem(last=False)
@@ -258,6 +268,11 @@ class LoopMetrics:
         stamp = self._cmd_stamps.pop(f.seq, None)
         if stamp is not None:
             self.loop_latency.record_ns(latency_ns(stamp, rx))
+            self._matched.add(f.seq)
+        elif f.seq not in self._matched:   # not a repeated answer: maybe its command is still on its way
+            self._fb_early[f.seq] = rx
+            if len(self._fb_early) > LOOP_MATCH_WINDOW:
+                self._fb_early.popitem(last=False)
 
     def _on_body(self, f: BodyStateFrame, rx: int) -> None:
         self._stream("BODY_STATE", SEQ_BITS, self.command_period_ns).add(f.seq, rx)

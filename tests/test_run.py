@@ -223,3 +223,23 @@ def test_supervisor_alone_reports_an_empty_bus_and_refuses_a_busy_port():
         r = subprocess.run([sys.executable, "-m", "supervisor", "--seconds", "0.5", "--listen", f"tcp/127.0.0.1:{busy}"],
                            capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "in use" in r.stderr, r.stderr
+
+
+def test_lockstep_run_answers_every_command(run_proc):
+    p = run_proc("--mode", "lockstep", "--seconds", "2", "--json")
+    out, err = p.communicate(timeout=180)
+    assert p.returncode == 0, err
+    r = json.loads(out)
+    assert r["run"]["mode"] == "lockstep" and r["config"]["mode"] == "lockstep"
+    n = 2 * r["config"]["command_hz"]                      # S seconds of plant time, one command per period
+    assert r["streams"]["SERVO_CMD_0"]["received"] == n
+    assert r["streams"]["FEEDBACK_0"]["received"] == n and r["loop_latency_us"]["count"] == n
+    assert r["frames_lost"] == 0 and r["watchdog_events"] == 0
+    assert r["ticks"] == 0                                 # no deadlines in lock step, so no TICK_TIMING
+    assert r["roles"]["plant"]["report"]["sim_time_s"] == pytest.approx(2.0)
+
+
+@pytest.mark.skipif(Path("/sys/class/net/vcan0").exists(), reason="vcan0 exists here: --transport can is valid")
+def test_can_without_a_can_channel_is_refused():
+    r = _bad("--seconds", "1", "--transport", "can")
+    assert r.returncode == 2 and "vcan0" in r.stderr and len(r.stderr.strip().splitlines()) == 1

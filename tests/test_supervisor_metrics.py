@@ -165,11 +165,15 @@ def test_loop_latency_matches_feedback_to_the_command_it_answers():
     m.feed(arrive(fb(3, T0 + 3 * CMD_NS + 900_000), T0 + 3 * CMD_NS + 2_500_000))   # 2.5 ms
     m.feed(arrive(fb(3, T0 + 3 * CMD_NS + 900_000), T0 + 3 * CMD_NS + 9_000_000))   # repeated answer: not counted
     m.feed(arrive(fb(77, T0), T0 + 4 * CMD_NS))     # answers no command seen: not counted
+    # the feedback of seq 4 overtakes its command on the way to the supervisor (another link): still matched
+    t4 = T0 + 4 * CMD_NS
+    m.feed(arrive(fb(4, t4 + 500_000), t4 + 800_000))
+    m.feed(arrive(cmd(4, t4), t4 + 900_000))
     r = m.report()
-    assert r["loop_latency_us"]["count"] == 2
-    assert sorted(m.latency_values_us()["loop"]) == pytest.approx([1500.0, 2500.0], abs=1.0)
-    assert r["feedback_latency_us"]["count"] == 4
-    assert r["latency_us"]["count"] == 8          # one-way: every command and feedback frame
+    assert r["loop_latency_us"]["count"] == 3
+    assert sorted(m.latency_values_us()["loop"]) == pytest.approx([800.0, 1500.0, 2500.0], abs=1.0)
+    assert r["feedback_latency_us"]["count"] == 5
+    assert r["latency_us"]["count"] == 10         # one-way: every command and feedback frame
 
 
 def test_distance_and_fell_from_body_state():
