@@ -51,7 +51,25 @@ def _err(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
+def _bus_errors_are_one_line(handler):
+    """A bus that fails while running (CAN interface gone down, ...) ends the tool with one line, exit 1."""
+    import functools
+
+    @functools.wraps(handler)
+    def run(args: argparse.Namespace) -> int:
+        from bus.transport import TransportError
+
+        try:
+            return handler(args)
+        except TransportError as e:
+            _err(f"redbot-hil {args.command}: error: {e}")
+            return 1
+
+    return run
+
+
 # --------------------------------------------------------------------------------- bridge
+@_bus_errors_are_one_line
 def run_bridge(args: argparse.Namespace) -> int:
     import dataclasses
 
@@ -86,6 +104,7 @@ def run_bridge(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------------- record
+@_bus_errors_are_one_line
 def run_record(args: argparse.Namespace) -> int:
     from bus.clock import NS_PER_S, now_ns
     from bus.recording import Recorder, RecordingError
@@ -115,6 +134,7 @@ def run_record(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------------- replay
+@_bus_errors_are_one_line
 def run_replay(args: argparse.Namespace) -> int:
     from bus.recording import RecordingError, read_log, replay
 
@@ -141,6 +161,7 @@ def run_replay(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------------- dump
+@_bus_errors_are_one_line
 def run_dump(args: argparse.Namespace) -> int:
     from bus import codec
     from bus.dump import run_dump as dump_loop

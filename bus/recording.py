@@ -14,6 +14,7 @@ so errors do not accumulate) or back to back (`fast=True`).
 """
 from __future__ import annotations
 
+import atexit
 import queue
 import threading
 import time
@@ -72,6 +73,7 @@ class Recorder:
         self._closed = False
         self._thread = threading.Thread(target=self._drain, name=f"recorder:{self.path.name}", daemon=True)
         self._thread.start()
+        atexit.register(self.close)  # a role that forgets close() still gets its file completed
 
     def write(self, frame: RawFrame, *, is_rx: bool = True) -> None:
         """Queue one frame for the file; never blocks. Counted as dropped if the queue is full or closed."""
