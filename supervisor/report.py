@@ -43,11 +43,15 @@ def render_table(report: dict):
         ("distance_m", "-" if report.get("distance_m") is None else f"{report['distance_m']:.3f}"),
         ("fell", str(report.get("fell"))),
         ("ticks", str(report.get("ticks"))),
-        ("missed_ticks (> 1 period)", str(report.get("missed_ticks")), str(b.get("late_over_1ms", "-"))),
+        ("ticks woken > 1 period late", str(report.get("missed_ticks_timing")), str(b.get("late_over_1ms", "-"))),
+        ("deadlines never woken for", str(report.get("skipped_ticks")),
+         str(max(0, b["wakeups_expected"] - b["samples"])) if has_b and "wakeups_expected" in b else "-"),
+        ("missed_ticks (late + never woken)", str(report.get("missed_ticks"))),
     ]
     tl = report.get("tick_lateness_us")
     for k in ("p50", "p99", "p99.9", "max"):
-        rows.append((f"tick lateness {k} (us)", _us(tl, k), "-" if not has_b else str(b.get(f"{k}_us", "-"))))
+        base = b.get(f"{k}_us") if has_b else None
+        rows.append((f"tick lateness {k} (us)", _us(tl, k), "-" if base is None else str(base)))
     for name, key in (("command jitter", "command_jitter_us"), ("one-way latency", "latency_us"),
                       ("loop latency", "loop_latency_us")):
         d = report.get(key)
@@ -73,7 +77,10 @@ def render_table(report: dict):
 def print_table(report: dict, file=None) -> None:
     from rich.console import Console
 
-    Console(file=file).print(render_table(report))
+    console = Console(file=file)
+    if not console.is_terminal:
+        console = Console(file=file, width=120)   # a pipe or log: no wrapping inside the rows
+    console.print(render_table(report))
 
 
 def write_plots(metrics, out_dir: str | Path, baseline: dict | None = None) -> list[str]:
