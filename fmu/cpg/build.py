@@ -1,0 +1,219 @@
+"""Build SpikingCPG.fmu: the evolved IFA network of a parameter file as a standalone co-simulation FMU.
+
+    build_cpg_fmu(params_path_or_obj=None, fmi_version=2, out_dir=".", calibrations=None) -> Path
+
+The parameter file (controller/params.py; default: the bundled controller/data/gait_1p5hz_human.json) fixes
+the network's shape, which is compiled into a generated header (cpg_model.h: neurons, edges in the CSR order
+of controller/ifa.py, joints, value references, start values); its values become the FMU's parameters, so an
+importer may change any gene, the simulation constants, the servo map and the servo calibrations (default
+bus.config.ServoCalibration per servo) before initialisation without rebuilding. The C core (cpg_core.c) is a
+port of controller/ifa.py's per-network step and of the controller's servo mapping; fmi2.c / fmi3.c are the
+entry points. fmu.build.build_fmu compiles and zips (docs/fmu-cpg.md lists the variables).
+"""
+from __future__ import annotations
+
+import json
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from bus.config import ServoCalibration
+from controller import ifa
+from controller.network import GENE_PARAMS
+from controller.params import NetworkParams, bundled_params_path, load_params
+from fmu.build import BuildError, Variable, build_fmu, default_token
+
+MODEL_NAME = "SpikingCPG"
+SRC_DIR = Path(__file__).resolve().parent
+CORE_SOURCES = ("cpg_core.c",)
+ENTRY_SOURCES = {2: "fmi2.c", 3: "fmi3.c"}
+_GENE_RULE = {"tau": 1, "v_thresh": 1, "b": 2, "ginc": 2}   # 1: > 0, 2: >= 0 (as controller/params.py)
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Value references of every variable group (one number space for all types, as FMI 3 requires)."""
+
+    n_neurons: int
+    n_genes: int
+    n_joints: int
+
+    def __post_init__(self) -> None:
+        N, G, J = self.n_neurons, self.n_genes, self.n_joints
+        o = {"TIME": 0, "GENE0": 1}
+        o["T_RESET"] = 1 + G
+        o["TAU_S"] = o["T_RESET"] + 1
+        o["C"] = o["TAU_S"] + 1
+        o["DT"] = o["C"] + 1
+        o["JGAIN0"] = o["DT"] + 1
+        o["JOFFSET0"] = o["JGAIN0"] + J
+        o["CENTRE0"] = o["JOFFSET0"] + J
+        o["USPERDEG0"] = o["CENTRE0"] + J
+        o["MIN0"] = o["USPERDEG0"] + J
+        o["MAX0"] = o["MIN0"] + J
+        o["PULSE0"] = o["MAX0"] + J
+        o["ANGLE0"] = o["PULSE0"] + J
+        o["LAST0"] = o["ANGLE0"] + J
+        o["REAL_END"] = o["LAST0"] + N
+        o["SIGN0"] = o["REAL_END"]
+        o["COUNT0"] = o["SIGN0"] + J
+        o["END"] = o["COUNT0"] + N
+        object.__setattr__(self, "vr", o)
+
+
+def _load(params) -> NetworkParams:
+    if params is None:
+        return load_params(bundled_params_path())
+    if isinstance(params, NetworkParams):
+        return params
+    return load_params(params)
+
+
+def cpg_variables(params: NetworkParams, calibrations: Sequence[ServoCalibration] | None = None
+                  ) -> tuple[list[Variable], Layout, list[str]]:
+    """The FMU's variables in value-reference order, their layout and the servo names (one per joint)."""
+    topo = params.topology
+    net = params.network
+    joints = [j.name for j in topo.joints]
+    servos = [params.servo_map[j].servo for j in joints]
+    if len(set(servos)) != len(servos):
+        raise BuildError(f"servo_map drives one servo from several joints: {dict(zip(joints, servos))}")
+    cals = {c.name: c for c in (calibrations or ())}
+    unknown = sorted(set(cals) - set(servos))
+    if unknown:
+        raise BuildError(f"calibrations for servos the network does not drive: {unknown}; driven: {servos}")
+    cal = [cals.get(s) or ServoCalibration(name=s) for s in servos]
+    lay = Layout(len(topo.neurons), len(net.gene_names), len(joints))
+    vr = lay.vr
+    V = []
+    V.append(Variable("time", 0, "independent", "continuous", unit="s", description="simulation time"))
+    for k, (name, value) in enumerate(zip(net.gene_names, params.genes)):
+        V.append(Variable(name, vr["GENE0"] + k, "parameter", "fixed", start=float(value),
+                          description="evolved gene (controller/network.py genome)"))
+    V.append(Variable("t_reset_s", vr["T_RESET"], "parameter", "fixed", start=params.t_reset_s, unit="s",
+                      description="adaptation reset after this long without a spike (seed A)"))
+    V.append(Variable("tau_s", vr["TAU_S"], "parameter", "fixed", start=params.tau_s, unit="s",
+                      description="synaptic time constant"))
+    V.append(Variable("c", vr["C"], "parameter", "fixed", start=params.c, description="membrane reset value"))
+    V.append(Variable("dt_s", vr["DT"], "parameter", "fixed", start=params.dt_s, unit="s", min=0.0, max=0.01,
+                      description="internal integration step; a communication step must be a whole multiple"))
+    for k, j in enumerate(joints):
+        m = params.servo_map[j]
+        V.append(Variable(f"joint.{j}.servo_gain", vr["JGAIN0"] + k, "parameter", "fixed", start=m.gain,
+                          description=f"servo {m.servo} angle = gain * joint angle + offset"))
+    for k, j in enumerate(joints):
+        m = params.servo_map[j]
+        V.append(Variable(f"joint.{j}.servo_offset_deg", vr["JOFFSET0"] + k, "parameter", "fixed",
+                          start=m.offset_deg, unit="deg", description=f"servo {m.servo} angle offset"))
+    for key, field, unit, lo, hi in (("CENTRE0", "centre_us", "us", 500.0, 2500.0),
+                                     ("USPERDEG0", "us_per_deg", "us/deg", None, 50.0),
+                                     ("MIN0", "min_us", "us", 500.0, 2500.0), ("MAX0", "max_us", "us", 500.0, 2500.0)):
+        for k, s in enumerate(servos):
+            V.append(Variable(f"servo.{s}.{field}", vr[key] + k, "parameter", "fixed", start=getattr(cal[k], field),
+                              unit=unit, min=lo, max=hi, description="servo calibration (bus.config.ServoCalibration)"))
+    for k, s in enumerate(servos):
+        V.append(Variable(f"servo.{s}.pulse_us", vr["PULSE0"] + k, "output", "discrete", unit="us",
+                          description="commanded pulse width, 1 us resolution, clamped to [min_us, max_us]"))
+    for k, j in enumerate(joints):
+        V.append(Variable(f"joint.{j}.angle_rad", vr["ANGLE0"] + k, "output", "discrete", unit="rad",
+                          description="joint angle: offset + sum gain * low-pass(spikes)"))
+    for i, n in enumerate(topo.neurons):
+        V.append(Variable(f"neuron.{n}.last_spike_s", vr["LAST0"] + i, "output", "discrete", unit="s",
+                          description="time of the latest spike (-1 before the first)"))
+    for k, s in enumerate(servos):
+        V.append(Variable(f"servo.{s}.sign", vr["SIGN0"] + k, "parameter", "fixed", type="Integer",
+                          start=int(cal[k].sign), min=-1, max=1, description="servo direction, -1 or 1"))
+    for i, n in enumerate(topo.neurons):
+        V.append(Variable(f"neuron.{n}.spike_count", vr["COUNT0"] + i, "output", "discrete", type="Integer",
+                          description="spikes since initialisation"))
+    assert [v.value_reference for v in V] == list(range(vr["END"])), "layout and variable list disagree"
+    return V, lay, servos
+
+
+def _c_array(ctype: str, name: str, values) -> str:
+    vals = list(values) or [0]
+    if ctype == "double":
+        body = ", ".join(repr(float(x)) if np.isfinite(x) else "0.0" for x in vals)
+    elif ctype == "const char *const":
+        body = ", ".join(json.dumps(str(x)) for x in vals)
+    else:
+        body = ", ".join(str(int(x)) for x in vals)
+    return f"static const {ctype} {name}[{len(vals)}] = {{{body}}};\n"
+
+
+def model_header(params: NetworkParams, variables: list[Variable], lay: Layout) -> str:
+    """cpg_model.h: the network's shape and the variables' value references and start values."""
+    topo = params.topology
+    net = params.network
+    pop, names = net.population(params.genes[None, :], params.t_reset_s, tau_s=params.tau_s, c=params.c)
+    assert names == list(topo.neurons)
+    col = {n: k for k, n in enumerate(names)}
+    edges = [(col[a], col[b], net.gene(f"w.{w}")) for a, b, w in topo.edges]
+    N, E = len(names), len(edges)
+    in_starts, in_order = ifa._csr(pop.post, N)     # the order controller/ifa.py sums inputs in
+    out_starts, out_order = ifa._csr(pop.pre, N)
+    neuron_gene = [net.gene(f"{topo.neuron_group[i]}.{p}") for i in range(N) for p in GENE_PARAMS]
+    assert GENE_PARAMS == ("a", "b", "ginc", "d", "tau", "v_thresh")
+    gene_rule = [_GENE_RULE.get(g.split(".", 1)[1], 0) if not g.startswith(("w.", "gain.", "offset.")) else 0
+                 for g in net.gene_names]
+    term_start, term_neuron, term_gain = [0], [], []
+    for j in topo.joints:
+        for n, gname in j.terms:
+            term_neuron.append(col[n])
+            term_gain.append(net.gene(f"gain.{gname}"))
+        term_start.append(len(term_neuron))
+    vr = lay.vr
+    real_start = [0.0] * vr["REAL_END"]
+    int_start = [0] * (vr["END"] - vr["REAL_END"])
+    for v in variables:
+        if v.start is None:
+            continue
+        if v.type in ("Integer", "Int32"):
+            int_start[v.value_reference - vr["REAL_END"]] = int(v.start)
+        else:
+            real_start[v.value_reference] = float(v.start)
+    h = ["/* Generated by fmu/cpg/build.py from a parameter file; do not edit. */",
+         "#ifndef CPG_MODEL_H", "#define CPG_MODEL_H", "#include <stdint.h>",
+         f"#define CPG_N {N}", f"#define CPG_E {E}", f"#define CPG_NG {len(net.gene_names)}",
+         f"#define CPG_NJ {len(topo.joints)}", f"#define CPG_NT {max(len(term_neuron), 1)}"]
+    h += [f"#define CPG_VR_{k} {v}" for k, v in vr.items()]
+    src = "".join([
+        _c_array("int", "cpg_pre", pop.pre), _c_array("int", "cpg_post", pop.post),
+        _c_array("int", "cpg_edge_gene", [e[2] for e in edges]),
+        _c_array("int", "cpg_in_starts", in_starts), _c_array("int", "cpg_in_order", in_order),
+        _c_array("int", "cpg_out_starts", out_starts), _c_array("int", "cpg_out_order", out_order),
+        _c_array("int", "cpg_neuron_gene", neuron_gene), _c_array("double", "cpg_v0", pop.v0[0]),
+        _c_array("int", "cpg_gene_rule", gene_rule),
+        _c_array("int", "cpg_joint_offset_gene", [net.gene(f"offset.{j.offset}") for j in topo.joints]),
+        _c_array("double", "cpg_joint_lpf_tau_s", [j.lpf_tau_s for j in topo.joints]),
+        _c_array("int", "cpg_joint_term_start", term_start), _c_array("int", "cpg_term_neuron", term_neuron),
+        _c_array("int", "cpg_term_gain_gene", term_gain),
+        _c_array("double", "cpg_real_start", real_start), _c_array("int32_t", "cpg_int_start", int_start),
+        _c_array("const char *const", "cpg_var_name", [v.name for v in variables]),
+    ])
+    return "\n".join(h) + "\n" + src + "#endif\n"
+
+
+def build_cpg_fmu(params_path_or_obj=None, fmi_version: int = 2, out_dir: str | Path = ".",
+                  calibrations: Sequence[ServoCalibration] | None = None) -> Path:
+    """Build SpikingCPG.fmu (FMI 2.0 or 3.0 co-simulation) into out_dir from a parameter file path, a
+    controller.params.NetworkParams, or None (the bundled gait); returns the .fmu path. Raises BuildError
+    (or controller.params.ParamsError for a bad parameter file) naming what is wrong."""
+    if fmi_version not in (2, 3):
+        raise BuildError(f"fmi_version = {fmi_version!r}: allowed 2 or 3")
+    params = _load(params_path_or_obj)
+    variables, lay, _ = cpg_variables(params, calibrations)
+    header = model_header(params, variables, lay)
+    sources = [SRC_DIR / s for s in CORE_SOURCES] + [SRC_DIR / ENTRY_SOURCES[fmi_version]]
+    params_json = json.dumps(params.to_dict(), indent=1).encode()
+    token = default_token(MODEL_NAME, fmi_version, variables, sources, [header.encode(), params_json])
+    with tempfile.TemporaryDirectory(prefix="spikingcpg-") as tmp:
+        (Path(tmp) / "cpg_model.h").write_text(header)
+        (Path(tmp) / "params.json").write_bytes(params_json)
+        return build_fmu(MODEL_NAME, sources, variables, fmi_version, Path(out_dir), instantiation_token=token,
+                         resources={"params.json": Path(tmp) / "params.json"}, include_dirs=[Path(tmp), SRC_DIR],
+                         cflags=["-ffp-contract=off"], default_step_s=params.dt_s * 20, default_stop_s=10.0,
+                         description=f"Spiking CPG (IFA network, topology {params.topology.name!r}) -> servo pulses")
