@@ -26,6 +26,7 @@ import json
 import math
 import os
 import re
+import shutil
 import signal
 import socket
 import subprocess
@@ -85,6 +86,10 @@ class Plan:
     report_path: Path
     trajectory_path: Path | None
     gl: str | None = None                 # offscreen GL backend for --video
+
+    def cleanup(self) -> None:
+        """Remove the work directory (stderr logs, the report file, the trajectory)."""
+        shutil.rmtree(self.workdir, ignore_errors=True)
 
     def command(self, role: str) -> list[str]:
         """argv of one role: `python -m <role>` with the shared flags and its own."""
@@ -461,4 +466,5 @@ def run(opts: RunOptions, plan: Plan | None = None, progress=None) -> dict:
         from supervisor.video import render_gif
 
         rep["video"] = render_gif(plan.config, plan.trajectory_path, opts.video, backend=plan.gl)
+    plan.cleanup()   # kept when a role failed: its stderr log is there
     return rep

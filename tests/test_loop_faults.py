@@ -29,6 +29,7 @@ def loop():
     for pid in lp.pids():
         if not gone(pid):
             os.kill(pid, signal.SIGKILL)
+    lp.plan.cleanup()
 
 
 def test_plant_killed_and_restarted_the_loop_resumes_within_1_s(loop):
