@@ -137,7 +137,7 @@ def _c_array(ctype: str, name: str, values) -> str:
     vals = list(values) or [0]
     if ctype == "double":
         body = ", ".join(repr(float(x)) if np.isfinite(x) else "0.0" for x in vals)
-    elif ctype == "const char *const":
+    elif ctype == "char *const":
         body = ", ".join(json.dumps(str(x)) for x in vals)
     else:
         body = ", ".join(str(int(x)) for x in vals)
@@ -192,7 +192,7 @@ def model_header(params: NetworkParams, variables: list[Variable], lay: Layout) 
         _c_array("int", "cpg_joint_term_start", term_start), _c_array("int", "cpg_term_neuron", term_neuron),
         _c_array("int", "cpg_term_gain_gene", term_gain),
         _c_array("double", "cpg_real_start", real_start), _c_array("int32_t", "cpg_int_start", int_start),
-        _c_array("const char *const", "cpg_var_name", [v.name for v in variables]),
+        _c_array("char *const", "cpg_var_name", [v.name for v in variables]),
     ])
     return "\n".join(h) + "\n" + src + "#endif\n"
 

@@ -104,6 +104,10 @@ CpgState cpg_state(const Cpg *m) { return m->state; }
 const char *cpg_instance_name(const Cpg *m) { return m->name; }
 void cpg_set_debug_logging(Cpg *m, int on) { m->debug = on; }
 
+double cpg_time_s(const Cpg *m) {
+    return m->start_time_s + (double)m->n_steps * (m->state == CPG_STEP_MODE || m->state == CPG_TERMINATED ? m->dt : 0.0);
+}
+
 /* ---------------------------------------------------------------- parameter checks */
 
 static int finite_param(Cpg *m, const char *func, uint32_t vr) {
@@ -409,7 +413,7 @@ CpgStatus cpg_get_real(Cpg *m, const char *func, uint32_t vr, double *value) {
         return CPG_ERROR;
     }
     if (vr == CPG_VR_TIME) {
-        *value = m->start_time_s + (double)m->n_steps * (m->state == CPG_STEP_MODE ? m->dt : 0.0);
+        *value = cpg_time_s(m);
         return CPG_OK;
     }
     if (m->state == CPG_INIT_MODE && is_output_real(vr)) { /* initial outputs from the current parameters */

@@ -31,6 +31,7 @@ void cpg_free(Cpg *m);
 CpgState cpg_state(const Cpg *m);
 const char *cpg_instance_name(const Cpg *m);
 void cpg_set_debug_logging(Cpg *m, int on);
+double cpg_time_s(const Cpg *m); /* the FMU's current time */
 
 /* Log an error naming the function (always delivered, whatever the debug-logging flag). */
 void cpg_error(Cpg *m, const char *func, const char *fmt, ...);
