@@ -10,6 +10,7 @@ the servo calibrations and a frame sink (`send(RawFrame)`):
                                     (seq + 1 per command, stamp = send time) and send it; returns
                                     the running seq of the command sent, else None
     resend() -> int                 send the last command again (same seq and pulses, new stamp)
+    catch_up(n)                     step n ticks without I/O (deadlines lost in a stall; counted missed)
     record_lateness(lateness_ns)    one tick's lateness: missed-tick count, status maximum, and a
                                     TICK_TIMING frame every 4 ticks (sent at once)
     status_frame() -> frame         STATUS_CONTROLLER (state, missed ticks, max lateness since the
@@ -99,6 +100,8 @@ class LoopCounters:
     commands: int = 0
     resends: int = 0
     missed_ticks: int = 0
+    caught_up: int = 0            # ticks stepped without I/O after a stall (network kept on wall time)
+    commands_skipped: int = 0     # command slots that fell into a stall (not sent late)
     feedback: int = 0
     timing_frames: int = 0
     status_frames: int = 0
@@ -193,6 +196,18 @@ class ControllerCore:
     def count_missed(self, n: int) -> None:
         """Deadlines skipped after a stall (never run): each is a missed tick."""
         self.counters.missed_ticks += n
+
+    def catch_up(self, n: int) -> None:
+        """Step the source n ticks without sending (deadlines lost in a stall): the network stays on
+        wall time, so a loaded host does not slow the gait; the command slots in them are skipped."""
+        c = self.counters
+        step = self.source.step
+        for _ in range(n):
+            step()
+            c.ticks += 1
+            if c.ticks % self.ticks_per_command == 0:
+                c.commands_skipped += 1
+        c.caught_up += n
 
     def status_frame(self) -> ControllerStatusFrame:
         """STATUS_CONTROLLER now; resets the since-last-status lateness maximum."""

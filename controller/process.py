@@ -4,7 +4,9 @@ Real time: `bus.clock.Deadlines(1 / tick_hz)`; every tick: record the lateness (
 4 ticks), step the network (a command on the last tick of each command period), drain received
 frames with recv(0) (never blocks a tick), poll the re-configuration worker; STATUS_CONTROLLER at
 10 Hz. A stall of more than STALL_PERIODS periods skips the deadlines already past (each counted
-missed) instead of running a burst of late ticks. The plant may disappear and come back (kill -9
+missed) instead of running a burst of late ticks and commands, but steps the network through them
+without I/O (up to MAX_CATCH_UP_S): measured on this loaded host, skipping without the catch-up lost
+~15 % of the network's time and the plant walked at 1.85 Hz with 2.0 Hz params. The plant may disappear and come back (kill -9
 and restart): the loop keeps ticking and sending, and the report counts the feedback gaps.
 
 Lock step: step ticks_per_command ticks, send command k, wait (wall clock) for the feedback
@@ -22,7 +24,11 @@ runs each; `bench/bench_reconfig.py --spin`):
 
 So the spin removes time.sleep's overshoot (p50 92 us -> 0, p90 147 us -> 0) for ~8 % of a core;
 the tail (p99, misses) is preemption by other processes, which no spin fixes (SCHED_FIFO or an
-idle machine does). Default 200 us.
+idle machine does). Default 200 us. The tail is the host's: a bare Python 1 kHz loop on
+Deadlines, SCHED_FIFO priority 50, alone, stalls 9-11 times > 10 ms in 5 s here (max 81 ms; CPU
+pressure "some" 25-35 %), so SCHED_FIFO, which this container grants, only halves the missed ticks
+with the plant running (1514 -> 928 in 10 s); the GIL switch interval (5 ms vs 0.2 ms) changed
+nothing measurable.
 
 SCHED_FIFO (controller.sched_fifo or --sched-fifo): requested with os.sched_setscheduler; the
 report says whether it took (it needs CAP_SYS_NICE / an rtprio limit). gc.freeze() after start-up
@@ -51,7 +57,8 @@ from controller.loop import ControllerCore, status_every_ticks, ticks_per_comman
 
 # Wake-up spin before each deadline (measured, module docstring): p50 lateness 92 us -> 0 for ~8 % of a core.
 SPIN_US_DEFAULT = 200.0
-STALL_PERIODS = 10          # later than this: skip the missed deadlines instead of catching up
+STALL_PERIODS = 10          # later than this: skip the missed deadlines instead of running them late
+MAX_CATCH_UP_S = 1.0        # ... but step the network through at most this much of them (no I/O)
 LOCKSTEP_TIMEOUT_S = 1.0    # resend a command whose feedback has not come in this long
 FIFO_PRIORITY = 50
 MAX_DRAIN = 256             # frames taken per tick at most (the rest wait for the next tick)
@@ -171,13 +178,16 @@ class ControllerProcess:
         core, reconf = self.core, self.reconf
         dl = Deadlines(self.period_s, spin_s=self.spin_us * 1e-6)
         stall_ns = STALL_PERIODS * dl.period_ns
+        max_catch_up = int(MAX_CATCH_UP_S / self.period_s)
         status_every = status_every_ticks(self.tick_hz)
         end_ns = None if self.seconds is None else dl.start_ns + int(self.seconds * NS_PER_S)
         hist = self.lateness
         while not self.stop:
             late = dl.wait()
             if late > stall_ns:
-                core.count_missed(dl.skip_missed())
+                lost = dl.skip_missed()
+                core.count_missed(lost)
+                core.catch_up(min(lost, max_catch_up))
             core.record_lateness(late)
             hist.add(late)
             core.tick()

@@ -4,11 +4,17 @@ A GAIT_SET request (bus.frames.GaitSetFrame, from `redbot-hil set`) is checked a
 network reaches (controller.stages.check_targets: 0.5..3.5 Hz, knee lag 1..175 deg); a bad one is
 answered REJECTED and counted. A good one goes to a worker process (multiprocessing, spawn
 context, niced), which runs the frequency and gait stages of controller.stages.StagedEvolution with
-the current network as the trial, and, when the current params were fitted to a joint profile
+the current network as the trial (and, when that stops above FREQ_FITNESS_GOOD_S2, the stages'
+time-scaled half-centre trial too, keeping the better: from the evolved 1 Hz network to 2 Hz the
+current-network trial stopped at fitness 3.6e-6 and ran at 2.05 Hz in the long run, the scaled
+trial at 9.5e-7 and 2.000 Hz), and, when the current params were fitted to a joint profile
 (target.profile, e.g. the bundled human gait), the hip and knee profile stages too: measured at
 2 Hz from the bundled 1.5 Hz gait, frequency + gait alone leave the pools with gains fitted to the
 old period (hip -36..74 deg, up to 47 deg per 20 ms command), with the profile stages the joint
-ranges stay human (hip -3..43 deg, <= 10 deg per command) for about 1 s more of evolution. It builds a NetworkStepper of the result and warms it up (2 periods,
+ranges stay human (hip -3..43 deg, <= 10 deg per command) for about 1 s more of evolution. The GA
+population is POP_SIZE = 64, not the CLI's 200: measured from the 1 Hz and the bundled 1.5 Hz
+networks to 2 and 3 Hz, 64 takes 0.5-0.7 s instead of 1.7-2.5 s with the long-run frequency within
+0.4 % (200: 0.8 %) and profile MSEs <= 4 deg^2 (threshold 7.5); 32 gave 2.05 Hz for 2 Hz once. It builds a NetworkStepper of the result and warms it up (2 periods,
 then up to its next phase mark), and sends the pickled stepper back. The
 tick loop only ever polls a queue, so the evolution never delays a tick.
 
@@ -42,6 +48,8 @@ from bus.clock import now_ns
 from bus.frames import GaitSetFrame, GaitSetState, stamp_us_from_ns
 
 BLEND_S = 0.3               # cross-fade length (measured: tests/test_reconfig.py)
+FREQ_FITNESS_GOOD_S2 = 1e-6  # frequency fitness (period error^2) below which the current-network trial is kept
+POP_SIZE = 64               # GA population of the live evolution (measured, module docstring)
 WARMUP_PERIODS = 2          # start-up transient of a fresh network, as controller.stages discards
 
 
@@ -123,7 +131,7 @@ class Evolved:
     wall_s: float
 
 
-def evolve_stepper(params, freq_hz: float, phase_deg: float, seed: int = 0) -> Evolved:
+def evolve_stepper(params, freq_hz: float, phase_deg: float, seed: int = 0, pop_size: int = POP_SIZE) -> Evolved:
     """Frequency + gait stages from the current network, then a warmed-up stepper of the result.
 
     Raises controller.stages.EvolutionError when no network oscillates or the knee does not lag."""
@@ -135,8 +143,12 @@ def evolve_stepper(params, freq_hz: float, phase_deg: float, seed: int = 0) -> E
     from controller.stages import EvolutionError, StagedEvolution
 
     t0 = time.perf_counter()
-    ev = StagedEvolution(params.network, freq_hz, phase_deg, seed=seed, dt_s=params.dt_s)
+    ev = StagedEvolution(params.network, freq_hz, phase_deg, seed=seed, pop_size=pop_size, dt_s=params.dt_s)
     g, r_freq = ev.run_frequency(params.genes, trial=params.genes)
+    if r_freq.fitness > FREQ_FITNESS_GOOD_S2:   # also try the time-scaled trial; the better one wins
+        g2, r2 = ev.run_frequency(params.genes)
+        if r2.fitness < r_freq.fitness:
+            g, r_freq = g2, r2
     if r_freq.fitness >= fit.NO_OSCILLATION_S2:
         raise EvolutionError(f"no network oscillates at {freq_hz} Hz (best fitness {r_freq.fitness:.3g})")
     g, r_gait = ev.run_gait(g)
@@ -164,8 +176,9 @@ def evolve_stepper(params, freq_hz: float, phase_deg: float, seed: int = 0) -> E
     per = int(round(period_s / st.dt_s))
     mark = RisingCrossing(mark_joint(st.joint_names), per)
     warm = WARMUP_PERIODS * per
-    for k in range(warm + 2 * per):
-        if mark.update(st.step()) and k >= warm:
+    for k in range(warm + 4 * per):
+        a = st.step()
+        if k >= per and mark.update(a) and k >= warm:   # the first period (start-up transient) is not learnt
             break
     else:
         raise EvolutionError("the evolved network's hip angle does not cycle after its warm-up")

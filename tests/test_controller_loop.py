@@ -196,3 +196,21 @@ def test_a_failing_transport_does_not_stop_the_ticks():
     for _ in range(10):
         core.tick()
     assert core.counters.commands == 5 and core.counters.send_errors == 10
+
+
+def test_catch_up_keeps_the_network_on_wall_time_without_sending():
+    core, sent = make_core(tpc=20)
+    ref = NetworkStepper(PARAMS)
+    for _ in range(10):
+        core.tick()
+    core.catch_up(35)           # a stall: ticks 11..45 are stepped, the command slot at tick 20 and 40 skipped
+    core.tick()
+    while core.tick() is None:  # next command on tick 60
+        pass
+    for _ in range(60):
+        a = ref.step()
+    cmds, _ = commands_of(sent)
+    assert core.counters.ticks == 60 and core.counters.caught_up == 35
+    assert core.counters.commands_skipped == 2 and [c.seq for c in cmds] == [0]   # seq has no gap
+    deg = dict(zip(ref.joint_names, np.degrees(a)))
+    assert list(cmds[0].pulse_us) == [min(max(round(1500 + 10 * deg[s.name]), 700), 2300) for s in CFG.servos]

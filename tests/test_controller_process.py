@@ -152,7 +152,8 @@ def test_realtime_commands_status_and_timing_on_the_bus_then_sigterm_exits_0(pro
     status = [f for f in frames if isinstance(f, ControllerStatusFrame)]
     assert status and all(b.ticks > a.ticks for a, b in zip(status, status[1:]))
     rep = report_of(out)
-    assert rep["commands"] == rep["ticks"] // 20 and rep["tick_lateness_us"]["n"] == rep["ticks"]
+    assert rep["commands"] + rep["commands_skipped"] == rep["ticks"] // 20
+    assert rep["tick_lateness_us"]["n"] == rep["ticks"] - rep["caught_up"]
 
 
 @pytest.mark.parametrize("content, what", [(None, "cannot read"), ("{not json", "not valid JSON"),
@@ -220,7 +221,7 @@ def test_controller_keeps_ticking_when_the_plant_is_killed_and_resumes_when_it_r
     assert rep["loop_lost"] >= 1 and rep["loop_resumed"] >= 1
     assert pout.count("cmd ") > 10                  # the restarted plant was served
     assert rep["ticks"] >= 0.5 * rep["duration_s"] * 1000  # it kept ticking through the plant's absence
-    assert rep["commands"] == rep["ticks"] // 20
+    assert rep["commands"] + rep["commands_skipped"] == rep["ticks"] // 20
 
 
 def test_gait_set_from_the_cli_is_rejected_or_swapped_and_reported(procs):

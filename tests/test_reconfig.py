@@ -65,9 +65,13 @@ def max_step(angles):
 
 def test_swap_has_no_step_larger_than_either_network_alone(evolved_2hz):
     """The commanded angles across the swap change per command by no more than the old or new network does."""
-    old_alone = commanded(BlendedSource(NetworkStepper(PARAMS), period_of(PARAMS)), 6000)[50:]
-    new_alone = commanded(BlendedSource(pickle.loads(evolved_2hz.stepper_pickle), evolved_2hz.period_s), 4000)
-    normal = np.maximum(max_step(old_alone), max_step(new_alone))
+    def per_command_change(stepper, n_ticks=6000, skip=1000):
+        """Largest change over any command period (20 ticks, every sampling phase) of one network alone."""
+        a = np.degrees([stepper.step() for _ in range(n_ticks)])[skip:]
+        return np.abs(a[TPC:] - a[:-TPC]).max(axis=0)
+
+    normal = np.maximum(per_command_change(NetworkStepper(PARAMS)),
+                        per_command_change(pickle.loads(evolved_2hz.stepper_pickle), skip=0))
 
     src = BlendedSource(NetworkStepper(PARAMS), period_of(PARAMS))
     swapped = []
