@@ -49,6 +49,14 @@ _BASE_UNITS: dict[str, dict[str, float]] = {
 }
 
 
+# Log categories the FMUs built here use (FMI's recommended names for status messages).
+DEFAULT_LOG_CATEGORIES: tuple[tuple[str, str], ...] = (
+    ("logEvents", "model built, resets and other events (debug logging)"),
+    ("logStatusWarning", "calls that return a warning"),
+    ("logStatusError", "calls that return an error, with the reason"),
+)
+
+
 class BuildError(RuntimeError):
     """The FMU could not be built (bad variable set, compiler error, missing file); the message says which."""
 
@@ -192,7 +200,8 @@ def _type_attrs(v: Variable) -> str:
 def model_description_xml(model_name: str, token: str, variables: Sequence[Variable], fmi_version: int,
                           description: str = "", default_step_s: float | None = None,
                           default_stop_s: float | None = None, options: CoSimOptions = CoSimOptions(),
-                          generation_tool: str = "redbot-hil fmu.build") -> str:
+                          generation_tool: str = "redbot-hil fmu.build",
+                          log_categories: Sequence[tuple[str, str]] = ()) -> str:
     """modelDescription.xml for a co-simulation FMU (FMI 2.0 or 3.0)."""
     if fmi_version not in (2, 3):
         raise BuildError(f"fmi_version = {fmi_version!r}: allowed 2 or 3")
@@ -234,6 +243,10 @@ def model_description_xml(model_name: str, token: str, variables: Sequence[Varia
                    f'providesDirectionalDerivatives="false" providesAdjointDerivatives="false" '
                    f'hasEventMode="false" providesIntermediateUpdate="false"/>')
     out += _unit_definitions(variables)
+    if log_categories:
+        out.append("  <LogCategories>")
+        out += [f"    <Category name={quoteattr(n)} description={quoteattr(d)}/>" for n, d in log_categories]
+        out.append("  </LogCategories>")
     if default_step_s is not None or default_stop_s is not None:
         attrs = 'startTime="0.0"'
         if default_stop_s is not None:
@@ -334,7 +347,8 @@ def build_fmu(model_name: str, sources: Sequence[Path], variables: Sequence[Vari
               libraries: Sequence[Path] = (), include_dirs: Sequence[Path] = (), defines: dict[str, str] | None = None,
               cflags: Sequence[str] = (), default_step_s: float | None = None, default_stop_s: float | None = None,
               description: str = "", options: CoSimOptions = CoSimOptions(), fmu_name: str | None = None,
-              extra_files: dict[str, bytes] | None = None) -> Path:
+              extra_files: dict[str, bytes] | None = None, depends: Sequence[Path] = (),
+              log_categories: Sequence[tuple[str, str]] = DEFAULT_LOG_CATEGORIES) -> Path:
     """Build `<out_dir>/<fmu_name or model_name>.fmu` and return its path.
 
     model_name       modelIdentifier = the binary's base name (a C identifier)
@@ -345,6 +359,8 @@ def build_fmu(model_name: str, sources: Sequence[Path], variables: Sequence[Vari
     libraries        shared libraries linked and copied beside the binary under their SONAME ($ORIGIN rpath)
     defines          extra -D macros (value used verbatim, quote C strings yourself)
     extra_files      archive path -> bytes, written as is (documentation/..., sources/...)
+    depends          files not compiled but part of the binary (headers): hashed into the default token
+    log_categories   (name, description) pairs declared in <LogCategories>
     Macros given to C: FMU_MODEL_IDENTIFIER, FMU_INSTANTIATION_TOKEN (string literals), FMU_FMI_VERSION (2|3).
     Raises BuildError naming what is wrong.
     """
@@ -358,9 +374,10 @@ def build_fmu(model_name: str, sources: Sequence[Path], variables: Sequence[Vari
         if not Path(src).is_file():
             raise BuildError(f"resource {name!r}: file {str(src)!r} does not exist")
     token = instantiation_token or default_token(
-        model_name, fmi_version, variables, sources, [Path(p).read_bytes() for p in resources.values()])
+        model_name, fmi_version, variables, sources,
+        [Path(p).read_bytes() for p in [*resources.values(), *depends]] + [repr(sorted((defines or {}).items())).encode()])
     xml = model_description_xml(model_name, token, variables, fmi_version, description, default_step_s,
-                                default_stop_s, options)
+                                default_stop_s, options, log_categories=log_categories)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     fmu_path = out_dir / f"{fmu_name or model_name}.fmu"

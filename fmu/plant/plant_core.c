@@ -1,0 +1,405 @@
+/* RedBot plant core: see plant_core.h. */
+#include "plant_core.h"
+
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "variants.h" /* generated at build time from plant/model.py (fmu/plant/build.py) */
+
+static const char *const SLOT_NAMES[N_SERVO_VARS] = {SERVO_NAMES};
+
+void core_logf(PlantCore *c, int status, const char *category, const char *fmt, ...) {
+    if (c->log == NULL || (status == CORE_OK && !c->debug)) return;
+    char msg[1024];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(msg, sizeof msg, fmt, ap);
+    va_end(ap);
+    c->log(c->log_env, status, category, msg);
+}
+
+#define ERR(c, ...) (core_logf((c), CORE_ERROR, "logStatusError", __VA_ARGS__), CORE_ERROR)
+
+static void set_defaults(PlantCore *c) {
+    c->physics_dt_s = 0.001;
+    c->root = 0;
+    c->ankles_driven = 0;
+    c->sp = (ServoParams){.pwm_hz = 50.0, .speed_rad_s = 6.2, .deadband_us = 4.0, .delay_s = 0.001,
+                          .timeout_s = 0.06, .safe_state = SERVO_LIMP, .queue_len = 16};
+    for (int i = 0; i < N_SERVO_VARS; i++) {
+        c->cal[i] = (ServoCal){.centre_us = 1500.0, .us_per_deg = 10.0, .sign = 1.0, .min_us = 700.0, .max_us = 2300.0};
+        c->pulse_us[i] = 1500.0;
+        c->enabled[i] = 1;
+    }
+    c->command_mode = 0;
+    c->command_seq = c->last_seq = 0;
+    c->force_safe = 0;
+    c->inputs_rejected = 0;
+    c->start_time_s = 0.0;
+}
+
+void core_init(PlantCore *c, const char *resource_dir, core_log_fn log, void *log_env) {
+    memset(c, 0, sizeof(*c));
+    c->log = log;
+    c->log_env = log_env;
+    if (resource_dir) snprintf(c->resource_dir, sizeof c->resource_dir, "%s", resource_dir);
+    set_defaults(c);
+}
+
+static void free_model(PlantCore *c) {
+    if (c->d) mj_deleteData(c->d);
+    if (c->m) mj_deleteModel(c->m);
+    free(c->servos);
+    c->d = NULL;
+    c->m = NULL;
+    c->servos = NULL;
+}
+
+void core_free(PlantCore *c) { free_model(c); }
+
+void core_reset(PlantCore *c) {
+    free_model(c);
+    set_defaults(c);
+}
+
+int core_loaded(const PlantCore *c) { return c->m != NULL; }
+
+static void gather_measured(const PlantCore *c, double *q) {
+    for (int i = 0; i < c->n_servo; i++) q[i] = c->d->qpos[c->qadr[i]];
+}
+
+/* An unpowered (limp) servo's actuator group is disabled: no torque at all. */
+static void apply_power_and_ctrl(PlantCore *c) {
+    int mask = 0;
+    for (int i = 0; i < c->n_servo; i++) {
+        c->d->ctrl[c->act[i]] = c->servos->setpoint_rad[i];
+        if (c->servos->status[i] == SERVO_LIMP) mask |= c->bit[i];
+    }
+    c->m->opt.disableactuator = mask;
+}
+
+static int delete_elements(PlantCore *c, mjSpec *spec, const VariantDeletion *table, int n, const char *path) {
+    for (int i = 0; i < n; i++) {
+        mjsElement *e = mjs_findElement(spec, table[i].type, table[i].name);
+        if (e == NULL)
+            return ERR(c, "MJCF '%s' has no %s named '%s' (needed by root %s, ankles_driven %d)", path,
+                       table[i].kind, table[i].name, c->root ? "planar" : "boom", c->ankles_driven);
+        if (mjs_delete(spec, e) != 0) return ERR(c, "MJCF '%s': cannot delete %s '%s'", path, table[i].kind, table[i].name);
+    }
+    return CORE_OK;
+}
+
+static int find_id(PlantCore *c, mjtObj type, const char *kind, const char *name, const char *path, int *out) {
+    *out = mj_name2id(c->m, type, name);
+    if (*out < 0) return ERR(c, "MJCF '%s' has no %s named '%s'", path, kind, name);
+    return CORE_OK;
+}
+
+int core_load(PlantCore *c) {
+    char path[4200], err[1024] = "";
+    char reason[512];
+    free_model(c);
+    if (c->resource_dir[0] == '\0') return ERR(c, "no resource location given: the FMU needs resources/%s", MODEL_RESOURCE);
+    if (!(c->physics_dt_s > 0.0 && c->physics_dt_s <= 0.01))
+        return ERR(c, "physics_dt_s = %g: must be in (0, 0.01]", c->physics_dt_s);
+    if (c->root != 0 && c->root != 1) return ERR(c, "root = %d: allowed 0 (boom), 1 (planar)", c->root);
+    int n = c->ankles_driven ? N_SERVO_VARS : 4;
+    if (!servo_check(&c->sp, c->cal, n, reason, sizeof reason)) return ERR(c, "%s", reason);
+    size_t len = strlen(c->resource_dir);
+    snprintf(path, sizeof path, "%s%s%s", c->resource_dir, (len && c->resource_dir[len - 1] == '/') ? "" : "/", MODEL_RESOURCE);
+    FILE *f = fopen(path, "rb");
+    if (f == NULL) return ERR(c, "cannot read MJCF '%s' (missing resources?)", path);
+    fclose(f);
+    mjSpec *spec = mj_parseXML(path, NULL, err, (int)sizeof err);
+    if (spec == NULL) return ERR(c, "cannot load MJCF '%s': %s", path, err);
+    int rc = CORE_OK;
+    if (c->root == 0) rc = delete_elements(c, spec, DELETE_FOR_BOOM, N_DELETE_FOR_BOOM, path);
+    else rc = delete_elements(c, spec, DELETE_FOR_PLANAR, N_DELETE_FOR_PLANAR, path);
+    if (rc == CORE_OK && !c->ankles_driven)
+        rc = delete_elements(c, spec, DELETE_FOR_LOCKED_ANKLES, N_DELETE_FOR_LOCKED_ANKLES, path);
+    if (rc == CORE_OK && c->root == 0) {
+        mjsElement *e = mjs_findElement(spec, mjOBJ_NUMERIC, BOOM_PITCH_NUMERIC);
+        mjsNumeric *num = e ? mjs_asNumeric(e) : NULL;
+        int size = 0;
+        const double *data = num ? mjs_getDouble(num->data, &size) : NULL;
+        mjsBody *torso = mjs_findBody(spec, TORSO_BODY);
+        if (data == NULL || size != 1 || !isfinite(data[0])) {
+            rc = ERR(c, "MJCF '%s' needs <custom><numeric name='%s' data='<one finite number>'/></custom>", path, BOOM_PITCH_NUMERIC);
+        } else if (torso == NULL) {
+            rc = ERR(c, "MJCF '%s' has no body named '%s'", path, TORSO_BODY);
+        } else {
+            double p = data[0];
+            torso->quat[0] = cos(p / 2);
+            torso->quat[1] = 0.0;
+            torso->quat[2] = sin(p / 2);
+            torso->quat[3] = 0.0;
+        }
+    }
+    if (rc == CORE_OK) {
+        spec->option.timestep = c->physics_dt_s;
+        c->m = mj_compile(spec, NULL);
+        if (c->m == NULL) rc = ERR(c, "cannot compile MJCF '%s': %s", path, mjs_getError(spec));
+    }
+    mj_deleteSpec(spec);
+    if (rc != CORE_OK) return rc;
+    c->d = mj_makeData(c->m);
+    c->servos = calloc(1, sizeof(ServoArray));
+    if (c->d == NULL || c->servos == NULL) {
+        free_model(c);
+        return ERR(c, "out of memory building the model");
+    }
+    /* model servos in slot order (plant/model.py LEG_JOINTS_*), each with its actuator and joint */
+    const char *cat = "actuator";
+    c->n_servo = n;
+    for (int j = 0; j < N_SERVO_VARS; j++) c->servo_of[j] = -1;
+    ServoCal cal[N_SERVO_VARS];
+    for (int i = 0; i < n; i++) {
+        int a, jnt;
+        if (find_id(c, mjOBJ_ACTUATOR, cat, SLOT_NAMES[i], path, &a) != CORE_OK ||
+            find_id(c, mjOBJ_JOINT, "joint", SLOT_NAMES[i], path, &jnt) != CORE_OK) {
+            free_model(c);
+            return CORE_ERROR;
+        }
+        c->slot_of[i] = i;
+        c->servo_of[i] = i;
+        c->act[i] = a;
+        c->qadr[i] = c->m->jnt_qposadr[jnt];
+        c->dadr[i] = c->m->jnt_dofadr[jnt];
+        c->bit[i] = 1 << c->m->actuator_group[a];
+        cal[i] = c->cal[i];
+    }
+    if (find_id(c, mjOBJ_BODY, "body", TORSO_BODY, path, &c->torso) != CORE_OK ||
+        find_id(c, mjOBJ_SITE, "site", HIP_SITE, path, &c->hip_site) != CORE_OK ||
+        find_id(c, mjOBJ_GEOM, "geom", FLOOR_GEOM, path, &c->floor_geom) != CORE_OK ||
+        find_id(c, mjOBJ_GEOM, "geom", FOOT_GEOMS[0], path, &c->feet[0]) != CORE_OK ||
+        find_id(c, mjOBJ_GEOM, "geom", FOOT_GEOMS[1], path, &c->feet[1]) != CORE_OK) {
+        free_model(c);
+        return CORE_ERROR;
+    }
+    /* the Python plant's reset(): initial pose, forward kinematics, servos without pulse */
+    mj_resetData(c->m, c->d);
+    mj_forward(c->m, c->d);
+    c->steps = 0;
+    c->x0_m = c->d->site_xpos[3 * c->hip_site + 0];
+    double q[N_SERVO_VARS];
+    gather_measured(c, q);
+    servo_init(c->servos, &c->sp, cal, n, q);
+    apply_power_and_ctrl(c);
+    c->last_seq = c->command_seq;
+    c->bad_qacc_seen = 0;
+    core_logf(c, CORE_OK, "logEvents", "model '%s' loaded: root %s, %d servos, physics step %g s", path,
+              c->root ? "planar" : "boom", n, c->physics_dt_s);
+    return CORE_OK;
+}
+
+static double plant_time(const PlantCore *c) { return (double)c->steps * c->physics_dt_s; }
+
+int core_do_step(PlantCore *c, double t_s, double h_s) {
+    if (!core_loaded(c)) return ERR(c, "doStep: the model is not loaded (initialization failed or not done)");
+    double dt = c->physics_dt_s;
+    double ratio = h_s / dt;
+    double k = isfinite(ratio) ? nearbyint(ratio) : 0.0;
+    if (!(k >= 1.0) || fabs(ratio - k) > 1e-6)
+        return ERR(c, "communicationStepSize = %.17g s: must be a positive whole multiple of the physics step %g s", h_s, dt);
+    double now = c->start_time_s + plant_time(c);
+    if (!isfinite(t_s) || fabs(t_s - now) > 1e-6 * dt + 1e-12 * fabs(now))
+        return ERR(c, "currentCommunicationPoint = %.17g s, but the FMU is at %.17g s", t_s, now);
+    long long n = (long long)k;
+    ServoArray *s = c->servos;
+    double t = plant_time(c);
+    if (c->force_safe) servo_force_safe(s, c->force_safe == 2);
+    int apply = c->command_mode == 0 ? !c->force_safe : c->command_seq != c->last_seq;
+    c->last_seq = c->command_seq;
+    if (apply) {
+        double pulses[N_SERVO_VARS];
+        unsigned char enabled[N_SERVO_VARS];
+        for (int i = 0; i < c->n_servo; i++) {
+            pulses[i] = c->pulse_us[c->slot_of[i]];
+            enabled[i] = (unsigned char)(c->enabled[c->slot_of[i]] != 0);
+        }
+        servo_apply(s, pulses, enabled, t, NULL);
+    }
+    double q[N_SERVO_VARS];
+    for (long long j = 0; j < n; j++) {
+        gather_measured(c, q);
+        servo_step(s, dt, (double)c->steps * dt, q);
+        apply_power_and_ctrl(c);
+        mj_step(c->m, c->d);
+        c->steps++;
+    }
+    int bad = c->d->warning[mjWARN_BADQACC].number;
+    if (bad > c->bad_qacc_seen) {
+        c->bad_qacc_seen = bad;
+        core_logf(c, CORE_WARNING, "logStatusWarning", "MuJoCo reset the simulation after an unstable step (bad qacc) at t = %g s", now);
+        return CORE_WARNING;
+    }
+    return CORE_OK;
+}
+
+static int contact(const PlantCore *c, int foot) {
+    for (int i = 0; i < c->d->ncon; i++) {
+        const int *g = c->d->contact[i].geom;
+        if ((g[0] == c->floor_geom && g[1] == c->feet[foot]) || (g[1] == c->floor_geom && g[0] == c->feet[foot])) return 1;
+    }
+    return 0;
+}
+
+#define IN_SLOT(vr, base) ((vr) >= (base) && (vr) < (base) + N_SERVO_VARS)
+
+static int need_model(PlantCore *c, unsigned vr) {
+    if (core_loaded(c)) return CORE_OK;
+    return ERR(c, "value reference %u: outputs are available once the model is initialized", vr);
+}
+
+int core_get_real(PlantCore *c, unsigned vr, double *v) {
+    if (vr == VR_TIME) { *v = c->start_time_s + (core_loaded(c) ? plant_time(c) : 0.0); return CORE_OK; }
+    if (IN_SLOT(vr, VR_PULSE_US)) { *v = c->pulse_us[vr - VR_PULSE_US]; return CORE_OK; }
+    if (IN_SLOT(vr, VR_CENTRE_US)) { *v = c->cal[vr - VR_CENTRE_US].centre_us; return CORE_OK; }
+    if (IN_SLOT(vr, VR_US_PER_DEG)) { *v = c->cal[vr - VR_US_PER_DEG].us_per_deg; return CORE_OK; }
+    if (IN_SLOT(vr, VR_MIN_US)) { *v = c->cal[vr - VR_MIN_US].min_us; return CORE_OK; }
+    if (IN_SLOT(vr, VR_MAX_US)) { *v = c->cal[vr - VR_MAX_US].max_us; return CORE_OK; }
+    switch (vr) {
+    case VR_PHYSICS_DT_S: *v = c->physics_dt_s; return CORE_OK;
+    case VR_PWM_HZ: *v = c->sp.pwm_hz; return CORE_OK;
+    case VR_SPEED_RAD_S: *v = c->sp.speed_rad_s; return CORE_OK;
+    case VR_DEADBAND_US: *v = c->sp.deadband_us; return CORE_OK;
+    case VR_DELAY_S: *v = c->sp.delay_s; return CORE_OK;
+    case VR_TIMEOUT_S: *v = c->sp.timeout_s; return CORE_OK;
+    default: break;
+    }
+    int is_output = IN_SLOT(vr, VR_ANGLE_RAD) || IN_SLOT(vr, VR_VELOCITY_RAD_S) || vr == VR_TORSO_HEIGHT_M ||
+                    vr == VR_TORSO_PITCH_RAD || vr == VR_X_M;
+    if (!is_output) return ERR(c, "getReal/getFloat64: unknown value reference %u", vr);
+    if (need_model(c, vr) != CORE_OK) return CORE_ERROR;
+    if (IN_SLOT(vr, VR_ANGLE_RAD)) {
+        int i = c->servo_of[vr - VR_ANGLE_RAD];
+        *v = i < 0 ? 0.0 : c->d->qpos[c->qadr[i]];
+    } else if (IN_SLOT(vr, VR_VELOCITY_RAD_S)) {
+        int i = c->servo_of[vr - VR_VELOCITY_RAD_S];
+        *v = i < 0 ? 0.0 : c->d->qvel[c->dadr[i]];
+    } else if (vr == VR_TORSO_HEIGHT_M) {
+        *v = c->d->site_xpos[3 * c->hip_site + 2];
+    } else if (vr == VR_TORSO_PITCH_RAD) {
+        const double *r = c->d->xmat + 9 * c->torso; /* row-major 3x3 */
+        *v = atan2(r[2], r[8]);
+    } else {
+        *v = c->d->site_xpos[3 * c->hip_site + 0] - c->x0_m;
+    }
+    return CORE_OK;
+}
+
+static int param_locked(PlantCore *c, unsigned vr, int can_set_params) {
+    if (can_set_params) return 0;
+    ERR(c, "value reference %u is a fixed parameter: it can only be set before the end of initialization", vr);
+    return 1;
+}
+
+/* A fixed parameter changed during initialization after the model was built early: rebuild at exitInit. */
+static void params_changed(PlantCore *c) {
+    if (core_loaded(c)) free_model(c);
+}
+
+int core_set_real(PlantCore *c, unsigned vr, double v, int can_set_params) {
+    if (IN_SLOT(vr, VR_PULSE_US)) {
+        int j = vr - VR_PULSE_US;
+        if (!isfinite(v) || v < c->cal[j].min_us || v > c->cal[j].max_us) {
+            c->inputs_rejected++;
+            return ERR(c, "%s_pulse_us = %g rejected (not applied): must be finite and in [min_us, max_us] = [%g, %g]",
+                       SLOT_NAMES[j], v, c->cal[j].min_us, c->cal[j].max_us);
+        }
+        c->pulse_us[j] = v;
+        return CORE_OK;
+    }
+    int is_param = IN_SLOT(vr, VR_CENTRE_US) || IN_SLOT(vr, VR_US_PER_DEG) || IN_SLOT(vr, VR_MIN_US) ||
+                   IN_SLOT(vr, VR_MAX_US) || vr == VR_PHYSICS_DT_S || vr == VR_PWM_HZ || vr == VR_SPEED_RAD_S ||
+                   vr == VR_DEADBAND_US || vr == VR_DELAY_S || vr == VR_TIMEOUT_S;
+    if (!is_param) return ERR(c, "setReal/setFloat64: value reference %u is not a Real input or parameter", vr);
+    if (param_locked(c, vr, can_set_params)) return CORE_ERROR;
+    if (!isfinite(v)) {
+        c->inputs_rejected++;
+        return ERR(c, "value reference %u: %g rejected: parameters must be finite", vr, v);
+    }
+    params_changed(c);
+    if (IN_SLOT(vr, VR_CENTRE_US)) c->cal[vr - VR_CENTRE_US].centre_us = v;
+    else if (IN_SLOT(vr, VR_US_PER_DEG)) c->cal[vr - VR_US_PER_DEG].us_per_deg = v;
+    else if (IN_SLOT(vr, VR_MIN_US)) c->cal[vr - VR_MIN_US].min_us = v;
+    else if (IN_SLOT(vr, VR_MAX_US)) c->cal[vr - VR_MAX_US].max_us = v;
+    else if (vr == VR_PHYSICS_DT_S) c->physics_dt_s = v;
+    else if (vr == VR_PWM_HZ) c->sp.pwm_hz = v;
+    else if (vr == VR_SPEED_RAD_S) c->sp.speed_rad_s = v;
+    else if (vr == VR_DEADBAND_US) c->sp.deadband_us = v;
+    else if (vr == VR_DELAY_S) c->sp.delay_s = v;
+    else c->sp.timeout_s = v;
+    return CORE_OK;
+}
+
+int core_get_int(PlantCore *c, unsigned vr, int *v) {
+    if (IN_SLOT(vr, VR_SIGN)) { *v = (int)c->cal[vr - VR_SIGN].sign; return CORE_OK; }
+    switch (vr) {
+    case VR_COMMAND_SEQ: *v = c->command_seq; return CORE_OK;
+    case VR_FORCE_SAFE: *v = c->force_safe; return CORE_OK;
+    case VR_ROOT: *v = c->root; return CORE_OK;
+    case VR_SAFE_STATE: *v = c->sp.safe_state; return CORE_OK;
+    case VR_QUEUE_LEN: *v = c->sp.queue_len; return CORE_OK;
+    case VR_COMMAND_MODE: *v = c->command_mode; return CORE_OK;
+    case VR_INPUTS_REJECTED: *v = (int)(c->inputs_rejected > 2147483647LL ? 2147483647LL : c->inputs_rejected); return CORE_OK;
+    default: break;
+    }
+    if (!IN_SLOT(vr, VR_STATUS) && vr != VR_PULSES_REJECTED) return ERR(c, "getInteger/getInt32: unknown value reference %u", vr);
+    if (need_model(c, vr) != CORE_OK) return CORE_ERROR;
+    if (vr == VR_PULSES_REJECTED) {
+        long long r = servo_rejected_total(c->servos);
+        *v = (int)(r > 2147483647LL ? 2147483647LL : r);
+    } else {
+        int i = c->servo_of[vr - VR_STATUS];
+        *v = i < 0 ? SERVO_LIMP : c->servos->status[i];
+    }
+    return CORE_OK;
+}
+
+int core_set_int(PlantCore *c, unsigned vr, int v, int can_set_params) {
+    if (vr == VR_COMMAND_SEQ) { c->command_seq = v; return CORE_OK; }
+    if (vr == VR_FORCE_SAFE) {
+        if (v < 0 || v > 2) { c->inputs_rejected++; return ERR(c, "force_safe = %d rejected: allowed 0 (none), 1 (safe state), 2 (limp)", v); }
+        c->force_safe = v;
+        return CORE_OK;
+    }
+    int is_param = IN_SLOT(vr, VR_SIGN) || vr == VR_ROOT || vr == VR_SAFE_STATE || vr == VR_QUEUE_LEN || vr == VR_COMMAND_MODE;
+    if (!is_param) return ERR(c, "setInteger/setInt32: value reference %u is not an Integer input or parameter", vr);
+    if (param_locked(c, vr, can_set_params)) return CORE_ERROR;
+    const char *bad = NULL;
+    if (IN_SLOT(vr, VR_SIGN) && v != 1 && v != -1) bad = "sign: allowed 1 or -1";
+    if (vr == VR_ROOT && v != 0 && v != 1) bad = "root: allowed 0 (boom), 1 (planar)";
+    if (vr == VR_SAFE_STATE && v != SERVO_LIMP && v != SERVO_HOLD) bad = "safe_state: allowed 1 (limp), 2 (hold)";
+    if (vr == VR_QUEUE_LEN && (v < 1 || v > SERVO_QUEUE_MAX)) bad = "queue_len: allowed 1..1024";
+    if (vr == VR_COMMAND_MODE && v != 0 && v != 1) bad = "command_mode: allowed 0 (held), 1 (counted)";
+    if (bad) { c->inputs_rejected++; return ERR(c, "value reference %u = %d rejected: %s", vr, v, bad); }
+    params_changed(c);
+    if (IN_SLOT(vr, VR_SIGN)) c->cal[vr - VR_SIGN].sign = (double)v;
+    else if (vr == VR_ROOT) c->root = v;
+    else if (vr == VR_SAFE_STATE) c->sp.safe_state = v;
+    else if (vr == VR_QUEUE_LEN) c->sp.queue_len = v;
+    else c->command_mode = v;
+    return CORE_OK;
+}
+
+int core_get_bool(PlantCore *c, unsigned vr, int *v) {
+    if (IN_SLOT(vr, VR_ENABLED)) { *v = c->enabled[vr - VR_ENABLED]; return CORE_OK; }
+    if (vr == VR_ANKLES_DRIVEN) { *v = c->ankles_driven; return CORE_OK; }
+    if (vr != VR_CONTACT_LEFT && vr != VR_CONTACT_RIGHT) return ERR(c, "getBoolean: unknown value reference %u", vr);
+    if (need_model(c, vr) != CORE_OK) return CORE_ERROR;
+    *v = contact(c, vr == VR_CONTACT_LEFT ? 0 : 1);
+    return CORE_OK;
+}
+
+int core_set_bool(PlantCore *c, unsigned vr, int v, int can_set_params) {
+    if (IN_SLOT(vr, VR_ENABLED)) { c->enabled[vr - VR_ENABLED] = v != 0; return CORE_OK; }
+    if (vr != VR_ANKLES_DRIVEN) return ERR(c, "setBoolean: value reference %u is not a Boolean input or parameter", vr);
+    if (param_locked(c, vr, can_set_params)) return CORE_ERROR;
+    params_changed(c);
+    c->ankles_driven = v != 0;
+    return CORE_OK;
+}

@@ -1,0 +1,48 @@
+/* Value references of RedBotPlant.fmu: the ONE table both the C code and fmu/plant/variables.py (which parses the
+ * #defines below) use. Per-servo variables are BASE + servo index, servos in the order of SERVO_NAMES. */
+#ifndef REDBOT_VR_H
+#define REDBOT_VR_H
+
+#define N_SERVO_VARS 6
+#define SERVO_NAMES "left_hip", "right_hip", "left_knee", "right_knee", "left_ankle", "right_ankle"
+
+#define VR_TIME 0                 /* FMI 3 independent variable (s) */
+
+/* inputs */
+#define VR_PULSE_US 10            /* + servo: commanded pulse width (us) */
+#define VR_ENABLED 20             /* + servo: Boolean, servo gets the pulse of this command */
+#define VR_COMMAND_SEQ 30         /* Integer: command_mode 1: a new command when this changes */
+#define VR_FORCE_SAFE 31          /* Integer: 0 none, 1 safe state, 2 limp (ESTOP); acts at the next doStep */
+
+/* outputs */
+#define VR_ANGLE_RAD 100          /* + servo: joint angle (rad) */
+#define VR_VELOCITY_RAD_S 110     /* + servo: joint velocity (rad/s) */
+#define VR_STATUS 120             /* + servo: Integer, 0 active, 1 limp, 2 hold */
+#define VR_CONTACT_LEFT 130       /* Boolean */
+#define VR_CONTACT_RIGHT 131      /* Boolean */
+#define VR_TORSO_HEIGHT_M 140
+#define VR_TORSO_PITCH_RAD 141
+#define VR_X_M 142
+#define VR_PULSES_REJECTED 143    /* Integer */
+#define VR_INPUTS_REJECTED 144    /* Integer: values refused by a setter (not finite, out of range) */
+
+/* parameters (fixed: set before the end of initialization) */
+#define VR_PHYSICS_DT_S 200
+#define VR_ROOT 201               /* Integer: 0 boom, 1 planar */
+#define VR_ANKLES_DRIVEN 202      /* Boolean */
+#define VR_PWM_HZ 203
+#define VR_SPEED_RAD_S 204
+#define VR_DEADBAND_US 205
+#define VR_DELAY_S 206
+#define VR_TIMEOUT_S 207
+#define VR_SAFE_STATE 208         /* Integer: 1 limp, 2 hold */
+#define VR_QUEUE_LEN 209          /* Integer */
+#define VR_COMMAND_MODE 210       /* Integer: 0 held (inputs applied every doStep), 1 counted (on command_seq) */
+
+#define VR_CENTRE_US 300          /* + servo */
+#define VR_US_PER_DEG 310         /* + servo */
+#define VR_SIGN 320               /* + servo, Integer: 1 or -1 */
+#define VR_MIN_US 330             /* + servo */
+#define VR_MAX_US 340             /* + servo */
+
+#endif
