@@ -1,12 +1,15 @@
 """Process faults in the closed loop (real processes over real Zenoh): kill -9 the plant and restart it,
-kill -9 the controller. The figures asserted are the acceptance criteria, measured on bus.clock
-(CLOCK_MONOTONIC, shared by this test and every role on the host); all other waits are generous sleeps."""
+kill -9 the controller. The figures asserted are the acceptance criteria: the loop's resume on bus.clock
+(CLOCK_MONOTONIC, shared by this test and every role on the host), the safe state in plant time (the
+plant's trajectory dump, cross-checked with the STATUS_PLANT frame the supervisor got; the wall-clock
+figure is printed, it also holds the plant's lag behind the wall clock). Other waits are generous sleeps."""
 from __future__ import annotations
 
 import os
 import signal
 import time
 
+import numpy as np
 import pytest
 
 from redbot_hil.run import Loop, RunOptions, prepare
@@ -22,8 +25,11 @@ def gone(pid: int) -> bool:
 
 
 @pytest.fixture
-def loop():
-    lp = Loop(prepare(RunOptions(seconds=60)))
+def loop(tmp_path):
+    # the plant dumps its trajectory at exit: per answered command the plant time it was applied at,
+    # and the plant time of each watchdog trip
+    lp = Loop(prepare(RunOptions(seconds=60, extra={"plant": ["--trajectory", str(tmp_path / "plant.npz")]})))
+    lp.trajectory = tmp_path / "plant.npz"
     yield lp
     lp.close()
     for pid in lp.pids():
@@ -65,20 +71,26 @@ def test_plant_killed_and_restarted_the_loop_resumes_within_1_s(loop):
 def test_controller_killed_the_plant_is_safe_within_3_command_periods(loop):
     loop.start_all()
     time.sleep(3.0)
-    loop.kill("controller")
+    loop.kill("controller")                             # kill -9
     time.sleep(1.5)
     loop.close()
     r = loop.report()
     period_ms = 1000.0 / r["config"]["command_hz"]
     trips = r["watchdog_trips"]
-    assert trips, "the plant never reported its safe state"
+    assert trips, "the supervisor never saw the plant report its safe state"
     last = trips[-1]
-    # timed from the last command the supervisor saw to the arrival of the plant's TRIPPED status:
-    # three command periods plus one physics step (the watchdog is checked once per 1 ms step)
-    # plus the status frame's way over the bus
-    print(f"plant safe {last['after_last_command_ms']:.1f} ms after the last command "
-          f"(3 periods = {3 * period_ms:.0f} ms)")
-    assert last["after_last_command_ms"] <= 3 * period_ms + 1.0 + 2.0
+    # in plant time (the simulated robot's time): from the last command applied to the trip, at most three
+    # command periods plus the one physics step the watchdog is checked in
+    traj = np.load(loop.trajectory)
+    trip_s = float(traj["watchdog_trip_s"][-1])
+    applied = traj["applied_s"][traj["applied_s"] <= trip_s]
+    safe_after_ms = (trip_s - float(applied[-1])) * 1e3
+    # the TRIPPED status the supervisor got is that trip (plant time in ms on the wire)
+    assert last["sim_time_ms"] == pytest.approx(trip_s * 1e3, abs=1.0)
+    print(f"plant safe {safe_after_ms:.1f} ms of plant time after the last command applied (3 periods = "
+          f"{3 * period_ms:.0f} ms); seen by the supervisor {last['after_last_command_ms']:.1f} ms of wall time after "
+          f"the last command (includes the plant running behind the wall clock on this host)")
+    assert safe_after_ms <= 3 * period_ms + 1.0 + 1e-6
     assert r["watchdog_events"] >= 1
     assert r["roles"]["plant"]["exit_codes"] == [0]
     assert all(gone(pid) for pid in loop.pids())
