@@ -1,0 +1,310 @@
+"""SpikingCPG.fmu (fmu/cpg) against the Python controller, through fmpy, FMI 2.0 and 3.0 co-simulation.
+
+The FMU is built from the bundled parameter file with the system gcc; its spike counters and last-spike times
+(one output each per neuron) give every spike when read after each internal step, which are compared with
+controller.servo_out.NetworkStepper (the controller's own stepper) step by step; pulses are compared with the
+controller's ServoMapper (the command it sends) and with servo_pulses_us (unrounded).
+"""
+from __future__ import annotations
+
+import ctypes
+import dataclasses
+import json
+import zipfile
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE, \
+    fmi2CallbackFreeMemoryTYPE
+from fmpy.fmi3 import FMU3Slave
+
+from bus.config import ServoCalibration
+from controller.loop import ServoMapper
+from controller.params import bundled_params_path, load_params, save_params
+from controller.servo_out import NetworkStepper, servo_pulses_us
+from fmu.build import validate
+from fmu.cpg.build import build_cpg_fmu
+
+SECONDS = 4.0
+
+
+@pytest.fixture(scope="module")
+def cpg_fmus(tmp_path_factory):
+    """{2: path, 3: path} of SpikingCPG.fmu built from the bundled parameters."""
+    return {v: build_cpg_fmu(None, v, tmp_path_factory.mktemp(f"cpg{v}")) for v in (2, 3)}
+
+
+class Log:
+    """Collects the FMU's log messages (status, text)."""
+
+    def __init__(self):
+        self.messages: list[tuple[int, str]] = []
+
+    def errors(self) -> list[str]:
+        return [m for s, m in self.messages if s >= 3]
+
+
+class Slave:
+    """One FMU instance through fmpy with a message-collecting logger; the same calls for FMI 2 and 3."""
+
+    def __init__(self, path, name="cpg", guid=None, unzip_dir=None):
+        self.md = read_model_description(str(path))
+        self.version = 2 if self.md.fmiVersion.startswith("2") else 3
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.log = Log()
+        self._dir = unzip_dir or extract(str(path))
+        kw = dict(guid=guid or self.md.guid, unzipDirectory=self._dir, modelIdentifier="SpikingCPG",
+                  instanceName=name)
+        if self.version == 2:
+            self.fmu = FMU2Slave(**kw)
+            cb = fmi2CallbackFunctions()
+            cb.logger = fmi2CallbackLoggerTYPE(self._log2)
+            cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(ctypes.CDLL(None).calloc)
+            cb.freeMemory = fmi2CallbackFreeMemoryTYPE(ctypes.CDLL(None).free)
+            from fmpy.fmi2 import addLoggerProxy
+            addLoggerProxy(ctypes.byref(cb))
+            self._cb = cb
+            self.fmu.instantiate(callbacks=cb)
+        else:
+            self.fmu = FMU3Slave(**kw)
+            self.fmu.instantiate(logMessage=self._log3)
+
+    def _log2(self, env, name, status, category, message):
+        self.log.messages.append((status, message.decode()))
+
+    def _log3(self, env, status, category, message):
+        self.log.messages.append((status, message.decode()))
+
+    def init(self, start_s=0.0):
+        if self.version == 2:
+            self.fmu.setupExperiment(startTime=start_s)
+            self.fmu.enterInitializationMode()
+        else:
+            self.fmu.enterInitializationMode(startTime=start_s)
+
+    def exit_init(self):
+        self.fmu.exitInitializationMode()
+
+    def start(self, **params):
+        self.init()
+        self.set_real(params)
+        self.exit_init()
+
+    def set_real(self, values: dict):
+        if values:
+            f = self.fmu.setReal if self.version == 2 else self.fmu.setFloat64
+            f([self.vr[k] for k in values], list(values.values()))
+
+    def real(self, names):
+        f = self.fmu.getReal if self.version == 2 else self.fmu.getFloat64
+        return np.array(f([self.vr[n] for n in names]))
+
+    def int(self, names):
+        f = self.fmu.getInteger if self.version == 2 else self.fmu.getInt32
+        return np.array(f([self.vr[n] for n in names]))
+
+    def step(self, t, h):
+        self.fmu.doStep(t, h)
+
+    def free(self):
+        self.fmu.freeInstance()
+
+
+def _run_both(slave: Slave, params, seconds=SECONDS, comm_steps=1):
+    """Step the FMU (communication step = comm_steps internal steps) and NetworkStepper side by side.
+
+    Returns (max |spike time difference| s, spikes compared, max |pulse - ServoMapper| us,
+    max |pulse - servo_pulses_us| us, max |angle difference| rad)."""
+    st = NetworkStepper(params)
+    dt = params.dt_s
+    names = st.neuron_names
+    counts = [f"neuron.{n}.spike_count" for n in names]
+    lasts = [f"neuron.{n}.last_spike_s" for n in names]
+    servos = [params.servo_map[j].servo for j in st.joint_names]
+    pulses = [f"servo.{s}.pulse_us" for s in servos]
+    angles = [f"joint.{j}.angle_rad" for j in st.joint_names]
+    cals = [ServoCalibration(name=s) for s in servos]
+    mapper = ServoMapper(st.joint_names, params.servo_map, cals)
+    prev = np.zeros(len(names), dtype=np.int64)
+    worst_t = worst_map = worst_raw = worst_angle = 0.0
+    n_spikes = 0
+    n_comm = int(round(seconds / (dt * comm_steps)))
+    for k in range(n_comm):
+        slave.step(k * comm_steps * dt, comm_steps * dt)
+        py_spikes = {}
+        for _ in range(comm_steps):
+            a = st.step()
+            for i, ts in st.spikes:
+                py_spikes.setdefault(i, []).append(ts)
+        c = slave.int(counts)
+        fired = {int(i): int(c[i] - prev[i]) for i in np.nonzero(c - prev)[0]}
+        prev = c
+        assert fired == {i: len(v) for i, v in py_spikes.items()}, f"step {k}: spikes per neuron differ"
+        if comm_steps == 1 and fired:
+            last = slave.real(lasts)
+            for i in fired:
+                worst_t = max(worst_t, abs(last[i] - py_spikes[i][-1]))
+                n_spikes += 1
+        fa = slave.real(angles)
+        worst_angle = max(worst_angle, float(np.max(np.abs(fa - a))))
+        fp = slave.real(pulses)
+        worst_map = max(worst_map, float(np.max(np.abs(fp - mapper.pulses_us(mapper.angles_deg(a))))))
+        raw = servo_pulses_us(a, st.joint_names, params.servo_map, cals)
+        worst_raw = max(worst_raw, float(np.max(np.abs(fp - np.array([raw[s] for s in servos])))))
+    return worst_t, n_spikes, worst_map, worst_raw, worst_angle
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_spike_times_and_pulses_match_python_controller(cpg_fmus, version):
+    params = load_params(bundled_params_path())
+    s = Slave(cpg_fmus[version])
+    s.start()
+    worst_t, n, worst_map, worst_raw, worst_angle = _run_both(s, params)
+    s.free()
+    assert n > 10000, f"only {n} spikes in {SECONDS} s: the network is not oscillating"
+    assert worst_t < params.dt_s          # the requirement: within one integration step
+    assert worst_t < 1e-9                 # in fact: the same arithmetic, rounding only
+    assert worst_map == 0.0               # the controller's command (rounded to 1 us) exactly
+    assert worst_raw <= 0.5 + 1e-9        # the unrounded pulse within the 1 us resolution
+    assert worst_angle < 1e-9
+    assert not s.log.errors()
+
+
+def test_communication_step_of_many_internal_steps(cpg_fmus):
+    """A 20 ms communication step (the command period) gives the same spikes and pulses as 1 ms steps."""
+    params = load_params(bundled_params_path())
+    s = Slave(cpg_fmus[2])
+    s.start()
+    _, _, worst_map, _, worst_angle = _run_both(s, params, seconds=2.0, comm_steps=20)
+    s.free()
+    assert worst_map == 0.0 and worst_angle < 1e-9
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_parameters_set_by_the_importer_act_like_python_params(cpg_fmus, version):
+    """Genes, calibration and servo map are FMU parameters: changed before initialisation, the FMU matches
+    the Python controller run with the same changed parameters (and differs from the unchanged run)."""
+    base = load_params(bundled_params_path())
+    net = base.network
+    genes = base.genes.copy()
+    genes[net.gene("osc.a")] *= 1.3
+    genes[net.gene("w.w_osc")] *= 0.8
+    changed = dataclasses.replace(base, genes=genes)
+    s = Slave(cpg_fmus[version])
+    s.start(**{"osc.a": float(genes[net.gene("osc.a")]), "w.w_osc": float(genes[net.gene("w.w_osc")])})
+    worst_t, n, worst_map, _, _ = _run_both(s, changed, seconds=2.0)
+    s.free()
+    assert n > 1000 and worst_t < 1e-9 and worst_map == 0.0
+    s = Slave(cpg_fmus[version])
+    s.start(**{"servo.left_hip.centre_us": 1400.0, "servo.left_hip.max_us": 1450.0,
+               "joint.left_hip.servo_offset_deg": 20.0})
+    for k in range(500):
+        s.step(k * 1e-3, 1e-3)
+        p = s.real(["servo.left_hip.pulse_us"])[0]
+        assert 700.0 <= p <= 1450.0
+    s.free()
+    # the unchanged network gives other spikes, so the comparison above can fail
+    s = Slave(cpg_fmus[version])
+    s.start()
+    with pytest.raises(AssertionError):
+        _run_both(s, changed, seconds=2.0)
+    s.free()
+
+
+def test_build_takes_start_values_from_the_parameter_file(tmp_path):
+    params = load_params(bundled_params_path())
+    genes = params.genes.copy()
+    genes[params.network.gene("osc.v_thresh")] = 2.75
+    f = tmp_path / "p.json"
+    save_params(dataclasses.replace(params, genes=genes, dt_s=5e-4), f)
+    fmu = build_cpg_fmu(f, 2, tmp_path / "out")
+    md = read_model_description(str(fmu))
+    start = {v.name: v.start for v in md.modelVariables}
+    assert float(start["osc.v_thresh"]) == 2.75
+    assert float(start["dt_s"]) == 5e-4
+    with zipfile.ZipFile(fmu) as z:
+        shipped = json.loads(z.read("resources/params.json"))
+    assert shipped["genes"]["osc.v_thresh"] == 2.75
+    s = Slave(fmu)
+    s.start()
+    s.step(0.0, 5e-4)                    # one internal step
+    with pytest.raises(Exception):
+        s.step(5e-4, 1e-3 + 1e-4)        # 2.2 internal steps
+    s.free()
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_fmpy_validate_reports_no_problems(cpg_fmus, version):
+    assert validate(cpg_fmus[version]) == []
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_bad_step_size_is_an_error_with_a_logged_reason(cpg_fmus, version):
+    s = Slave(cpg_fmus[version])
+    s.start()
+    s.step(0.0, 0.02)
+    for bad in (0.0015, 0.0, -0.001, float("nan")):
+        with pytest.raises(Exception, match="status 3"):
+            s.step(0.02, bad)
+        assert "doStep" in s.log.errors()[-1] and "communicationStepSize" in s.log.errors()[-1]
+    assert "not a whole multiple of the internal step dt_s" in s.log.errors()[0]
+    s.step(0.02, 0.001)                    # still usable after a refused step
+    with pytest.raises(Exception, match="status 3"):
+        s.step(0.5, 0.001)                 # time jump
+    assert "currentCommunicationPoint" in s.log.errors()[-1]
+    s.free()
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_calls_out_of_order_and_bad_values_are_errors_with_messages(cpg_fmus, version):
+    s = Slave(cpg_fmus[version])
+    with pytest.raises(Exception):
+        s.step(0.0, 0.001)                 # before initialisation
+    assert "not allowed in state 'instantiated'" in s.log.errors()[-1]
+    s.init()
+    with pytest.raises(Exception):
+        s.set_real({"osc.tau": float("nan")})
+    assert "'osc.tau'" in s.log.errors()[-1] and "finite" in s.log.errors()[-1]
+    with pytest.raises(Exception):
+        s.set_real({"servo.left_hip.pulse_us": 1500.0})   # an output
+    s.set_real({"dt_s": 0.02, "servo.right_knee.min_us": 2400.0})
+    with pytest.raises(Exception):
+        s.exit_init()
+    errs = " | ".join(s.log.errors())
+    assert "'dt_s' = 0.02" in errs and "servo.right_knee.min_us" in errs
+    s.set_real({"dt_s": 0.001, "servo.right_knee.min_us": 700.0})
+    s.exit_init()                          # fixed, it initialises
+    with pytest.raises(Exception):
+        s.set_real({"osc.a": 10.0})        # fixed parameter after initialisation
+    assert "fixed" in s.log.errors()[-1]
+    s.step(0.0, 0.001)
+    s.free()
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_wrong_token_refused_with_message(cpg_fmus, version):
+    with pytest.raises(Exception, match="nstantiate"):
+        Slave(cpg_fmus[version], guid="{00000000-0000-0000-0000-000000000000}")
+
+
+def test_two_instances_do_not_share_state_and_reset_restarts(cpg_fmus):
+    params = load_params(bundled_params_path())
+    a = Slave(cpg_fmus[2], "a")
+    b = Slave(cpg_fmus[2], "b", unzip_dir=a._dir)     # the same shared object, loaded once
+    a.start()
+    b.start(**{"osc.a": 900.0})
+    names = [f"neuron.{n}.spike_count" for n in params.topology.neurons[:2]]
+    for k in range(1000):
+        a.step(k * 1e-3, 1e-3)
+        if k < 500:
+            b.step(k * 1e-3, 1e-3)
+    ca, cb = a.int(names), b.int(names)
+    assert not np.array_equal(ca, cb)
+    a.fmu.reset()
+    a.start()
+    for k in range(1000):
+        a.step(k * 1e-3, 1e-3)
+    assert np.array_equal(a.int(names), ca)  # reset + same parameters: the same run again
+    a.free()
+    b.free()
