@@ -243,3 +243,29 @@ def test_lockstep_run_answers_every_command(run_proc):
 def test_can_without_a_can_channel_is_refused():
     r = _bad("--seconds", "1", "--transport", "can")
     assert r.returncode == 2 and "vcan0" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_cyclictest_baseline_measures_its_window():
+    import shutil
+
+    from supervisor.baseline import Cyclictest
+
+    if shutil.which("cyclictest") is None:
+        pytest.skip("rt-tests (cyclictest) is not installed")
+    c = Cyclictest(interval_us=1000)
+    c.start()
+    time.sleep(1.5)
+    b = c.stop()
+    assert b["available"] is True, b
+    assert 0 < b["samples"] <= b["wakeups_expected"] + 5
+    assert b["p50_us"] is not None and b["p50_us"] <= b["max_us"]
+    assert c.proc.poll() is not None                    # ended with the window
+
+
+def test_an_fmu_the_plant_cannot_use_is_refused(tmp_path):
+    fmu = tmp_path / "robot.fmu"
+    fmu.write_bytes(b"not a zip")
+    r = _bad("--seconds", "1", "--plant", f"fmu:{fmu}", timeout=120)
+    assert r.returncode == 2, r.stderr
+    line, = r.stderr.strip().splitlines()
+    assert "plant" in line and "fmu" in line.lower() and "Traceback" not in r.stderr

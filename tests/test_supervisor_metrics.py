@@ -250,3 +250,14 @@ def test_cyclictest_histogram_percentiles_and_late_count():
     assert b["p99_us"] is None and b["p99_at_least_us"] == 2000
     with pytest.raises(ValueError):
         parse_histogram("# nothing here")
+
+
+def test_without_rt_tests_the_baseline_says_so_and_gives_no_figure(monkeypatch):
+    from supervisor.baseline import Cyclictest
+
+    monkeypatch.setenv("PATH", "/nonexistent")
+    c = Cyclictest()
+    c.start()
+    b = c.stop()
+    assert b["available"] is False and b["error"].startswith("rt-tests not installed")
+    assert not any(k.startswith("p") and k.endswith("_us") for k in b)
