@@ -285,8 +285,9 @@ def model_description_xml(model_name: str, token: str, variables: Sequence[Varia
 
 def compile_shared(sources: Sequence[Path], out_so: Path, include_dirs: Sequence[Path] = (),
                    libraries: Sequence[Path] = (), defines: dict[str, str] | None = None,
-                   cflags: Sequence[str] = (), cc: str | None = None) -> None:
-    """gcc -shared -fPIC with rpath $ORIGIN; `libraries` are linked by their file (their SONAME is recorded)."""
+                   cflags: Sequence[str] = (), cc: str | None = None) -> str:
+    """gcc -shared -fPIC with rpath $ORIGIN; `libraries` are linked by their file (their SONAME is recorded).
+    Returns the compiler's warnings (stderr)."""
     cc = cc or os.environ.get("CC", "gcc")
     if shutil.which(cc) is None:
         raise BuildError(f"C compiler {cc!r} not found (set CC or install gcc)")
@@ -307,6 +308,7 @@ def compile_shared(sources: Sequence[Path], out_so: Path, include_dirs: Sequence
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         raise BuildError(f"{cc} failed (exit {proc.returncode}):\n{proc.stderr.strip()[-4000:]}")
+    return proc.stderr
 
 
 def _soname(lib: Path) -> str:

@@ -293,7 +293,7 @@ int core_get_real(PlantCore *c, unsigned vr, double *v) {
 
 static int param_locked(PlantCore *c, unsigned vr, int can_set_params) {
     if (can_set_params) return 0;
-    ERR(c, "value reference %u is a fixed parameter: it can only be set before the end of initialization", vr);
+    core_logf(c, CORE_ERROR, "logStatusError", "value reference %u is a fixed parameter: it can only be set before the end of initialization", vr);
     return 1;
 }
 
