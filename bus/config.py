@@ -58,6 +58,10 @@ class ZenohConfig(_Model):
     # lanes, every peer/router must set it too, and a stuck peer can block a sender indefinitely
     # (bus/zenoh_transport.py, docs/transports.md). Off by default.
     low_latency: bool = False
+    # Path of a native Zenoh JSON5 config file for what this model does not cover (TLS
+    # certificates, user/password authentication, the router's access control: bus/security.py
+    # writes them). The keys above are applied on top of it. None: no file.
+    zenoh_config: str | None = None
 
     @field_validator("connect", "listen")
     @classmethod

@@ -205,7 +205,8 @@ def open_transport(
         z = cfg.transport.zenoh
         return ZenohTransport(
             robot_id=cfg.robot_id, mode=z.mode, connect=z.connect, listen=z.listen,
-            multicast_scouting=z.multicast_scouting, low_latency=z.low_latency, subscribe=topics, any_robot=any_robot,
+            multicast_scouting=z.multicast_scouting, low_latency=z.low_latency, zenoh_config=z.zenoh_config,
+            subscribe=topics, any_robot=any_robot,
             queue_size=queue_size, record_to=record_to,
         )
     if kind == "can":

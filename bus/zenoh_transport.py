@@ -75,6 +75,9 @@ TX_QUEUE_BATCHES = 16        # per priority lane (default 2: with express, 2 fra
 WAIT_BEFORE_DROP_US = 20_000  # DROP publishers (benchmark variant): wait this long for space (default 1 ms)
 WAIT_BEFORE_CLOSE_US = 1_000_000  # BLOCK: a link blocked this long is closed, so a sender never blocks longer
 LEASE_MS = 2_000  # a silent peer is declared gone after this (default 10 s)
+# Reconnection to a lost router/peer endpoint: first retry after 100 ms, at most every 1 s
+# (Zenoh's default 1 s doubling to 4 s); a restarted router is rejoined within about 1 s.
+CONNECT_RETRY = {"period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 2}
 CLOSE_WAIT_S = 0.9  # close() waits this long for the session to finish closing, then lets it finish alone
 RECEIVE_PATHS = ("callback", "callback-direct", "fifo", "ring")  # first: the default (see module docstring)
 _STOP = object()  # queued by close() to wake a blocked recv
@@ -100,21 +103,31 @@ def subscription_keys(robot_id: int, topics: Iterable[str] | None, any_robot: bo
 
 
 def session_config(mode: str = "peer", connect: Iterable[str] = (), listen: Iterable[str] = (),
-                   multicast_scouting: bool = False, low_latency: bool = False) -> zenoh.Config:
+                   multicast_scouting: bool = False, low_latency: bool = False,
+                   zenoh_config: str | None = None) -> zenoh.Config:
     """Zenoh config with explicit endpoints only (no multicast scouting unless asked for).
 
     `low_latency` selects Zenoh's low-latency unicast transport (no QoS lanes, so no
-    priorities); every peer and router it talks to must use it too."""
+    priorities); every peer and router it talks to must use it too. `zenoh_config`: a native
+    Zenoh JSON5 file (TLS, authentication, access control; bus/security.py) read first, the
+    settings here applied on top of it."""
     if mode not in ("peer", "client", "router"):
         raise TransportError(f"zenoh mode {mode!r}: allowed: peer, client, router")
     connect, listen = list(connect), list(listen)
     if mode == "client" and not connect:
         raise TransportError("zenoh client mode needs a router endpoint: --connect tcp/127.0.0.1:7447")
-    cfg = zenoh.Config()
+    if zenoh_config is None:
+        cfg = zenoh.Config()
+    else:
+        try:
+            cfg = zenoh.Config.from_file(str(zenoh_config))
+        except (zenoh.ZError, OSError, ValueError) as e:
+            raise TransportError(f"transport.zenoh.zenoh_config {str(zenoh_config)!r}: {_zerr(e)}") from None
     cfg.insert_json5("mode", json.dumps(mode))
     cfg.insert_json5("scouting/multicast/enabled", json.dumps(bool(multicast_scouting)))
     cfg.insert_json5("connect/endpoints", json.dumps(connect))
     cfg.insert_json5("listen/endpoints", json.dumps(listen))
+    cfg.insert_json5("connect/retry", json.dumps(CONNECT_RETRY))
     for lane in ("real_time", "interactive_high", "data"):
         cfg.insert_json5(f"transport/link/tx/queue/size/{lane}", str(TX_QUEUE_BATCHES))
     cfg.insert_json5("transport/link/tx/queue/congestion_control/drop/wait_before_drop", str(WAIT_BEFORE_DROP_US))
@@ -154,6 +167,7 @@ class ZenohTransport(Transport):
         priority: zenoh.Priority | None = None,
         receive_path: str = "callback",
         low_latency: bool = False,
+        zenoh_config: str | None = None,
     ):
         super().__init__(record_to)
         self.robot_id = check_robot_id(robot_id)
@@ -167,7 +181,7 @@ class ZenohTransport(Transport):
         self._express = express
         self._congestion = congestion_control
         self._priority = priority
-        self.config = session_config(mode, connect, listen, multicast_scouting, low_latency)
+        self.config = session_config(mode, connect, listen, multicast_scouting, low_latency, zenoh_config)
         self.endpoints = {"mode": mode, "connect": list(connect), "listen": list(listen)}
         try:
             self.session = zenoh.open(self.config)
