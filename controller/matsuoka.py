@@ -291,14 +291,20 @@ def network_rk4(p: MatsuokaParams, x0: np.ndarray, coupling: np.ndarray | None, 
     return out
 
 
+def _check_times(duration_s: float, dt_s: float) -> None:
+    if not (isinstance(dt_s, (int, float)) and math.isfinite(dt_s) and dt_s > 0):
+        raise ValueError(f"dt_s: {dt_s!r} must be a finite number > 0")
+    if not (isinstance(duration_s, (int, float)) and math.isfinite(duration_s) and duration_s >= 0):
+        raise ValueError(f"duration_s: {duration_s!r} must be a finite number >= 0")
+
+
 def simulate(p: MatsuokaParams, x0: np.ndarray, duration_s: float, dt_s: float = DEFAULT_DT_S,
              record_every: int = 1, backend: str = "numba") -> tuple[np.ndarray, np.ndarray]:
     """Integrate uncoupled oscillators from x0 (..., 4) for duration_s: (t_s (n,), x (n, ..., 4))."""
     x0 = np.asarray(x0, dtype=float)
     if x0.shape[-1:] != (4,):
         raise ValueError(f"x0: shape {x0.shape} must end in 4 (u_f, v_f, u_e, v_e)")
-    if not (duration_s >= 0 and math.isfinite(duration_s)):
-        raise ValueError(f"duration_s: {duration_s!r} must be a finite number >= 0")
+    _check_times(duration_s, dt_s)
     n_steps = int(round(duration_s / dt_s))
     x = network_rk4(p, x0.reshape(-1, 4), None, dt_s, n_steps, record_every, backend)
     x = x.reshape((x.shape[0],) + x0.shape)
@@ -310,6 +316,7 @@ def advance(p: MatsuokaParams, x0: np.ndarray, duration_s: float, dt_s: float = 
             backend: str = "numba") -> np.ndarray:
     """State after duration_s (RK4 at dt_s), nothing recorded on the way."""
     x0 = np.asarray(x0, dtype=float)
+    _check_times(duration_s, dt_s)
     n_steps = int(round(duration_s / dt_s))
     if n_steps == 0:
         return x0.copy()

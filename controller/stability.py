@@ -16,12 +16,14 @@ Public API:
     classify_quadratic(a1, a0) -> (kind, why)
     symmetric_equilibria(p) -> np.ndarray          every u* of u + (beta + w) f(u) = u0, nearest to 0 first
     equilibrium(p) -> np.ndarray (4,)              the principal one (u*, f(u*), u*, f(u*))
+    equilibria(p, grid=21) -> list[(x (4,), eigenvalues)]   every equilibrium found, asymmetric ones included
     characteristic_quadratics(p, u_star=None) -> (anti_phase: Mode, in_phase: Mode)
     analyse(p) -> Analysis                         equilibrium, Jacobian, eigenvalues, both modes, class and reason
-    check_oscillation(p) -> Verdict(ok, why, kind)
+    check_oscillation(p) -> Verdict(ok, why, kind, other_stable)
     find_limit_cycle(p, x0=None, ...) -> LimitCycle   period, amplitude, Floquet multipliers (variational eqs. +
                                                    Newton shooting on the section u_f = u_e), stable flag
     section_crossings(t_s, x) -> crossing times of u_f - u_e = 0 upwards (linear interpolation)
+    poincare_map(p, x, dt_s=None) -> (x_next, return_time_s)   next rising crossing of u_f = u_e, located exactly
 """
 from __future__ import annotations
 
@@ -29,7 +31,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
+from scipy.optimize import brentq, fsolve
 
 from controller import matsuoka as mk
 
@@ -124,6 +126,35 @@ def equilibrium(p: mk.MatsuokaParams) -> np.ndarray:
     return np.array([u, y, u, y])
 
 
+def equilibria(p: mk.MatsuokaParams, grid: int = 21) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Every equilibrium (u_f, f(u_f), u_e, f(u_e)) found by Newton (fsolve) from a grid x grid of starts in the box
+    |u - u0| <= beta + w that must hold them (|f| <= 1 for the sines; ReLU's are found as well), with the Jacobian's
+    eigenvalues. Symmetric and asymmetric (one neuron winning) equilibria alike; duplicates removed."""
+    f, fp = mk.output_fn(p.output)
+    f1 = lambda u: float(f(np.float64(u)))  # noqa: E731
+    d1 = lambda u: float(fp(np.float64(u)))  # noqa: E731
+
+    def g(u):
+        return [u[0] + p.beta * f1(u[0]) + p.w * f1(u[1]) - p.u0, u[1] + p.beta * f1(u[1]) + p.w * f1(u[0]) - p.u0]
+
+    def jg(u):
+        return [[1 + p.beta * d1(u[0]), p.w * d1(u[1])], [p.w * d1(u[0]), 1 + p.beta * d1(u[1])]]
+
+    reach = abs(p.beta + p.w) if p.output != "relu" else abs(p.u0) + 1.0
+    axis = np.linspace(p.u0 - reach, p.u0 + reach, grid)
+    found: list[np.ndarray] = [np.array([u, u]) for u in symmetric_equilibria(p)]
+    for a in axis:
+        for b in axis:
+            sol, _, ier, _ = fsolve(g, [a, b], fprime=jg, full_output=True, xtol=1e-13)
+            if ier == 1 and max(abs(v) for v in g(sol)) < 1e-10 and all(np.max(np.abs(sol - q)) > 1e-7 for q in found):
+                found.append(sol)
+    out = []
+    for uf, ue in found:
+        x = np.array([uf, f1(uf), ue, f1(ue)])
+        out.append((x, np.linalg.eigvals(mk.jacobian(x, p))))
+    return out
+
+
 def _k(p: mk.MatsuokaParams, u_star: float) -> float:
     _, fp = mk.output_fn(p.output)
     return float(fp(np.float64(u_star)))
@@ -174,8 +205,9 @@ def analyse(p: mk.MatsuokaParams) -> Analysis:
     head = f"u* = {u_star:.6g}, k = f'(u*) = {k:.6g}, w k = {p.w * k:.6g}; "
     if _at_kink(p, u_star):
         kind = "centre/degenerate"
-        why = (head + f"f = {p.output} is not differentiable at u* = {u_star:.3g} (no tonic drive: u0 = {p.u0:g}), "
-               "so the linear test does not apply; the neurons stay silent")
+        drive = "no tonic drive (u0 = 0), so the neurons stay silent" if p.u0 == 0 else f"u0 = {p.u0:g}"
+        why = (head + f"f = {p.output} is not differentiable at u* = {u_star:.3g}, so the linear test does not "
+               f"apply; {drive}")
     elif "saddle" in (anti.kind, inph.kind):
         m = anti if anti.kind == "saddle" else inph
         kind = "saddle"
@@ -193,11 +225,13 @@ def analyse(p: mk.MatsuokaParams) -> Analysis:
 
 @dataclass(frozen=True)
 class Verdict:
-    """Result of the oscillation-condition check: ok, the reason in words, and the equilibrium class."""
+    """Result of the oscillation-condition check: ok, the reason in words, the equilibrium class, and any other
+    stable equilibrium (a start near it ends there instead of on the cycle)."""
 
     ok: bool
     why: str
     kind: str
+    other_stable: tuple = ()
 
 
 def check_oscillation(p: mk.MatsuokaParams) -> Verdict:
@@ -210,7 +244,14 @@ def check_oscillation(p: mk.MatsuokaParams) -> Verdict:
     if a.kind == "centre/degenerate":
         return Verdict(False, f"{a.kind}: {a.why}", a.kind)
     if a.anti_phase.kind in ("unstable focus", "unstable node") and a.in_phase.max_real < 0:
-        return Verdict(True, f"{a.kind}: {band}; the equilibrium repels into the anti-phase plane", a.kind)
+        others = tuple(tuple(float(c) for c in x) for x, ev in equilibria(p) if np.max(ev.real) < 0)
+        note = ("; no other stable equilibrium found, so the seed's Lemma 3 argument applies (in 4-D it is not a proof: "
+                 "find_limit_cycle confirms the cycle numerically)"
+                if not others else
+                f"; but {len(others)} other stable equilibria exist (first at u_f, u_e = {others[0][0]:.4g}, "
+                f"{others[0][2]:.4g}): starts near them do not oscillate")
+        return Verdict(True, f"{a.kind}: {band}; the equilibrium repels into the anti-phase plane{note}", a.kind,
+                       others)
     if a.anti_phase.kind == "saddle":
         cause = (f"w k >= 1 + beta k: mutual inhibition beats self-inhibition, one neuron wins and the state settles "
                  f"at an asymmetric equilibrium (lower w below {hi / a.k if a.k else float('nan'):.6g})")
@@ -274,17 +315,27 @@ def find_limit_cycle(p: mk.MatsuokaParams, x0: np.ndarray | None = None, dt_s: f
     """Integrate from x0 (default: seeded random) past the transient, measure the cycle, refine and get Floquet.
 
     transient_s defaults to 10 tau'_eff (about 6 periods; the largest non-trivial multiplier is ~0.1 per period for
-    the defaults), measure_s to 6 tau'_eff. Raises ValueError when no oscillation is
+    the defaults), measure_s to 6 tau'_eff (doubled up to 3 times while fewer than 3 crossings are seen). Raises ValueError when no oscillation is
     found (fewer than 3 section crossings in the window), naming check_oscillation's reason."""
     dt = default_dt_s(p) if dt_s is None else dt_s
     x0 = mk.random_states(1, seed)[0] if x0 is None else np.asarray(x0, dtype=float)
     transient_s = 10.0 * p.tau_prime_eff_s if transient_s is None else transient_s
     measure_s = 6.0 * p.tau_prime_eff_s if measure_s is None else measure_s
     xs = mk.advance(p, x0, transient_s, dt)
-    t, x = mk.simulate(p, xs, measure_s, dt)
-    cr = section_crossings(t, x)
+    for _ in range(4):  # relaxation cycles near w = 1 + beta are long: widen the window up to 8x
+        t, x = mk.simulate(p, xs, measure_s, dt)
+        cr = section_crossings(t, x)
+        if cr.size >= 3:
+            break
+        xs, measure_s = x[-1], 2.0 * measure_s
     if cr.size < 3:
         raise ValueError(f"no limit cycle found: {cr.size} section crossings; {check_oscillation(p).why}")
+    d = x[:, 0] - x[:, 2]
+    first, last = (t >= cr[0]) & (t < cr[1]), (t >= cr[-2]) & (t < cr[-1])
+    ptp_first, ptp_last = np.ptp(d[first]), np.ptp(d[last])
+    if ptp_last < 1e-6 or ptp_last < 0.5 * ptp_first:
+        raise ValueError(f"no limit cycle found: the oscillation decays (u_f - u_e peak to peak {ptp_first:.3g} -> "
+                         f"{ptp_last:.3g}); {check_oscillation(p).why}")
     period_cr = float(np.mean(np.diff(cr)))
     y = mk.output(x, p)
     # state exactly on the section: a partial RK4 step from the sample before the last crossing
@@ -313,3 +364,34 @@ def find_limit_cycle(p: mk.MatsuokaParams, x0: np.ndarray | None = None, dt_s: f
     rest = rest[np.argsort(-np.abs(rest))]
     return LimitCycle(float(period), period_cr, float((y.max() - y.min()) / 2), float(y.max()), float(y.min()),
                       xsec, rest, trivial, bool(np.all(np.abs(rest) < 1.0)), dt)
+
+
+def poincare_map(p: mk.MatsuokaParams, x: np.ndarray, dt_s: float | None = None,
+                 max_time_s: float | None = None) -> tuple[np.ndarray, float]:
+    """Return map on the section u_f - u_e = 0 (rising): the next crossing state and the time it took.
+
+    Steps RK4 at dt_s until d = u_f - u_e goes from < 0 to >= 0 (after leaving the section), then finds the
+    crossing inside that step by secant iterations on the partial step length (accurate to the integrator)."""
+    dt = default_dt_s(p) if dt_s is None else dt_s
+    max_time_s = 20.0 * p.tau_prime_eff_s if max_time_s is None else max_time_s
+    step = lambda s, h: mk.rk4(lambda z: mk.derivatives(z, p), s, h, 1)[-1]  # noqa: E731
+    d = lambda s: s[0] - s[2]  # noqa: E731
+    cur = np.asarray(x, dtype=float)
+    t = 0.0
+    while t < max_time_s:
+        nxt = step(cur, dt)
+        if d(cur) < 0 <= d(nxt):
+            a, b, da, db = 0.0, dt, d(cur), d(nxt)
+            for _ in range(30):
+                c = b - db * (b - a) / (db - da) if db != da else 0.5 * (a + b)
+                xc = step(cur, c)
+                dc = d(xc)
+                if abs(dc) < 1e-15:
+                    break
+                if dc < 0:
+                    a, da = c, dc
+                else:
+                    b, db = c, dc
+            return xc, t + c
+        cur, t = nxt, t + dt
+    raise ValueError(f"no return to the section u_f = u_e within {max_time_s:g} s; {check_oscillation(p).why}")
