@@ -40,7 +40,7 @@ sys.path.insert(0, str(ROOT))
 
 from bus.clock import now_ns  # noqa: E402
 from bus.codec import Decoder  # noqa: E402
-from bus.frames import FeedbackFrame, GaitSetFrame, ServoCommandFrame  # noqa: E402
+from bus.frames import FeedbackFrame, GaitSetFrame, ServoCommandFrame, latency_ns  # noqa: E402
 from bus.zenoh_transport import ZenohTransport  # noqa: E402
 from controller.reconfig import request_gait  # noqa: E402
 
@@ -150,14 +150,16 @@ def run_once(params, seconds, request_at_s, target_hz, with_plant, ctl_extra=())
 
 
 def hip_series(frames, with_plant):
-    """(t_s, left hip angle deg) from feedback (plant) or commands (angle from pulse, default calibration)."""
+    """(t_s, left hip angle deg) from feedback (plant) or commands (angle from pulse, default calibration).
+
+    t is the sender's time (its stamp_us on the shared bus.clock, unwrapped by the arrival time)."""
     t, a = [], []
     for f in frames:
         if with_plant and isinstance(f, FeedbackFrame) and f.group == 0:
-            t.append(f.rx_ns / 1e9)
+            t.append((f.rx_ns - latency_ns(f.stamp_us, f.rx_ns)) / 1e9)
             a.append(f.angle_deg[0])
         elif not with_plant and isinstance(f, ServoCommandFrame) and f.group == 0:
-            t.append(f.rx_ns / 1e9)
+            t.append((f.rx_ns - latency_ns(f.stamp_us, f.rx_ns)) / 1e9)
             a.append((f.pulse_us[0] - 1500) / 10.0)
     return np.asarray(t), np.asarray(a)
 

@@ -140,13 +140,16 @@ class ControllerProcess:
         self.transport = open_transport(cfg, "controller", record_to=self.recorder)
         self.core = ControllerCore(self.source, params.servo_map, cfg.servos, cfg.robot_id, self.tpc,
                                    self.transport.send, self.period_s)
+        self.stop = Stop()
+        self.stop.install()         # from here SIGTERM/SIGINT end the process cleanly (also during start-up)
         self.reconf = Reconfigurator(params, self.source, cfg.robot_id, lambda f: self.transport.send(encode(f)),
-                                     start=reconfig) if reconfig else None
+                                     start=False) if reconfig else None
+        if self.reconf is not None:
+            self.reconf.start(cancel=lambda: bool(self.stop))
         if self.reconf is not None:
             self.core.on_gait_set = self.reconf.on_gait_set
         self.lateness = LatencyHistogram()
         self.sched = {"requested": False, "taken": False}
-        self.stop = Stop()
         self.loop_lost = 0          # times the feedback stopped for LOOP_LOST_PERIODS command periods
         self.loop_resumed = 0       # times it came back after that
         self._lost = False
@@ -236,7 +239,6 @@ class ControllerProcess:
             self.sched = try_sched_fifo()
             print(f"controller: SCHED_FIFO {'taken, priority ' + str(FIFO_PRIORITY) if self.sched['taken'] else 'not taken: ' + str(self.sched.get('error'))}",
                   file=sys.stderr, flush=True)
-        self.stop.install()
         gc.collect()
         gc.freeze()
         print("READY controller", file=self.out, flush=True)
@@ -255,6 +257,10 @@ class ControllerProcess:
         return 0
 
     def close(self) -> None:
+        from bus.frames import ProcessState
+
+        self.core.state = ProcessState.STOPPING
+        self.core.send_status()     # the supervisor sees the controller stop, not just go silent
         if self.reconf is not None:
             self.reconf.close()
         self.transport.close()

@@ -332,7 +332,7 @@ class Reconfigurator:
         if start:
             self.start()
 
-    def start(self, wait_ready_s: float = 60.0) -> bool:
+    def start(self, wait_ready_s: float = 60.0, cancel: Callable[[], bool] = lambda: False) -> bool:
         """Start the worker and wait until it has imported and warmed up (so its start-up CPU burst
         is over before the tick loop runs); True when it said so in time."""
         if self._proc is not None:
@@ -342,7 +342,7 @@ class Reconfigurator:
                                        name="redbot-reconfig", daemon=True)
         self._proc.start()
         end = now_ns() + int(wait_ready_s * 1e9)
-        while not self.worker_ready and self._proc.is_alive() and now_ns() < end:
+        while not self.worker_ready and self._proc.is_alive() and now_ns() < end and not cancel():
             try:
                 msg = self._res_q.get(timeout=0.1)
             except queue.Empty:

@@ -20,7 +20,9 @@ import pytest
 from bus.clock import now_ns
 from bus.codec import Decoder, encode_feedback
 from bus.config import load_config
-from bus.frames import CommandAssembler, ControllerStatusFrame, ServoCommandFrame, TickTimingFrame, seq_diff
+from bus.frames import (
+    CommandAssembler, ControllerStatusFrame, ProcessState, ServoCommandFrame, TickTimingFrame, seq_diff,
+)
 from bus.zenoh_transport import ZenohTransport
 
 PY = sys.executable
@@ -131,11 +133,12 @@ def test_realtime_commands_status_and_timing_on_the_bus_then_sigterm_exits_0(pro
         c = start_controller(pc, [pl], "--no-reconfig")
         procs.append(c)
         frames = listen_frames(tr, 1.5)
+        t0 = time.monotonic()
+        rc, out, err = stop(c)
+        stop_s = time.monotonic() - t0
+        frames += listen_frames(tr, 0.3)
     finally:
         tr.close()
-    t0 = time.monotonic()
-    rc, out, err = stop(c)
-    stop_s = time.monotonic() - t0
     assert rc == 0 and "Traceback" not in err
     assert stop_s < 1.0, f"SIGTERM took {stop_s:.2f} s"
     cmds = [f for f in frames if isinstance(f, ServoCommandFrame)]
@@ -150,7 +153,8 @@ def test_realtime_commands_status_and_timing_on_the_bus_then_sigterm_exits_0(pro
     timing = [f for f in frames if isinstance(f, TickTimingFrame)]
     assert len(timing) > 100 and all((b.seq - a.seq) % 256 == 1 for a, b in zip(timing, timing[1:]))
     status = [f for f in frames if isinstance(f, ControllerStatusFrame)]
-    assert status and all(b.ticks > a.ticks for a, b in zip(status, status[1:]))
+    assert status and all(b.ticks > a.ticks for a, b in zip(status, status[1:-1]))
+    assert status[-1].state == ProcessState.STOPPING and status[-2].state == ProcessState.RUNNING
     rep = report_of(out)
     assert rep["commands"] + rep["commands_skipped"] == rep["ticks"] // 20
     assert rep["tick_lateness_us"]["n"] == rep["ticks"] - rep["caught_up"]
