@@ -96,12 +96,14 @@ def write_plots(metrics, out_dir: str | Path, baseline: dict | None = None) -> l
 
     lat = metrics.latency_values_us()
     fig, ax = plt.subplots(figsize=(7, 4))
+    allv = np.concatenate([v for v in lat.values() if v.size] or [np.ones(1)])
+    bins = np.logspace(np.log10(max(float(allv.min()), 1.0)), np.log10(max(float(allv.max()), 10.0)) + 1e-9, 80)
     for name, v in lat.items():
         if v.size:
-            hi = max(float(np.percentile(v, 99.9)), 1.0)
-            ax.hist(np.clip(v, 0, hi), bins=100, range=(0, hi), histtype="step", label=f"{name} (n={v.size})")
+            ax.hist(np.clip(v, bins[0], bins[-1]), bins=bins, histtype="step", label=f"{name} (n={v.size})")
+    ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("latency (us); same-host clock; values above p99.9 in the last bin")
+    ax.set_xlabel("latency (us, log); sender stamp -> arrival on this host's CLOCK_MONOTONIC")
     ax.set_ylabel("frames")
     ax.set_title("one-way (command, feedback) and loop latency")
     if any(v.size for v in lat.values()):
@@ -120,8 +122,9 @@ def write_plots(metrics, out_dir: str | Path, baseline: dict | None = None) -> l
         if baseline and baseline.get("available") and baseline.get("p99_us") is not None:
             ax.axhline(baseline["p99_us"], color="k", ls="--", lw=0.8, label="cyclictest p99 (same window)")
         ax.set_yscale("symlog", linthresh=100)
-        ax.legend(loc="upper right")
-    ax.set_xlabel("time since first tick (s)")
+        ax.set_ylim(0, max(float(us.max()), metrics.tick_period_ns / 1e3) * 1.5)
+        ax.legend(loc="upper right", fontsize="small")
+    ax.set_xlabel("time since first tick (s); blank stretches: deadlines skipped after a stall")
     ax.set_ylabel("lateness (us)")
     ax.set_title("controller tick lateness over time (TICK_TIMING)")
     fig.tight_layout()
