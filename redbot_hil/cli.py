@@ -19,6 +19,7 @@ SUBCOMMAND_MODULES = (
     "plant.cli",
     "supervisor.cli",
     "redbot_hil.run_cli",
+    "fmu.cli",
     "bus.router_cli",
 )
 
