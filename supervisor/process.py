@@ -13,6 +13,7 @@ servo limits: a frame with an out-of-range pulse is still seen (the plant is the
 from __future__ import annotations
 
 import threading
+import time
 
 from bus.clock import NS_PER_S, now_ns
 from bus.codec import Decoder, encode
@@ -86,6 +87,7 @@ class SupervisorProcess:
                        "command_hz": cfg.controller.command_hz, "robot_id": cfg.robot_id,
                        "fall_height_m": cfg.supervisor.fall_height_m, "plant_root": cfg.plant.root}
         r["transport"] = self.transport.counters.as_dict()
+        r["supervisor_cpu_s"] = time.process_time()   # what watching the loop cost this host
         if baseline is not None:
             r["baseline"] = baseline
             p99 = r["tick_lateness_us"].get("p99")
