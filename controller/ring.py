@@ -24,6 +24,8 @@ Public API:
     upward_zero_crossings(t_s, y) -> times
     phase_lags_deg(t_s, y, ref=0) -> (lags_deg (6,), periods_s (6,))   lag of each row behind row ref, [0, 360)
     phase_lags_xcorr_deg(t_s, y, ref=0) -> lags_deg (6,)               same by circular cross-correlation
+    measure_ring(rp, seed=0, periods=6.0) -> {"periods_s", "lags_deg" (behind LH), "lh_rh_deg"}
+    measure_ring_period_s(rp, seed=0) -> float
     ring_period_for(rp, period_s) -> RingParams       osc time_scale chosen so the RING period is period_s
 """
 from __future__ import annotations
@@ -235,7 +237,8 @@ def phase_lags_xcorr_deg(t_s: np.ndarray, y: np.ndarray, ref: int = 0) -> np.nda
 def measure_ring(rp: RingParams, seed: int = 0, periods: float = 6.0) -> dict:
     """Common period and lags (deg, behind LH) of the ring after the default transient: a dict for reports."""
     dt = st.default_dt_s(rp.osc)
-    t, y, _ = ring_outputs(rp, periods * 1.7 * rp.osc.tau_prime_eff_s, dt, seed=seed)
+    approx_period_s = RING_BASE_PERIOD_S * rp.osc.time_scale   # exact for the default coupling, a guess otherwise
+    t, y, _ = ring_outputs(rp, periods * approx_period_s, dt, seed=seed)
     lags, per = phase_lags_deg(t, y, ref=JOINTS.index("LH"))
     return {"periods_s": dict(zip(JOINTS, per.tolist())),
             "lags_deg": dict(zip(JOINTS, lags.tolist())),

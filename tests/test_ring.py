@@ -123,3 +123,20 @@ def test_bad_ring_output_requests_are_rejected():
         rg.ring_outputs(rg.RingParams(), 1.0, 0.01, x0=np.zeros((5, 4)))
     with pytest.raises(ValueError, match="row"):
         rg.phase_lags_deg(np.arange(10.0), np.ones((2, 10)))
+
+
+def test_ring_period_can_be_set_to_another_gait_cycle():
+    rp = rg.ring_period_for(rg.RingParams(), 1.5)
+    assert rg.measure_ring_period_s(rp) == pytest.approx(1.5, rel=1e-3)
+    assert rg.measure_ring(rp)["lh_rh_deg"] == pytest.approx(180.0, abs=2.0)
+
+
+def test_figures_are_written(tmp_path, default_run):
+    from controller import seedb_plots_osc as plots
+    t, y, _ = default_run
+    out = plots.fig_ring_outputs(tmp_path / "fig4.png", t, y)
+    assert out.stat().st_size > 10_000 and out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    out = plots.fig_phase_portrait(tmp_path / "fig2.png", n_starts=2)
+    assert out.stat().st_size > 10_000
+    with pytest.raises(ValueError, match="y: shape"):
+        plots.fig_ring_outputs(tmp_path / "bad.png", t, y[:5])
