@@ -8,6 +8,7 @@ SIGINT end a tool cleanly: the loop stops, files are flushed, sessions closed, e
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import threading
@@ -17,7 +18,10 @@ from bus.roleargs import add_common_args, config_from_args
 
 
 def stop_on_signals() -> threading.Event:
-    """An Event set by SIGTERM or SIGINT (main thread only), so loops end and clean up."""
+    """An Event set by SIGTERM or SIGINT (main thread only), so loops end and clean up.
+
+    The main thread must only poll it (is_set) or wait on it with short timeouts from other
+    threads: a handler that set()s an Event the main thread is inside wait() on can deadlock."""
     stop = threading.Event()
 
     def handler(signum, frame):  # noqa: ARG001
@@ -60,12 +64,25 @@ def _bus_errors_are_one_line(handler):
         from bus.transport import TransportError
 
         try:
-            return handler(args)
+            rc = handler(args)
         except TransportError as e:
             _err(f"redbot-hil {args.command}: error: {e}")
-            return 1
+            rc = 1
+        _exit_if_sessions_hang(rc)
+        return rc
 
     return run
+
+
+def _exit_if_sessions_hang(rc: int, timeout_s: float = 3.0) -> None:
+    """Everything is flushed by now; if a Zenoh session is still closing (a peer that does not
+    answer), do not let the interpreter wait for it: leave with the tool's exit code."""
+    zt = sys.modules.get("bus.zenoh_transport")
+    if zt is not None and not zt.wait_all_closed(timeout_s):
+        _err(f"redbot-hil: a Zenoh session did not finish closing in {timeout_s:g} s; exiting anyway")
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(rc)
 
 
 # --------------------------------------------------------------------------------- bridge

@@ -157,16 +157,15 @@ class ReplayStats:
 
 
 def _sleep_until(deadline_ns: int, stop: threading.Event | None) -> bool:
-    """Sleep (then spin) until deadline_ns; False if `stop` was set meanwhile."""
+    """Sleep (then spin) until deadline_ns; False if `stop` was set meanwhile. Polls `stop` every
+    10 ms rather than waiting on it: a signal handler may set it in this very thread."""
     while True:
         remaining = deadline_ns - now_ns() - _SPIN_NS
         if remaining <= 0:
             break
-        if stop is not None:
-            if stop.wait(min(remaining / NS_PER_S, 0.1)):
-                return False
-        else:
-            time.sleep(min(remaining / NS_PER_S, 0.1))
+        if stop is not None and stop.is_set():
+            return False
+        time.sleep(min(remaining / NS_PER_S, 0.01))
     while now_ns() < deadline_ns:
         pass
     return stop is None or not stop.is_set()

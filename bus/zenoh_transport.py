@@ -300,6 +300,7 @@ class ZenohTransport(Transport):
     def _close(self) -> None:
         self._queue.put(_STOP)
         closer = threading.Thread(target=self._close_session, name="zenoh-close")  # not daemon: exit waits for it
+        _closing.add(closer)
         closer.start()
         closer.join(CLOSE_WAIT_S)  # a stuck peer can hold session.close() until its lease ends
 
@@ -308,6 +309,20 @@ class ZenohTransport(Transport):
             self.session.close()
         except zenoh.ZError:
             pass
+        finally:
+            _closing.discard(threading.current_thread())
+
+
+_closing: set[threading.Thread] = set()  # sessions still closing after close() returned
+
+
+def wait_all_closed(timeout_s: float) -> bool:
+    """Wait until every session given to close() has finished closing; False on timeout
+    (a command-line tool then exits anyway, see bus/cli.py)."""
+    deadline = now_ns() + int(timeout_s * 1e9)
+    for t in list(_closing):
+        t.join(max(0.0, (deadline - now_ns()) / 1e9))
+    return not any(t.is_alive() for t in list(_closing))
 
 
 def multicast_scouting_enabled(transport: ZenohTransport) -> bool:
