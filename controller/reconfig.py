@@ -1,36 +1,35 @@
 """Live re-configuration: re-evolve the network for a new gait beside the tick loop and swap it in smoothly.
 
-A GAIT_SET request (bus.frames.GaitSetFrame, from `redbot-hil set`) is checked against what the
-network reaches (controller.stages.check_targets: 0.5..3.5 Hz, knee lag 1..175 deg); a bad one is
-answered REJECTED and counted. A good one goes to a worker process (multiprocessing, spawn
-context, niced), which runs the frequency and gait stages of controller.stages.StagedEvolution with
-the current network as the trial (and, when that stops above FREQ_FITNESS_GOOD_S2, the stages'
-time-scaled half-centre trial too, keeping the better: from the evolved 1 Hz network to 2 Hz the
-current-network trial stopped at fitness 3.6e-6 and ran at 2.05 Hz in the long run, the scaled
-trial at 9.5e-7 and 2.000 Hz), and, when the current params were fitted to a joint profile
-(target.profile, e.g. the bundled human gait), the hip and knee profile stages too: measured at
-2 Hz from the bundled 1.5 Hz gait, frequency + gait alone leave the pools with gains fitted to the
-old period (hip -36..74 deg, up to 47 deg per 20 ms command), with the profile stages the joint
-ranges stay human (hip -3..43 deg, <= 10 deg per command) for about 1 s more of evolution. The GA
-population is POP_SIZE = 64, not the CLI's 200: measured from the 1 Hz and the bundled 1.5 Hz
-networks to 2 and 3 Hz, 64 takes 0.5-0.7 s instead of 1.7-2.5 s with the long-run frequency within
-0.4 % (200: 0.8 %) and profile MSEs <= 4 deg^2 (threshold 7.5); 32 gave 2.05 Hz for 2 Hz once. It builds a NetworkStepper of the result and warms it up (2 periods,
-then up to its next phase mark), and sends the pickled stepper back. The
-tick loop only ever polls a queue, so the evolution never delays a tick.
+Request: a GAIT_SET frame (`redbot-hil set`) outside what the network reaches (controller.stages.
+check_targets: 0.5..3.5 Hz, knee lag 1..175 deg) is answered REJECTED and counted. A good one goes to
+a worker process (multiprocessing spawn context, niced, started and warmed up before the controller
+says READY); the tick loop only polls a queue, so the evolution never delays a tick.
 
-Swap without a jump (`BlendedSource`): the offered stepper sits just after its phase mark (its
-left hip angle rising through the middle of its range, `RisingCrossing`). At the tick where the
-running network passes its own mark, both networks are at the same phase of their cycles; from the next tick both are stepped and the commanded joint angles are cross-faded,
-angle = (1 - w) old + w new, with w a raised cosine from 0 to 1 over `blend_s`; after that the new
-network runs alone. Phase matching makes old and new nearly equal when the fade starts, and the
-raised cosine has zero slope at both ends, so the per-command change stays within what either
-network does on its own (tests/test_reconfig.py measures it).
+Evolution (`evolve_stepper`): the frequency and gait stages of StagedEvolution with the current
+network as the trial; if its frequency fit stops above FREQ_FITNESS_GOOD_S2 the stages' time-scaled
+trial is run too and the better kept (bundled 1.5 Hz -> 2 Hz: current trial 3.6e-6, 1.988 Hz; scaled
+9.5e-7, 2.000 Hz; from a 1 Hz network the current trial ran at 2.05 Hz). When the params were fitted
+to a joint profile (target.profile), the hip and knee profile stages run as well: without them the
+pools keep gains fitted to the old period (at 2 Hz: hip -36..74 deg, 47 deg per command; with them
+-3..43 deg, <= 10 deg). GA population POP_SIZE = 64 (CLI: 200): 0.5-0.7 s instead of 1.7-2.5 s, long-run
+frequency within 0.4 %, profile MSE <= 4 deg^2 (measured 1 and 1.5 Hz -> 2 and 3 Hz; 32 gave 2.05 Hz
+once). The result is stepped through its start-up (2 periods) to its next phase mark and sent back
+pickled.
+
+Swap (`BlendedSource`): the phase mark is the left hip angle rising through the middle of its last
+cycle's range (`RisingCrossing`). The offered network waits at its mark; on the tick the running
+network passes its own mark both are at the same phase, and from the next tick both are stepped and
+the joint angles cross-faded, (1 - w) old + w new, w a raised cosine over blend_s (0.3 s); then the
+new network runs alone. tests/test_reconfig.py checks that no per-command change across the swap
+exceeds what either network does alone (and that an unmatched cut does).
 
 API:
-    check_request(freq_hz, phase_deg) -> str | None         why a target is rejected, or None
-    evolve_stepper(params, freq_hz, phase_deg, seed=0) -> Evolved   (what the worker runs; in-process use OK)
-    BlendedSource(stepper, period_s, blend_s=...)  .step() -> angles rad, .offer(stepper, period_s, tag)
-    Reconfigurator(params, robot_id, answer, ...)  .on_gait_set(frame), .poll(), .close(), .counters
+    check_request(freq_hz, phase_deg) -> str | None          why a target is rejected, or None
+    evolve_stepper(params, freq_hz, phase_deg, seed=0, pop_size=64) -> Evolved   (the worker's job)
+    BlendedSource(stepper, period_s, blend_s=0.3)  .step() -> angles rad, .offer(stepper, period_s, tag)
+    Reconfigurator(params, source, robot_id, answer)  .start(), .on_gait_set(frame), .poll(), .close(),
+                                                      .report(); answers ACCEPTED/REJECTED/SWAPPED/FAILED
+    request_gait(transport, robot_id, freq_hz, phase_deg, request_id, wait_s=0) -> (matched, answers)
 """
 from __future__ import annotations
 
