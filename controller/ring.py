@@ -43,7 +43,8 @@ JOINTS = ("LH", "LK", "LA", "RH", "RK", "RA")
 
 RING_BASE_PERIOD_S = 0.7640075
 """Period of the default ring (c = 0.2, 60 deg wave) at time_scale = 1, measured by
-`python -c "from controller.ring import *; print(measure_ring_period_s(RingParams(osc=mk.MatsuokaParams(time_scale=1.0))))"`.
+`python -c "from controller.ring import *; p = mk.MatsuokaParams(time_scale=1.0);
+print(measure_ring_period_s(RingParams(osc=p)))"` (0.76400754).
 The coupling shortens the period (uncoupled 0.949 s); SEED-NOTES 4.3 quotes 0.76 s."""
 RING_TIME_SCALE = mk.DEFAULT_PERIOD_S / RING_BASE_PERIOD_S
 

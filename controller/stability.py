@@ -245,8 +245,8 @@ def check_oscillation(p: mk.MatsuokaParams) -> Verdict:
         return Verdict(False, f"{a.kind}: {a.why}", a.kind)
     if a.anti_phase.kind in ("unstable focus", "unstable node") and a.in_phase.max_real < 0:
         others = tuple(tuple(float(c) for c in x) for x, ev in equilibria(p) if np.max(ev.real) < 0)
-        note = ("; no other stable equilibrium found, so the seed's Lemma 3 argument applies (in 4-D it is not a proof: "
-                 "find_limit_cycle confirms the cycle numerically)"
+        note = ("; no other stable equilibrium found, so the seed's Lemma 3 argument applies "
+                "(in 4-D it is not a proof: find_limit_cycle confirms the cycle numerically)"
                 if not others else
                 f"; but {len(others)} other stable equilibria exist (first at u_f, u_e = {others[0][0]:.4g}, "
                 f"{others[0][2]:.4g}): starts near them do not oscillate")
@@ -315,8 +315,9 @@ def find_limit_cycle(p: mk.MatsuokaParams, x0: np.ndarray | None = None, dt_s: f
     """Integrate from x0 (default: seeded random) past the transient, measure the cycle, refine and get Floquet.
 
     transient_s defaults to 10 tau'_eff (about 6 periods; the largest non-trivial multiplier is ~0.1 per period for
-    the defaults), measure_s to 6 tau'_eff (doubled up to 3 times while fewer than 3 crossings are seen). Raises ValueError when no oscillation is
-    found (fewer than 3 section crossings in the window), naming check_oscillation's reason."""
+    the defaults), measure_s to 6 tau'_eff (doubled up to 3 times while fewer than 3 crossings are seen).
+    Raises ValueError when no oscillation is found (fewer than 3 section crossings, or a decaying one), naming
+    check_oscillation's reason."""
     dt = default_dt_s(p) if dt_s is None else dt_s
     x0 = mk.random_states(1, seed)[0] if x0 is None else np.asarray(x0, dtype=float)
     transient_s = 10.0 * p.tau_prime_eff_s if transient_s is None else transient_s
