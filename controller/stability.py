@@ -22,6 +22,7 @@ Public API:
     check_oscillation(p) -> Verdict(ok, why, kind, other_stable)
     find_limit_cycle(p, x0=None, ...) -> LimitCycle   period, amplitude, Floquet multipliers (variational eqs. +
                                                    Newton shooting on the section u_f = u_e), stable flag
+    summary(p=None) -> dict                        JSON-ready class, eigenvalues, period, amplitude, Floquet, params
     section_crossings(t_s, x) -> crossing times of u_f - u_e = 0 upwards (linear interpolation)
     poincare_map(p, x, dt_s=None) -> (x_next, return_time_s)   next rising crossing of u_f = u_e, located exactly
 """
@@ -396,3 +397,19 @@ def poincare_map(p: mk.MatsuokaParams, x: np.ndarray, dt_s: float | None = None,
             return xc, t + c
         cur, t = nxt, t + dt
     raise ValueError(f"no return to the section u_f = u_e within {max_time_s:g} s; {check_oscillation(p).why}")
+
+
+def summary(p: mk.MatsuokaParams | None = None) -> dict:
+    """JSON-ready figures of the oscillator for `seedb --json` (complex numbers as [re, im])."""
+    p = mk.MatsuokaParams() if p is None else p
+    a = analyse(p)
+    v = check_oscillation(p)
+    out = {"equilibrium": a.x_star.tolist(), "equilibrium_class": a.kind, "equilibrium_why": a.why,
+           "eigenvalues": [[float(z.real), float(z.imag)] for z in a.eigenvalues],
+           "oscillation_ok": v.ok, "oscillation_why": v.why, "params": p.choices()}
+    if v.ok:
+        lc = find_limit_cycle(p)
+        out.update(limit_cycle_period_s=lc.period_s, limit_cycle_amplitude=lc.amplitude,
+                   floquet_multipliers=[[float(z.real), float(z.imag)] for z in lc.floquet_multipliers],
+                   limit_cycle_stable=lc.stable)
+    return out

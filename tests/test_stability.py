@@ -146,3 +146,13 @@ def test_relaxation_cycle_near_the_saddle_threshold_is_found():
     assert st.check_oscillation(p).kind == "unstable node"
     lc = st.find_limit_cycle(p)
     assert lc.stable and lc.period_s > 3 * mk.DEFAULT_PERIOD_S   # much slower than the focus case
+
+
+def test_summary_is_json_ready_and_consistent():
+    import json
+    s = json.loads(json.dumps(st.summary()))
+    assert s["equilibrium_class"] == "unstable focus" and s["oscillation_ok"] and s["limit_cycle_stable"]
+    assert s["limit_cycle_period_s"] == pytest.approx(mk.DEFAULT_PERIOD_S, rel=1e-4)
+    assert max(re for re, _ in s["eigenvalues"]) > 0
+    bad = json.loads(json.dumps(st.summary(replace(mk.MatsuokaParams(), w=4.0))))
+    assert not bad["oscillation_ok"] and "limit_cycle_period_s" not in bad
