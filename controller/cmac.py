@@ -102,21 +102,30 @@ class Cmac:
         return key, out
 
     def _slots(self, keys: np.ndarray, create: bool) -> np.ndarray:
-        idx = np.empty(keys.shape, dtype=np.int64)
-        for pos, k in np.ndenumerate(keys):
-            s = self._slot.get(int(k), -1)
-            if s < 0 and create:
-                s = len(self._slot)
-                self._slot[int(k)] = s
-                if s >= self._w.size:
-                    self._w = np.concatenate([self._w, np.zeros(self._w.size)])
-                    self._f = np.concatenate([self._f, np.zeros(self._f.size)])
-            idx[pos] = s
-        return idx
+        """Memory slots (n, C) of cell keys; -1 for a cell never stored (create=False)."""
+        flat = keys.ravel().tolist()
+        get = self._slot.get
+        if create:
+            for k in flat:
+                if k not in self._slot:
+                    self._slot[k] = len(self._slot)
+            if len(self._slot) > self._w.size:
+                grow = max(len(self._slot), 2 * self._w.size) - self._w.size
+                self._w = np.concatenate([self._w, np.zeros(grow)])
+                self._f = np.concatenate([self._f, np.zeros(grow)])
+        return np.array([get(k, -1) for k in flat], dtype=np.int64).reshape(keys.shape)
+
+    def address(self, x: np.ndarray, create: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Slots (n, C) addressed by x (-1 = never stored unless create) and the out-of-range flags."""
+        keys, out = self.keys(x)
+        return self._slots(keys, create), out
 
     def train_epoch(self, x: np.ndarray, target: np.ndarray) -> None:
         """One pass over the samples in order, updating after each sample."""
-        slots = self._slots(self.keys(x)[0], create=True)
+        self.train_slots(self.address(x, create=True)[0], target)
+
+    def train_slots(self, slots: np.ndarray, target: np.ndarray) -> None:
+        """train_epoch on pre-computed slots (from address(x, create=True))."""
         target = np.asarray(target, dtype=np.float64).ravel()
         if target.size != slots.shape[0]:
             raise ValueError(f"cmac targets: expected {slots.shape[0]} values, got {target.size}")
@@ -135,8 +144,11 @@ class Cmac:
 
     def predict(self, x: np.ndarray) -> tuple[np.ndarray, PredictStats]:
         """Outputs (n,) and the counts of untrained cells and out-of-range inputs."""
-        keys, out = self.keys(x)
-        slots = self._slots(keys, create=False)
+        return self.predict_slots(*self.address(x))
+
+    def predict_slots(self, slots: np.ndarray, out: np.ndarray) -> tuple[np.ndarray, PredictStats]:
+        """predict on pre-computed slots and out-of-range flags (from address(x))."""
+        keys = slots
         trained = slots >= 0
         trained &= np.where(trained, self._f[np.maximum(slots, 0)] > 0, False)
         y = np.where(trained, self._w[np.maximum(slots, 0)], 0.0).sum(axis=1)
@@ -176,10 +188,11 @@ def train_parallel(inputs: list[np.ndarray], targets: np.ndarray, config: CmacCo
         raise ValueError(f"cmac epochs must be an integer >= 1, got {epochs!r}")
     cmacs = tuple(Cmac.for_inputs(x, config) for x in inputs)
     hist = np.empty((epochs, len(cmacs)))
+    addressed = [c.address(x, create=True) for c, x in zip(cmacs, inputs)]
     for e in range(epochs):
-        for j, (c, x) in enumerate(zip(cmacs, inputs)):
-            c.train_epoch(x, targets[j])
-            hist[e, j] = rmse(c.predict(x)[0], targets[j])
+        for j, (c, (slots, out)) in enumerate(zip(cmacs, addressed)):
+            c.train_slots(slots, targets[j])
+            hist[e, j] = rmse(c.predict_slots(slots, out)[0], targets[j])
     ok = hist <= tol
     per = tuple(int(np.argmax(ok[:, j])) + 1 if ok[:, j].any() else None for j in range(len(cmacs)))
     all_ok = ok.all(axis=1)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field, replace
+from functools import lru_cache
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -125,8 +126,18 @@ def swing_knots(p: GaitParams) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
     return t_xz, x_a, z_a, t_q, q_a
 
 
+_FOOT_FIELDS = ("lan_m", "lab_m", "laf_m", "tc_s", "td_s", "qb_rad", "qf_rad", "ds_m", "tm_s", "lao_m", "hao_m")
+
+
 def foot_plan(p: GaitParams) -> FootPlan:
-    """Clamped (zero end velocity) cubic splines through the swing knots."""
+    """Clamped (zero end velocity) cubic splines through the swing knots (cached: the hip search reuses them)."""
+    return _foot_plan(tuple(getattr(p, k) for k in _FOOT_FIELDS))
+
+
+@lru_cache(maxsize=64)
+def _foot_plan(key: tuple) -> FootPlan:
+    kw = dict(zip(_FOOT_FIELDS, key))
+    p = GaitParams(**kw, xed_m=0.25 * kw["ds_m"], xsd_m=0.25 * kw["ds_m"])   # hip values unused here
     t_xz, x_a, z_a, t_q, q_a = swing_knots(p)
     if not np.all(np.diff(x_a) > 0):
         raise InfeasiblePlan(f"swing ankle x knots not increasing ({np.round(x_a, 4).tolist()} m): "
