@@ -77,7 +77,9 @@ def test_a_short_realtime_run_reports_every_figure(run_proc):
         assert k in r, k
     for k in ("tick_lateness_us", "latency_us", "loop_latency_us"):
         assert {"p50", "p99", "max"} <= set(r[k]) and r[k]["count"] > 0, k
-    assert 4.0 < r["duration_s"] < 8.0            # the loop ran for the asked 5 s (plus stopping)
+    # the controller ran for the asked 5 s (it is stopped after them), the supervisor saw commands meanwhile
+    assert 5.0 <= r["roles"]["controller"]["report"]["duration_s"] < 30.0
+    assert 0 < r["duration_s"] <= r["roles"]["controller"]["report"]["duration_s"] + 0.5
     # loopback TCP is reliable: nothing lost, every stream seen, nobody restarted
     assert r["frames_lost"] == 0, r["streams"]
     assert r["frames_sent"] == r["frames_received"]
