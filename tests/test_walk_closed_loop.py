@@ -19,4 +19,5 @@ def test_bundled_gait_walks_20_s_on_the_boom():
     assert r["run"]["root"] == "boom"
     assert r["fell"] is False
     assert r["distance_m"] >= 1.0
-    assert r["duration_s"] > 18.0          # the whole 20 s were driven, not a short burst
+    assert r["roles"]["controller"]["report"]["duration_s"] >= 20.0   # the whole 20 s were driven
+    assert r["streams"]["BODY_STATE"]["received"] > 0.5 * 20 * r["config"]["command_hz"]
