@@ -11,6 +11,7 @@ import ctypes
 import dataclasses
 import json
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -308,3 +309,71 @@ def test_two_instances_do_not_share_state_and_reset_restarts(cpg_fmus):
     assert np.array_equal(a.int(names), ca)  # reset + same parameters: the same run again
     a.free()
     b.free()
+
+
+def _rss_kb() -> int:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * 4
+
+
+def _fmi2_lib(path):
+    """The FMU's shared object loaded once through ctypes, with the FMI 2 prototypes this file calls."""
+    so = next(Path(extract(str(path))).rglob("*.so"))
+    lib = ctypes.CDLL(str(so))
+    P, D, I, Z = ctypes.c_void_p, ctypes.c_double, ctypes.c_int, ctypes.c_size_t
+    protos = {"fmi2Instantiate": (P, [ctypes.c_char_p, I, ctypes.c_char_p, ctypes.c_char_p, P, I, I]),
+              "fmi2SetupExperiment": (I, [P, I, D, D, I, D]), "fmi2EnterInitializationMode": (I, [P]),
+              "fmi2ExitInitializationMode": (I, [P]), "fmi2DoStep": (I, [P, D, D, I]), "fmi2Reset": (I, [P]),
+              "fmi2Terminate": (I, [P]), "fmi2FreeInstance": (None, [P]), "fmi2GetReal": (I, [P, P, Z, P])}
+    for name, (res, args) in protos.items():
+        getattr(lib, name).restype = res
+        getattr(lib, name).argtypes = args
+    return lib
+
+
+def test_repeated_instantiate_reset_free_does_not_leak(cpg_fmus):
+    """500 cycles of instantiate / initialise / step / reset / initialise / step / free, called directly
+    (one loaded library, no Python objects per cycle): the resident set stays put (an instance is ~7 kB,
+    so leaking one per cycle would add > 3 MB)."""
+    lib = _fmi2_lib(cpg_fmus[2])
+    guid = read_model_description(str(cpg_fmus[2])).guid.encode()
+    log = Log()
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, cat, msg: log.messages.append((status, msg)))
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(ctypes.CDLL(None).calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(ctypes.CDLL(None).free)
+
+    def cycle():
+        c = lib.fmi2Instantiate(b"leak", 1, guid, b"", ctypes.addressof(cb), 0, 0)
+        assert c
+        for _ in range(2):
+            assert lib.fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0) == 0
+            assert lib.fmi2EnterInitializationMode(c) == 0
+            assert lib.fmi2ExitInitializationMode(c) == 0
+            assert lib.fmi2DoStep(c, 0.0, 0.02, 1) == 0
+            assert lib.fmi2Terminate(c) == 0
+            assert lib.fmi2Reset(c) == 0
+        lib.fmi2FreeInstance(c)
+
+    for _ in range(20):
+        cycle()
+    before = _rss_kb()
+    for _ in range(500):
+        cycle()
+    grown_kb = _rss_kb() - before
+    print(f"RSS growth over 500 cycles: {grown_kb} kB")
+    assert grown_kb < 512
+    assert not log.messages
+
+
+def test_null_and_foreign_instance_pointers_are_refused_without_crash(cpg_fmus):
+    from fmu.build import unresolved_libraries
+
+    assert unresolved_libraries(cpg_fmus[2]) == []    # needs nothing beyond the C runtime
+    lib = _fmi2_lib(cpg_fmus[2])
+    foreign = ctypes.create_string_buffer(256)           # not an instance of ours
+    for ptr in (None, ctypes.addressof(foreign)):
+        assert lib.fmi2DoStep(ptr, 0.0, 0.001, 0) == 3
+        assert lib.fmi2GetReal(ptr, None, 0, None) == 3
+        lib.fmi2FreeInstance(ptr)                        # ignored
+    assert lib.fmi2Instantiate(b"x", 1, b"{guid}", b"", None, 0, 0) is None   # no callbacks: refused

@@ -207,6 +207,8 @@ def build_cpg_fmu(params_path_or_obj=None, fmi_version: int = 2, out_dir: str | 
     params = _load(params_path_or_obj)
     variables, lay, _ = cpg_variables(params, calibrations)
     header = model_header(params, variables, lay)
+    if fmi_version == 2:  # optional in FMI 2, and FMI Library (libcosim) logs an error for it; VR 0 stays time
+        variables = [v for v in variables if v.causality != "independent"]
     sources = [SRC_DIR / s for s in CORE_SOURCES] + [SRC_DIR / ENTRY_SOURCES[fmi_version]]
     params_json = json.dumps(params.to_dict(), indent=1).encode()
     token = default_token(MODEL_NAME, fmi_version, variables, sources, [header.encode(), params_json])
