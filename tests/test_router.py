@@ -1,0 +1,104 @@
+"""`redbot-hil router` (bus/router.py): a real router process on loopback with real client sessions."""
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import threading
+import time
+import tomllib
+
+import pytest
+import zenoh
+
+from bus.config import load_config
+from bus.router import DEFAULT_LISTEN, profile_path, router_config
+from bus.zenoh_transport import session_config
+
+PY = sys.executable
+
+
+def _start(args: list[str]) -> subprocess.Popen:
+    return subprocess.Popen([PY, "-m", "redbot_hil", "router", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+
+
+def _ready(p: subprocess.Popen, timeout_s: float = 30.0) -> str:
+    box: list[str] = []
+    t = threading.Thread(target=lambda: box.append(p.stdout.readline()), daemon=True)
+    t.start()
+    t.join(timeout_s)
+    return box[0].strip() if box else ""
+
+
+@pytest.fixture
+def procs():
+    started: list[subprocess.Popen] = []
+    yield started
+    for p in started:
+        if p.poll() is None:
+            p.kill()
+        p.wait()
+
+
+def test_router_forwards_between_clients_and_stops_on_sigterm(procs, free_port):
+    ep = f"tcp/127.0.0.1:{free_port}"
+    r = _start(["--listen", ep])
+    procs.append(r)
+    assert _ready(r) == "READY router"
+    a = zenoh.open(session_config("client", connect=[ep]))
+    b = zenoh.open(session_config("client", connect=[ep]))
+    try:
+        got = threading.Event()
+        sub = b.declare_subscriber("redbot/1/servo/cmd", lambda s: got.set(), allowed_origin=zenoh.Locality.REMOTE)
+        deadline = time.monotonic() + 10
+        while not got.is_set() and time.monotonic() < deadline:
+            a.put("redbot/1/servo/cmd", b"\x10\x00")
+            got.wait(0.05)
+        assert got.is_set(), "a client's put did not reach the other client through the router"
+        assert len(a.info.routers_zid()) == 1
+        sub.undeclare()
+    finally:
+        a.close()
+        b.close()
+    r.send_signal(signal.SIGTERM)
+    assert r.wait(5) == 0
+    assert "Traceback" not in r.stderr.read()
+
+
+def test_router_on_a_busy_port_is_one_line_and_exit_2(procs, free_port):
+    ep = f"tcp/127.0.0.1:{free_port}"
+    first = _start(["--listen", ep])
+    procs.append(first)
+    assert _ready(first) == "READY router"
+    second = _start(["--listen", ep])
+    procs.append(second)
+    assert second.wait(30) == 2
+    err = second.stderr.read().strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("redbot-hil router: error:") and str(free_port) in err[0]
+
+
+def test_router_defaults_listen_on_loopback_only():
+    cfg = load_config(None, {})
+    conf = router_config(cfg)
+    import json
+
+    assert json.loads(conf.get_json("mode")) == "router"
+    assert json.loads(conf.get_json("listen/endpoints")) == list(DEFAULT_LISTEN) == ["tcp/127.0.0.1:7447"]
+    assert json.loads(conf.get_json("scouting/multicast/enabled")) is False
+
+
+@pytest.mark.parametrize("name,mode", [("peer", "peer"), ("client", "client"), ("router", "router")])
+def test_shipped_profiles_load_and_bind_nothing_beyond_loopback(name, mode):
+    path = profile_path(name)
+    cfg = load_config(path, {})
+    z = cfg.transport.zenoh
+    assert z.mode == mode and z.multicast_scouting is False
+    for ep in (*z.listen, *z.connect):
+        assert ep.startswith("tcp/127.0.0.1:"), ep
+    assert tomllib.loads(path.read_text())  # plain TOML, readable by any tool
+
+
+def test_unknown_profile_names_the_choices():
+    with pytest.raises(ValueError, match="peer, client, router"):
+        profile_path("mesh")
