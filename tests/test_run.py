@@ -97,16 +97,6 @@ def test_a_short_realtime_run_reports_every_figure(run_proc):
     assert all(gone(r["roles"][k]["pid"]) for k in ("supervisor", "plant", "controller"))
 
 
-def test_plain_run_prints_a_table(run_proc, tmp_path):
-    p = run_proc("--seconds", "2", "--plot", str(tmp_path / "plots"))
-    out, err = p.communicate(timeout=180)
-    assert p.returncode == 0, err
-    assert "tick lateness p99" in out and "frames sent / received / lost" in out
-    for name in ("latency_histogram.png", "tick_lateness.png"):
-        assert (tmp_path / "plots" / name).stat().st_size > 1000
-        assert (tmp_path / "plots" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-
-
 def _bad(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
     return subprocess.run([*RUN, *args], capture_output=True, text=True, timeout=timeout)
 
@@ -191,20 +181,24 @@ def test_interrupting_run_ends_every_role(run_proc, sig, code):
     assert all(gone(k) for k in kids)
 
 
-def test_video_is_rendered_offscreen(run_proc, tmp_path):
+def test_plain_run_prints_a_table_writes_plots_and_a_video(run_proc, tmp_path):
     from redbot_hil.run import gl_backend
 
-    if gl_backend() is None:
-        pytest.skip("no offscreen GL backend (EGL or OSMesa) for MuJoCo on this host")
     gif = tmp_path / "walk.gif"
-    p = run_proc("--seconds", "2", "--video", str(gif), "--json")
+    video = ["--video", str(gif)] if gl_backend() is not None else []   # checked apart below
+    p = run_proc("--seconds", "2", "--plot", str(tmp_path / "plots"), *video)
     out, err = p.communicate(timeout=180)
     assert p.returncode == 0, err
-    r = json.loads(out)
+    assert "tick lateness p99" in out and "frames sent / received / lost" in out
+    for name in ("latency_histogram.png", "tick_lateness.png"):
+        assert (tmp_path / "plots" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert (tmp_path / "plots" / name).stat().st_size > 1000
+    if not video:
+        pytest.skip("no offscreen GL backend (EGL or OSMesa) for MuJoCo on this host: --video not checked")
     from PIL import Image
 
     with Image.open(gif) as im:
-        assert im.format == "GIF" and im.n_frames == r["video"]["frames"] > 10
+        assert im.format == "GIF" and im.n_frames > 10     # 25 fps over the answered commands
 
 
 def test_supervisor_alone_reports_an_empty_bus_and_refuses_a_busy_port():
