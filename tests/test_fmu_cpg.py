@@ -112,7 +112,7 @@ class Slave:
         self.fmu.freeInstance()
 
 
-def _run_both(slave: Slave, params, seconds=SECONDS, comm_steps=1):
+def _run_both(slave: Slave, params, seconds=SECONDS, comm_steps=1, cals=None):
     """Step the FMU (communication step = comm_steps internal steps) and NetworkStepper side by side.
 
     Returns (max |spike time difference| s, spikes compared, max |pulse - ServoMapper| us,
@@ -125,7 +125,8 @@ def _run_both(slave: Slave, params, seconds=SECONDS, comm_steps=1):
     servos = [params.servo_map[j].servo for j in st.joint_names]
     pulses = [f"servo.{s}.pulse_us" for s in servos]
     angles = [f"joint.{j}.angle_rad" for j in st.joint_names]
-    cals = [ServoCalibration(name=s) for s in servos]
+    given = {c.name: c for c in (cals or ())}
+    cals = [given.get(s, ServoCalibration(name=s)) for s in servos]
     mapper = ServoMapper(st.joint_names, params.servo_map, cals)
     prev = np.zeros(len(names), dtype=np.int64)
     worst_t = worst_map = worst_raw = worst_angle = 0.0
@@ -197,14 +198,22 @@ def test_parameters_set_by_the_importer_act_like_python_params(cpg_fmus, version
     worst_t, n, worst_map, _, _ = _run_both(s, changed, seconds=2.0)
     s.free()
     assert n > 1000 and worst_t < 1e-9 and worst_map == 0.0
+    # calibration (sign as an Integer parameter) and servo map: the controller's ServoMapper with the same
+    cal = ServoCalibration(name="left_hip", centre_us=1400.0, us_per_deg=12.5, sign=-1, min_us=900.0, max_us=1450.0)
+    servo_map = dict(base.servo_map)
+    servo_map["right_knee"] = dataclasses.replace(servo_map["right_knee"], gain=-0.7, offset_deg=15.0)
+    mapped = dataclasses.replace(base, servo_map=servo_map)
     s = Slave(cpg_fmus[version])
-    s.start(**{"servo.left_hip.centre_us": 1400.0, "servo.left_hip.max_us": 1450.0,
-               "joint.left_hip.servo_offset_deg": 20.0})
-    for k in range(500):
-        s.step(k * 1e-3, 1e-3)
-        p = s.real(["servo.left_hip.pulse_us"])[0]
-        assert 700.0 <= p <= 1450.0
+    s.init()
+    s.set_real({"servo.left_hip.centre_us": 1400.0, "servo.left_hip.us_per_deg": 12.5, "servo.left_hip.min_us": 900.0,
+                "servo.left_hip.max_us": 1450.0, "joint.right_knee.servo_gain": -0.7,
+                "joint.right_knee.servo_offset_deg": 15.0})
+    (s.fmu.setInteger if s.version == 2 else s.fmu.setInt32)([s.vr["servo.left_hip.sign"]], [-1])
+    s.exit_init()
+    _, _, worst_map, _, _ = _run_both(s, mapped, seconds=1.0, cals=[cal])
+    hip = s.real(["servo.left_hip.pulse_us"])[0]
     s.free()
+    assert worst_map == 0.0 and 900.0 <= hip <= 1450.0
     # the unchanged network gives other spikes, so the comparison above can fail
     s = Slave(cpg_fmus[version])
     s.start()

@@ -40,8 +40,7 @@ struct Cpg {
     double lp[CPG_NT]; /* one low-pass rate (Hz) per joint term */
 };
 
-static const char *const STATE_NAME[] = {"instantiated", "initialization mode", "step mode", "terminated",
-                                         "failed"};
+static const char *const STATE_NAME[] = {"instantiated", "initialization mode", "step mode", "terminated"};
 
 /* ---------------------------------------------------------------- logging */
 
@@ -376,7 +375,8 @@ CpgStatus cpg_do_step(Cpg *m, double current_s, double step_s) {
         return CPG_ERROR;
     }
     double now = m->start_time_s + (double)m->n_steps * m->dt;
-    if (!isfinite(current_s) || fabs(current_s - now) > 1e-6 * m->dt + 1e-12 * fabs(now)) {
+    /* a master's summed time drifts by rounding over long runs: within a quarter step it is the same point */
+    if (!isfinite(current_s) || fabs(current_s - now) > 0.25 * m->dt) {
         cpg_error(m, F, "currentCommunicationPoint = %.17g s differs from the FMU's time %.17g s "
                   "(the CPG steps forward from its start time only)", current_s, now);
         return CPG_ERROR;

@@ -17,9 +17,8 @@ typedef enum {
     CPG_INSTANTIATED = 0, /* after instantiate / reset: parameters may be set */
     CPG_INIT_MODE,        /* between enter/exitInitializationMode */
     CPG_STEP_MODE,        /* initialised: doStep allowed */
-    CPG_TERMINATED,
-    CPG_FAILED            /* an error left the instance unusable until reset */
-} CpgState;
+    CPG_TERMINATED
+} CpgState; /* an error leaves the state as it was: the call can be repeated with good arguments */
 
 /* Message sink: the FMI adapter forwards it to the importer's logger callback. */
 typedef void (*CpgLogFn)(void *env, CpgStatus status, const char *category, const char *message);
