@@ -1,0 +1,481 @@
+"""RedBotPlant.fmu in use: FmuPlant (fmpy) vs MujocoPlant in lock step, the plant process with --plant fmu:PATH
+over Zenoh, bad input (step size, NaN, out-of-range pulse, missing or broken resources, calls out of FMI order)
+answered with an error status and a logged reason, a clean venv without mujoco, repeated instantiate/reset/free
+without memory growth, and two instances that share no state.
+
+Stated tolerance for FMU vs native trajectories: 1e-9 (rad, m). Both run the same MuJoCo build on the same model
+(same MJCF, same deletions, same servo arithmetic), so they agree bit for bit here; the tolerance only leaves room
+for a different libm on another machine over short runs.
+"""
+from __future__ import annotations
+
+import ctypes
+import json
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import textwrap
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bus.config import ServoCalibration, load_config
+from plant.fmu_plant import ANKLE_SERVOS, FIVE_LINK_SERVOS, FmuError, FmuPlant, servo_params_for
+from plant.mujoco_plant import MujocoPlant, servo_params_from_config
+from plant.servo import ServoParams
+
+TOL = 1e-9
+VR_PULSE0, VR_TORSO_HEIGHT, VR_INPUTS_REJECTED, VR_PHYSICS_DT, VR_ROOT = 10, 140, 144, 200, 201
+
+
+def _build_once(tmp_path_factory, version: int) -> Path:
+    """One build per FMI version per session, shared with test_fmu_plant_build.py (same base temp dir)."""
+    from fmu.plant.build import build_plant_fmu
+
+    d = tmp_path_factory.getbasetemp() / f"redbot_plant_fmi{version}"
+    fmu = d / "RedBotPlant.fmu"
+    if not fmu.is_file():
+        build_plant_fmu(d, version)
+    return fmu
+
+
+@pytest.fixture(scope="session", params=[2, 3], ids=["fmi2", "fmi3"])
+def plant_fmu(request, tmp_path_factory) -> tuple[int, Path]:
+    return request.param, _build_once(tmp_path_factory, request.param)
+
+
+@pytest.fixture(scope="session")
+def fmu2(tmp_path_factory) -> Path:
+    return _build_once(tmp_path_factory, 2)
+
+
+def gait(k: int, n: int = 4) -> np.ndarray:
+    ph = 2 * math.pi * 1.5 * k * 0.02
+    hip, knee = 200 * math.sin(ph), 300 + 250 * math.sin(ph - 1.2)
+    p = [1500 + hip, 1500 - hip, 1500 + knee, 1500 + 550 - knee]
+    return np.array(p + [1500 + 80 * math.sin(ph)] * (n - 4))
+
+
+def run_both(fp, mp, n_commands: int, faults: bool = True) -> float:
+    """Same commands to both plants; returns the largest state difference. Servo status, contacts and rejection
+    counts must agree exactly."""
+    worst = 0.0
+    n = len(fp.servo_names)
+    for k in range(n_commands):
+        pulses, enabled = gait(k, n), None
+        if faults and k == 60:
+            pulses[0] = np.nan
+        if faults and k == 61:
+            pulses[1] = 2450.0                      # above max_us
+        if faults and k == 70:
+            enabled = np.array([True, False] + [True] * (n - 2))
+        if faults and 150 <= k < 160:               # silence: servos time out to their safe state
+            pulses = None
+        if pulses is not None:
+            assert fp.apply_pulses(pulses, enabled).tolist() == mp.apply_pulses(pulses, enabled).tolist()
+        if faults and k == 200:
+            fp.force_safe(), mp.force_safe()
+        if faults and k == 300:
+            fp.force_safe(limp=True), mp.force_safe(limp=True)
+        a, b = fp.advance(0.02), mp.advance(0.02)
+        assert a.time_s == b.time_s
+        assert a.servo_status == b.servo_status, (k, a.servo_status, b.servo_status)
+        assert a.foot_contacts.tolist() == b.foot_contacts.tolist(), k
+        assert a.pulses_rejected == b.pulses_rejected
+        worst = max(worst, float(np.abs(a.joint_angles_rad - b.joint_angles_rad).max()),
+                    float(np.abs(a.joint_velocities_rad_s - b.joint_velocities_rad_s).max()) * 0.02,
+                    abs(a.x_m - b.x_m), abs(a.torso_height_m - b.torso_height_m), abs(a.torso_pitch_rad - b.torso_pitch_rad))
+    return worst
+
+
+def test_fmu_plant_follows_the_native_plant_in_lock_step(plant_fmu) -> None:
+    _, fmu = plant_fmu
+    fp, mp = FmuPlant(fmu), MujocoPlant()
+    try:
+        assert fp.servo_names == mp.servo_names
+        worst = run_both(fp, mp, 500)            # 10 s, with NaN, out-of-range, disabled, timeout, watchdog, ESTOP
+        assert worst <= TOL
+        assert abs(mp.state().x_m) > 0.1            # the gait moved the robot (so the comparison means something)
+        assert fp.state().pulses_rejected == 2
+        # reset: back to the initial state, and the same commands give the same trajectory again
+        fp.reset(), mp.reset()
+        assert fp.state().time_s == 0.0 and fp.state().pulses_rejected == 0
+        assert run_both(fp, mp, 50, faults=False) <= TOL
+    finally:
+        fp.close()
+
+
+@pytest.mark.parametrize("root, ankles", [("planar", False), ("planar", True), ("boom", True)])
+def test_fmu_variants_match_the_native_variants(fmu2, root: str, ankles: bool) -> None:
+    cals = (ServoCalibration(name="right_knee", centre_us=1550.0, sign=-1), ServoCalibration(name="left_hip", us_per_deg=12.0))
+    sp = ServoParams(pwm_hz=100.0, safe_state="hold", timeout_s=0.05)
+    fp = FmuPlant(fmu2, root=root, ankles_driven=ankles, calibrations=cals, servo_params=sp)
+    mp = MujocoPlant(root=root, ankles_driven=ankles, calibrations=cals, servo_params=sp)
+    try:
+        assert fp.servo_names == mp.servo_names and len(fp.servo_names) == (6 if ankles else 4)
+        assert run_both(fp, mp, 100) <= TOL
+    finally:
+        fp.close()
+
+
+def test_fmu_plant_from_config_and_its_constants_match_the_native_ones(fmu2) -> None:
+    from plant import model
+
+    assert FIVE_LINK_SERVOS == model.LEG_JOINTS_FIVE_LINK
+    assert FIVE_LINK_SERVOS + ANKLE_SERVOS == model.LEG_JOINTS_SEVEN_LINK
+    cfg = load_config(overrides=['plant.kind="fmu"', f"plant.fmu_path={json.dumps(str(fmu2))}", "plant.pwm_hz=200.0",
+                                 'plant.safe_state="hold"', "plant.physics_dt_s=0.002"])
+    assert servo_params_for(cfg) == servo_params_from_config(cfg)
+    fp = FmuPlant.from_config(cfg)
+    try:
+        assert fp.physics_dt_s == 0.002
+        assert fp.state().servo_status == ("hold",) * 4
+        with pytest.raises(ValueError, match="whole multiple"):
+            fp.advance(0.003)
+        with pytest.raises(ValueError, match="current time"):
+            fp.apply_pulses(np.full(4, 1500.0), now_s=1.0)
+    finally:
+        fp.close()
+    fp.close()  # twice is fine
+
+
+@pytest.mark.parametrize("make, match", [
+    (lambda d: d / "missing.fmu", "no such file"),
+    (lambda d: (d / "x.fmu").write_text("not a zip") and d / "x.fmu", "not a zip"),
+    (lambda d: _zip(d / "empty.fmu", {"readme.txt": b"x"}) and d / "empty.fmu", "modelDescription"),
+])
+def test_a_broken_fmu_path_is_one_clear_error(tmp_path, make, match) -> None:
+    with pytest.raises(FmuError, match=match):
+        FmuPlant(make(tmp_path))
+
+
+def _zip(path: Path, files: dict[str, bytes]) -> Path:
+    with zipfile.ZipFile(path, "w") as zf:
+        for k, v in files.items():
+            zf.writestr(k, v)
+    return path
+
+
+# --- the plant process ----------------------------------------------------------------------------------------------
+
+def test_plant_process_with_fmu_gives_the_native_trajectory_over_zenoh(fmu2, tmp_path) -> None:
+    from test_lockstep import LockstepSender, gait_pulses, start_plant, wait_ready
+
+    import mujoco
+    from plant.model import Variant, load_model
+
+    n = 40
+    runs = {"native": (), "fmu": ("--plant", f"fmu:{fmu2}")}
+    procs = {name: start_plant(tmp_path / f"{name}.npz", *extra) for name, extra in runs.items()}
+    try:
+        for name, (proc, port) in procs.items():
+            assert wait_ready(proc) == "READY plant", proc.stderr.read() if proc.poll() is not None else name
+            s = LockstepSender(port)
+            for k in range(n):
+                assert s.step(k, gait_pulses(k)).seq == k
+            s.close()
+            proc.send_signal(signal.SIGTERM)
+            _, err = proc.communicate(timeout=15)
+            assert proc.returncode == 0, err
+    finally:
+        for proc, _ in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+    native, fmu = np.load(tmp_path / "native.npz"), np.load(tmp_path / "fmu.npz")
+    m = load_model(Variant())
+    qadr = [m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in FIVE_LINK_SERVOS]
+    assert fmu["seq"].tolist() == native["seq"].tolist() == list(range(n))
+    assert np.array_equal(fmu["time_s"], native["time_s"])
+    assert np.ptp(native["qpos"][:, qadr], axis=0).max() > 0.1                   # it moved
+    assert np.abs(fmu["qpos"] - native["qpos"][:, qadr]).max() <= TOL
+
+
+@pytest.mark.parametrize("spec", ["fmu:/nonexistent/RedBotPlant.fmu", "fmu:{bad}"])
+def test_python_m_plant_with_a_broken_fmu_exits_2_with_one_line(spec, tmp_path) -> None:
+    bad = tmp_path / "bad.fmu"
+    bad.write_bytes(b"garbage")
+    proc = subprocess.run([sys.executable, "-m", "plant", "--plant", spec.format(bad=bad), "--seconds", "1"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "fmu" in lines[0] and "Traceback" not in proc.stderr
+    assert ("no such file" in lines[0]) or ("not a zip" in lines[0])
+
+
+# --- bad input through the FMI API, with the logger captured --------------------------------------------------------
+
+class RawFmu:
+    """One FMU instance through fmpy's FMI wrappers, with the FMU's log messages captured."""
+
+    def __init__(self, fmu: Path, version: int, unzip: Path, guid: str | None = None):
+        from fmpy import extract, read_model_description
+
+        self.version, self.log = version, []
+        if not (unzip / "modelDescription.xml").is_file():
+            extract(str(fmu), unzipdir=str(unzip))
+        md = read_model_description(str(fmu))
+        kw = dict(guid=guid or md.guid, unzipDirectory=str(unzip), modelIdentifier="RedBotPlant", instanceName="t")
+        if version == 2:
+            from fmpy import fmi2
+            from fmpy.logging import addLoggerProxy
+
+            self.f = fmi2.FMU2Slave(**kw)
+            cb = fmi2.fmi2CallbackFunctions()
+            cb.logger = fmi2.fmi2CallbackLoggerTYPE(lambda env, name, st, cat, msg: self.log.append((st, msg.decode())))
+            cb.allocateMemory = fmi2.fmi2CallbackAllocateMemoryTYPE(fmi2.calloc)
+            cb.freeMemory = fmi2.fmi2CallbackFreeMemoryTYPE(fmi2.free)
+            addLoggerProxy(ctypes.byref(cb))
+            self._cb = cb
+        else:
+            from fmpy import fmi3
+
+            self.f = fmi3.FMU3Slave(**kw)
+            self._cb = lambda env, st, cat, msg: self.log.append((st, msg.decode()))
+
+    def instantiate(self) -> None:
+        if self.version == 2:
+            self.f.instantiate(callbacks=self._cb)
+        else:
+            self.f.instantiate(logMessage=self._cb)
+
+    def init(self) -> None:
+        if self.version == 2:
+            self.f.setupExperiment(startTime=0.0)
+            self.f.enterInitializationMode()
+        else:
+            self.f.enterInitializationMode(startTime=0.0)
+        self.f.exitInitializationMode()
+
+    def enter_init(self) -> None:
+        if self.version == 2:
+            self.f.enterInitializationMode()
+        else:
+            self.f.enterInitializationMode(startTime=0.0)
+
+    def set_real(self, vr: int, x: float) -> None:
+        (self.f.setReal if self.version == 2 else self.f.setFloat64)([vr], [x])
+
+    def get_real(self, vr: int) -> float:
+        return (self.f.getReal if self.version == 2 else self.f.getFloat64)([vr])[0]
+
+    def set_int(self, vr: int, x: int) -> None:
+        (self.f.setInteger if self.version == 2 else self.f.setInt32)([vr], [x])
+
+    def get_int(self, vr: int) -> int:
+        return (self.f.getInteger if self.version == 2 else self.f.getInt32)([vr])[0]
+
+    def do_step(self, t: float, h: float) -> None:
+        self.f.doStep(t, h)
+
+    def free(self) -> None:
+        (self.f.fmi2FreeInstance if self.version == 2 else self.f.fmi3FreeInstance)(self.f.component)
+
+    def error_logged(self, text: str) -> bool:
+        return any(st == 3 and text in msg for st, msg in self.log)
+
+
+def _fails(call, *args) -> int:
+    """The FMI status of a call fmpy refused (it raises for status > warning)."""
+    from fmpy.fmi1 import FMICallException
+
+    with pytest.raises(FMICallException) as e:
+        call(*args)
+    return e.value.status
+
+
+@pytest.fixture
+def raw(plant_fmu, tmp_path):
+    version, fmu = plant_fmu
+    r = RawFmu(fmu, version, tmp_path / "x")
+    r.instantiate()
+    yield r
+    r.free()
+
+
+def test_bad_step_size_is_an_error_with_the_reason_and_the_instance_goes_on(raw) -> None:
+    raw.init()
+    assert _fails(raw.do_step, 0.0, 0.0015) == 3 and raw.error_logged("whole multiple of the physics step")
+    assert _fails(raw.do_step, 0.0, -0.02) == 3
+    assert _fails(raw.do_step, 0.5, 0.02) == 3 and raw.error_logged("currentCommunicationPoint")
+    raw.do_step(0.0, 0.002)                                   # a good step still works
+    assert raw.get_real(0 if raw.version == 3 else VR_TORSO_HEIGHT) > 0.0
+
+
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), 2400.0, 100.0])
+def test_nan_or_out_of_range_pulse_is_refused_counted_and_never_applied(raw, value) -> None:
+    raw.init()
+    raw.set_real(VR_PULSE0, 1600.0)
+    assert _fails(raw.set_real, VR_PULSE0, value) == 3 and raw.error_logged("left_hip_pulse_us")
+    assert raw.get_real(VR_PULSE0) == 1600.0                 # the last valid value stays
+    assert raw.get_int(VR_INPUTS_REJECTED) == 1
+    raw.do_step(0.0, 0.02)
+
+
+def test_calls_out_of_fmi_order_are_errors_with_the_state_named(raw) -> None:
+    assert _fails(raw.do_step, 0.0, 0.02) == 3 and raw.error_logged("not allowed in state instantiated")
+    assert _fails(raw.get_real, VR_TORSO_HEIGHT) == 3
+    assert _fails(raw.f.exitInitializationMode) == 3
+    raw.enter_init()
+    assert _fails(raw.enter_init) == 3 and raw.error_logged("not allowed in state initializationMode")
+    raw.f.exitInitializationMode()
+    assert _fails(raw.set_real, VR_PHYSICS_DT, 0.002) == 3 and raw.error_logged("fixed parameter")
+    raw.f.terminate()
+    assert _fails(raw.do_step, 0.0, 0.02) == 3 and raw.error_logged("not allowed in state terminated")
+    raw.f.reset()                                             # reset is allowed from anywhere: back to start values
+    raw.init()
+    raw.do_step(0.0, 0.02)
+
+
+def test_bad_parameters_are_refused_at_set_or_at_initialization(raw) -> None:
+    assert _fails(raw.set_int, VR_ROOT, 5) == 3 and raw.error_logged("root")
+    raw.set_real(VR_PHYSICS_DT, 0.02)
+    raw.enter_init()
+    assert _fails(raw.f.exitInitializationMode) == 3 and raw.error_logged("physics_dt_s = 0.02")
+
+
+@pytest.mark.parametrize("damage, message", [
+    (lambda res: shutil.rmtree(res), "cannot read MJCF"),
+    (lambda res: (res / "redbot.xml").write_text("<mujoco><worldbody><body"), "cannot load MJCF"),
+    (lambda res: (res / "redbot.xml").write_text(
+        (Path(__file__).parents[1] / "plant/models/redbot.xml").read_text().replace('name="root_pitch"', 'name="rp"')),
+     "no joint named 'root_pitch'"),
+])
+def test_missing_or_broken_resources_are_an_error_with_the_reason(plant_fmu, tmp_path, damage, message) -> None:
+    version, fmu = plant_fmu
+    r = RawFmu(fmu, version, tmp_path / "x")
+    damage(tmp_path / "x" / "resources")
+    r.instantiate()
+    try:
+        r.enter_init()
+        assert _fails(r.f.exitInitializationMode) == 3 and r.error_logged(message), r.log
+        assert _fails(r.do_step, 0.0, 0.02) == 3             # still no crash afterwards
+    finally:
+        r.free()
+
+
+def test_wrong_token_does_not_instantiate_and_says_why(plant_fmu, tmp_path) -> None:
+    version, fmu = plant_fmu
+    r = RawFmu(fmu, version, tmp_path / "x", guid="{00000000-0000-0000-0000-000000000000}")
+    with pytest.raises(Exception, match="instantiate"):
+        r.instantiate()
+    assert r.error_logged("does not match")
+
+
+def test_two_instances_in_one_process_share_no_state(plant_fmu, tmp_path) -> None:
+    """Two instances of one loaded binary, driven differently and interleaved, each give its solo trajectory."""
+    version, fmu = plant_fmu
+    unzip = tmp_path / "x"
+
+    def trajectory(instances: list[RawFmu], drive: list[bool]) -> list[list[float]]:
+        out = [[] for _ in instances]
+        for r in instances:
+            r.instantiate()
+            r.init()
+        for k in range(100):
+            for i, r in enumerate(instances):
+                if drive[i]:
+                    for j, p in enumerate(gait(k)):
+                        r.set_real(VR_PULSE0 + j, float(p))
+                r.do_step(k * 0.02, 0.02)
+                out[i].append(r.get_real(100))               # left_hip_angle_rad
+        for r in instances:
+            r.free()
+        return out
+
+    a_solo = trajectory([RawFmu(fmu, version, unzip)], [True])[0]
+    b_solo = trajectory([RawFmu(fmu, version, unzip)], [False])[0]
+    a, b = trajectory([RawFmu(fmu, version, unzip), RawFmu(fmu, version, unzip)], [True, False])
+    assert a == a_solo and b == b_solo and a != b
+
+
+LEAK_SCRIPT = textwrap.dedent("""
+    import json, os, sys
+    sys.path.insert(0, sys.argv[3])
+    from test_fmu_plant import RawFmu
+    from pathlib import Path
+
+    def rss():
+        return int(open('/proc/self/statm').read().split()[1]) * os.sysconf('SC_PAGE_SIZE')
+
+    fmu, version, unzip = Path(sys.argv[1]), int(sys.argv[2]), Path(sys.argv[4])
+    def cycle(r):
+        r.instantiate(); r.init(); r.do_step(0.0, 0.02)
+        r.f.reset(); r.init(); r.do_step(0.0, 0.02)
+        r.f.terminate(); r.free()
+    r = RawFmu(fmu, version, unzip)
+    for _ in range(10):
+        cycle(r)
+    before = rss()
+    for _ in range(100):
+        cycle(r)
+    after = rss()
+    live = [RawFmu(fmu, version, unzip) for _ in range(20)]
+    base = rss()
+    for x in live:
+        x.instantiate(); x.init(); x.do_step(0.0, 0.02)
+    per_instance = (rss() - base) / 20
+    print(json.dumps({"growth": after - before, "per_instance": per_instance}))
+""")
+
+
+def test_100_instantiate_reset_free_cycles_do_not_grow_memory(plant_fmu, tmp_path) -> None:
+    version, fmu = plant_fmu
+    proc = subprocess.run([sys.executable, "-c", LEAK_SCRIPT, str(fmu), str(version), str(Path(__file__).parent),
+                           str(tmp_path / "x")], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    r = json.loads(proc.stdout.strip().splitlines()[-1])
+    # a leaked model or data per cycle would grow RSS by ~100 instances' worth; allow a few pages of allocator noise
+    assert r["per_instance"] > 50_000, r
+    assert r["growth"] < 2 * r["per_instance"], r
+
+
+# --- a clean environment: no mujoco, no repo ------------------------------------------------------------------------
+
+@pytest.fixture(scope="session")
+def clean_venv(tmp_path_factory) -> Path:
+    """A venv with only fmpy (and its import needs) and numpy: no mujoco, no redbot-hil."""
+    import importlib.metadata as md
+
+    d = tmp_path_factory.mktemp("clean-venv") / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(d)], check=True, timeout=120)
+    py = d / "bin" / "python"
+    pkgs = [f"{p}=={md.version(p)}" for p in ("fmpy", "numpy", "attrs", "lxml")]
+    proc = subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "-q", "--no-deps", *pkgs],
+                          capture_output=True, text=True, timeout=600)
+    if proc.returncode != 0:
+        pytest.skip(f"cannot create the clean venv: pip could not install {pkgs}: {proc.stderr.strip()[-300:]}")
+    return py
+
+
+CLEAN_SCRIPT = textwrap.dedent("""
+    import importlib.util, json, sys
+    assert importlib.util.find_spec("mujoco") is None, "mujoco is installed in the clean venv"
+    assert importlib.util.find_spec("plant") is None and importlib.util.find_spec("fmu") is None
+    from fmpy import simulate_fmu
+    out = {}
+    for path in sys.argv[1:]:
+        r = simulate_fmu(path, stop_time=1.0, step_size=0.02, output=["x_m", "torso_height_m", "left_knee_angle_rad"])
+        out[path] = [float(r[-1][k]) for k in ("x_m", "torso_height_m", "left_knee_angle_rad")]
+    print(json.dumps(out))
+""")
+
+
+def test_the_fmu_runs_in_a_clean_venv_without_mujoco(clean_venv, tmp_path_factory, tmp_path) -> None:
+    from fmpy import simulate_fmu
+
+    fmus = [str(_build_once(tmp_path_factory, v)) for v in (2, 3)]
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "LD_LIBRARY_PATH", "VIRTUAL_ENV")}
+    proc = subprocess.run([str(clean_venv), "-c", CLEAN_SCRIPT, *fmus], capture_output=True, text=True, timeout=120,
+                          cwd=tmp_path, env=env)
+    assert proc.returncode == 0, proc.stderr
+    got = json.loads(proc.stdout.strip().splitlines()[-1])
+    for path in fmus:
+        r = simulate_fmu(path, stop_time=1.0, step_size=0.02, output=["x_m", "torso_height_m", "left_knee_angle_rad"])
+        assert got[path] == [float(r[-1][k]) for k in ("x_m", "torso_height_m", "left_knee_angle_rad")]
+        assert got[path][1] > 0.19
