@@ -145,3 +145,21 @@ def test_certs_command_writes_a_profile_and_rejects_a_bad_robot_id(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "redbot_hil", "certs", "--out", str(tmp_path / "d"), "--robot-id", "16"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and bad.stderr.strip().count("\n") == 0 and "robot id 16" in bad.stderr
+
+
+def test_host_announcements_pass_the_acl(secured):
+    from bus import hosts
+
+    prof, ep = secured
+    ctrl, sup = _client(prof, "controller-1", ep), _client(prof, "supervisor-1", ep)
+    try:
+        token = hosts.announce(ctrl, 1, "controller")
+        deadline = time.monotonic() + 5
+        peers = {}
+        while "controller" not in peers and time.monotonic() < deadline:
+            peers = hosts.peer_clocks(sup, 1, timeout_s=0.5)
+        assert peers["controller"][0].same_clock(hosts.clock_id())
+        token.undeclare()
+    finally:
+        ctrl.close()
+        sup.close()
