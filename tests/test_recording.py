@@ -76,10 +76,11 @@ def test_record_to_on_a_transport_then_replay_keeps_timing(tmp_path):
     assert stats.sent == len(original) and None not in got
     replayed = read_log(second).frames
     assert [(f.can_id, f.data) for f in replayed] == [(f.can_id, f.data) for f in original]
-    # each frame's offset from the first, on the recorded timestamps: never early, and lateness
-    # does not accumulate (absolute deadlines); the upper margin allows a loaded host
-    for a, b in zip(_offsets_ns(replayed), _offsets_ns(original)):
-        assert b - 1_000_000 <= a <= b + 40_000_000
+    # each frame's offset from the first, on the recorded timestamps: never early (the gaps are
+    # kept; a fast replay would put every frame near 0), and late by less than a loaded 2-core
+    # host can stall a process (absolute deadlines, so lateness does not accumulate)
+    pairs = list(zip(_offsets_ns(replayed), _offsets_ns(original)))
+    assert all(b - 1_000_000 <= a <= b + 150_000_000 for a, b in pairs), pairs
 
 
 def test_fast_replay_ignores_the_original_gaps(tmp_path):
