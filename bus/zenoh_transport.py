@@ -38,7 +38,7 @@ A process never receives its own puts (publisher allowed_destination and subscri
 allowed_origin are REMOTE), as a CAN socket does not, so a bridge cannot loop.
 A peer that disappears leaves a session that keeps running (recv times out, puts go nowhere).
 close() returns within 1 s: Zenoh's own close can wait for a stuck peer's lease, so it runs in a
-(non-daemon) thread that close() waits for at most 0.9 s; process exit waits for it to finish.
+(non-daemon) thread that close() waits for at most 0.5 s; process exit waits for it to finish.
 """
 from __future__ import annotations
 
@@ -78,7 +78,7 @@ LEASE_MS = 2_000  # a silent peer is declared gone after this (default 10 s)
 # Reconnection to a lost router/peer endpoint: first retry after 100 ms, at most every 1 s
 # (Zenoh's default 1 s doubling to 4 s); a restarted router is rejoined within about 1 s.
 CONNECT_RETRY = {"period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 2}
-CLOSE_WAIT_S = 0.9  # close() waits this long for the session to finish closing, then lets it finish alone
+CLOSE_WAIT_S = 0.5  # close() waits this long for the session to finish closing, then lets it finish alone
 RECEIVE_PATHS = ("callback", "callback-direct", "fifo", "ring")  # first: the default (see module docstring)
 _STOP = object()  # queued by close() to wake a blocked recv
 
