@@ -8,6 +8,7 @@ subprocess.run. A master that does not install or load here skips, naming the pa
 """
 from __future__ import annotations
 
+import functools
 import importlib.metadata
 import json
 import math
@@ -95,18 +96,26 @@ def _child_main(argv: list[str]) -> int:
 
 # ----------------------------------------------------------------------------- test side
 
-def _package(dist: str, module: str) -> str:
-    """Version of an importable master package, else skip naming package, version and why."""
+@functools.lru_cache(maxsize=None)
+def _missing(dist: str, module: str) -> str | None:
+    """Why a master package cannot be used here (package, version, reason), or None if it imports."""
     try:
         version = importlib.metadata.version(dist)
     except importlib.metadata.PackageNotFoundError:
-        pytest.skip(f"{dist} is not installed (pip install '{dist}'; it is in the 'test' extra)")
+        return f"{dist} is not installed (pip install '{dist}'; it is in the 'test' extra)"
     proc = subprocess.run([sys.executable, "-c", f"import {module}"], capture_output=True, text=True, timeout=60)
     if proc.returncode != 0:
         last = (proc.stderr.strip().splitlines() or ["?"])[-1]
-        pytest.skip(f"{dist} {version} is installed but 'import {module}' fails here: {last}"
-                    + (" (Debian package libtbb12 provides libtbb.so.12)" if "libtbb" in last else ""))
-    return version
+        return (f"{dist} {version} is installed but 'import {module}' fails here: {last}"
+                + (" (Debian package libtbb12 provides libtbb.so.12)" if "libtbb" in last else ""))
+    return None
+
+
+def _package(dist: str, module: str) -> None:
+    """Skip, naming package, version and why, unless the master package imports in a child process."""
+    why = _missing(dist, module)
+    if why:
+        pytest.skip(why)
 
 
 def run_master(master: str, fmus: dict[str, Path], seconds: float, read: list[str], connect=()) -> tuple[dict, str]:
@@ -147,10 +156,12 @@ def lockstep_distance_m():
     return float(report["distance_m"])
 
 
-def _fmpy_reference(path: Path, names: list[str], seconds: float = RUN_S) -> dict:
+@functools.lru_cache(maxsize=None)
+def _fmpy_reference(path: Path, names: tuple[str, ...], seconds: float = RUN_S) -> dict:
+    """The last values of `names` when fmpy runs the FMU alone with the same step."""
     from fmpy import simulate_fmu
 
-    res = simulate_fmu(str(path), stop_time=seconds, output_interval=STEP_S, step_size=STEP_S, output=names)
+    res = simulate_fmu(str(path), stop_time=seconds, output_interval=STEP_S, step_size=STEP_S, output=list(names))
     return {n: float(res[n][-1]) for n in names}
 
 
@@ -180,7 +191,7 @@ def _check_alone(master: str, fmus, kind: str, version: int):
     names = CPG_READ if kind == "cpg" else PLANT_READ
     got, err = run_master(master, {kind: fmus[kind, version]}, RUN_S, [f"{kind}::{n}" for n in names])
     assert math.isclose(got["time_s"], RUN_S, abs_tol=1e-6)
-    ref = _fmpy_reference(fmus[kind, version], names)
+    ref = _fmpy_reference(fmus[kind, version], tuple(names))
     for n in names:                   # the same binary, the same steps: the same values as through fmpy
         assert got[f"{kind}::{n}"] == pytest.approx(ref[n], abs=1e-9), n
     if kind == "cpg":
