@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from bus.clock import NS_PER_S, now_ns
-from bus.config import Config, ConfigError, load_config, parse_override
+from bus.config import Config, load_config, parse_override
 
 ROLES = ("supervisor", "plant", "controller")
 TRANSPORTS = ("zenoh", "can")

@@ -22,7 +22,6 @@ cyclictest itself never woke for (a host that stalls it for tens of ms).
 from __future__ import annotations
 
 import ctypes
-import os
 import shutil
 import signal
 import subprocess
