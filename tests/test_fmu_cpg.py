@@ -386,3 +386,13 @@ def test_null_and_foreign_instance_pointers_are_refused_without_crash(cpg_fmus):
         assert lib.fmi2GetReal(ptr, None, 0, None) == 3
         lib.fmi2FreeInstance(ptr)                        # ignored
     assert lib.fmi2Instantiate(b"x", 1, b"{guid}", b"", None, 0, 0) is None   # no callbacks: refused
+
+
+def test_build_takes_calibrations_and_ignores_undriven_servos(tmp_path):
+    cals = [ServoCalibration(name="left_knee", centre_us=1550.0, sign=-1),
+            ServoCalibration(name="left_ankle", centre_us=1600.0)]           # no joint drives the ankle
+    fmu = build_cpg_fmu(None, 3, tmp_path, calibrations=cals)
+    start = {v.name: v.start for v in read_model_description(str(fmu)).modelVariables}
+    assert float(start["servo.left_knee.centre_us"]) == 1550.0 and int(start["servo.left_knee.sign"]) == -1
+    assert float(start["servo.right_knee.centre_us"]) == 1500.0            # default calibration
+    assert not any("ankle" in n for n in start)

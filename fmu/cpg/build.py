@@ -81,10 +81,8 @@ def cpg_variables(params: NetworkParams, calibrations: Sequence[ServoCalibration
     servos = [params.servo_map[j].servo for j in joints]
     if len(set(servos)) != len(servos):
         raise BuildError(f"servo_map drives one servo from several joints: {dict(zip(joints, servos))}")
+    # servos no joint drives (e.g. locked ankles of a 6-servo config) get no output: the plant holds its own start
     cals = {c.name: c for c in (calibrations or ())}
-    unknown = sorted(set(cals) - set(servos))
-    if unknown:
-        raise BuildError(f"calibrations for servos the network does not drive: {unknown}; driven: {servos}")
     cal = [cals.get(s) or ServoCalibration(name=s) for s in servos]
     lay = Layout(len(topo.neurons), len(net.gene_names), len(joints))
     vr = lay.vr
@@ -200,8 +198,11 @@ def model_header(params: NetworkParams, variables: list[Variable], lay: Layout) 
 def build_cpg_fmu(params_path_or_obj=None, fmi_version: int = 2, out_dir: str | Path = ".",
                   calibrations: Sequence[ServoCalibration] | None = None) -> Path:
     """Build SpikingCPG.fmu (FMI 2.0 or 3.0 co-simulation) into out_dir from a parameter file path, a
-    controller.params.NetworkParams, or None (the bundled gait); returns the .fmu path. Raises BuildError
-    (or controller.params.ParamsError for a bad parameter file) naming what is wrong."""
+    controller.params.NetworkParams, or None (the bundled gait); returns the .fmu path.
+
+    calibrations: start values of the servo calibration parameters (e.g. bus.config Config.servos); a driven
+    servo without one gets ServoCalibration's defaults, calibrations of servos no joint drives are ignored.
+    Raises BuildError (or controller.params.ParamsError for a bad parameter file) naming what is wrong."""
     if fmi_version not in (2, 3):
         raise BuildError(f"fmi_version = {fmi_version!r}: allowed 2 or 3")
     params = _load(params_path_or_obj)
