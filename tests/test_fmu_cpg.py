@@ -396,3 +396,19 @@ def test_build_takes_calibrations_and_ignores_undriven_servos(tmp_path):
     assert float(start["servo.left_knee.centre_us"]) == 1550.0 and int(start["servo.left_knee.sign"]) == -1
     assert float(start["servo.right_knee.centre_us"]) == 1500.0            # default calibration
     assert not any("ankle" in n for n in start)
+
+
+def test_another_topology_compiles_and_matches(tmp_path):
+    """The network's shape comes from the parameter file: Lewis's 12-neuron topology, default genes."""
+    from controller.network import Network, load_topology
+    from controller.params import NetworkParams, default_servo_map
+
+    topo = load_topology("lewis12")
+    params = NetworkParams(topology=topo, genes=Network(topo).default_genes, t_reset_s=0.5, topology_ref="lewis12",
+                           servo_map=default_servo_map(topo))
+    s = Slave(build_cpg_fmu(params, 2, tmp_path))
+    assert sum(n.startswith("neuron.") and n.endswith(".spike_count") for n in s.vr) == len(topo.neurons)
+    s.start()
+    worst_t, n, worst_map, _, _ = _run_both(s, params, seconds=2.0)
+    s.free()
+    assert n > 50 and worst_t < 1e-9 and worst_map == 0.0
