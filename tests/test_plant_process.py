@@ -265,7 +265,7 @@ def test_sigterm_before_any_command_exits_0_with_a_summary() -> None:
 
 @pytest.mark.parametrize("args,names", [
     (["--plant", "foo"], "--plant"),
-    (["--plant", "fmu:/nonexistent/redbot.fmu"], "issue 5"),
+    (["--plant", "fmu:/nonexistent/redbot.fmu"], "no such file"),
     (["--root", "sideways"], "--root"),
     (["-o", "plant.physics_dt_s=5"], "plant.physics_dt_s"),
     (["-o", 'plant.safe_state="floppy"'], "plant.safe_state"),
