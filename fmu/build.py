@@ -25,7 +25,7 @@ import subprocess
 import tempfile
 import uuid
 import zipfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Literal, Sequence
 from xml.sax.saxutils import quoteattr
@@ -113,18 +113,6 @@ class CoSimOptions:
     can_handle_variable_step: bool = True
     can_be_instantiated_only_once_per_process: bool = False
     can_get_and_set_state: bool = False
-
-
-@dataclass
-class BuildInfo:
-    """What build_fmu produced (also stored on the returned path's sibling JSON by callers if they wish)."""
-
-    fmu_path: Path
-    fmi_version: int
-    model_name: str
-    instantiation_token: str
-    binary: str                          # path inside the archive
-    files: list[str] = field(default_factory=list)
 
 
 def fmi_include_dir() -> Path:
