@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 
@@ -53,6 +54,29 @@ class PredictStats:
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
+
+
+@numba.njit(cache=True)
+def _train_kernel(slots, target, w, f, alpha, credit_assigned):
+    """One ordered pass of the update rule (module docstring) over pre-addressed samples, in place."""
+    n, c = slots.shape
+    for i in range(n):
+        y = 0.0
+        for k in range(c):
+            y += w[slots[i, k]]
+        e = target[i] - y
+        if credit_assigned:
+            total = 0.0
+            for k in range(c):
+                total += 1.0 / (f[slots[i, k]] + 1.0)
+            for k in range(c):
+                s = slots[i, k]
+                w[s] += alpha * e * (1.0 / (f[s] + 1.0)) / total
+        else:
+            for k in range(c):
+                w[slots[i, k]] += alpha * e / c
+        for k in range(c):
+            f[slots[i, k]] += 1.0
 
 
 class Cmac:
@@ -129,18 +153,9 @@ class Cmac:
         target = np.asarray(target, dtype=np.float64).ravel()
         if target.size != slots.shape[0]:
             raise ValueError(f"cmac targets: expected {slots.shape[0]} values, got {target.size}")
-        w, f, alpha = self._w, self._f, self.config.alpha
-        C = self.config.n_tilings
-        ca = self.config.credit_assigned
-        for n in range(slots.shape[0]):
-            s = slots[n]
-            e = target[n] - w[s].sum()
-            if ca:
-                credit = 1.0 / (f[s] + 1.0)
-                w[s] += alpha * e * credit / credit.sum()
-            else:
-                w[s] += alpha * e / C
-            f[s] += 1.0
+        if slots.size and slots.min() < 0:
+            raise ValueError("cmac train_slots: slots must come from address(x, create=True)")
+        _train_kernel(slots, target, self._w, self._f, float(self.config.alpha), bool(self.config.credit_assigned))
 
     def predict(self, x: np.ndarray) -> tuple[np.ndarray, PredictStats]:
         """Outputs (n,) and the counts of untrained cells and out-of-range inputs."""

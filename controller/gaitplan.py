@@ -166,6 +166,7 @@ class HipPlan:
         return x, self.z(t, nu)
 
 
+@lru_cache(maxsize=64)
 def hip_plan(p: GaitParams) -> HipPlan:
     """Hip x through (0, xed), (Td, Ds - xsd), (Tc, Ds + xed); z through Hhmin at mid DS and Hhmax at mid SS."""
     t_x = np.array([0.0, p.td_s, p.tc_s])

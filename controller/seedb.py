@@ -83,8 +83,9 @@ class SeedBConfig:
             raise SeedBError(f"tol_deg must be > 0, got {self.tol_deg!r}")
 
     def ring_params(self) -> rg.RingParams:
+        """The ring, re-timed so its period is the gait cycle 2 Tc (H10's default already is, for Tc = 1 s)."""
         rp = rg.RingParams() if self.ring is None else self.ring
-        if self.ring is None and not math.isclose(self.gait.cycle_s, mk.DEFAULT_PERIOD_S, rel_tol=1e-12):
+        if self.ring is not None or not math.isclose(self.gait.cycle_s, mk.DEFAULT_PERIOD_S, rel_tol=1e-12):
             rp = rg.ring_period_for(rp, self.gait.cycle_s)
         return rp
 
@@ -320,11 +321,12 @@ def _ring_start(rp: rg.RingParams, seed: int) -> np.ndarray:
 
 def run(config: SeedBConfig = SeedBConfig()) -> SeedBResult:
     """The whole seed B pipeline. Raises SeedBError (oscillation condition) or InfeasiblePlan (gait)."""
-    rp = config.ring_params()
-    verdict = st.check_oscillation(rp.osc)
-    analysis = st.analyse(rp.osc)
+    osc = (rg.RingParams() if config.ring is None else config.ring).osc
+    verdict = st.check_oscillation(osc)            # the class does not depend on the time scale
     if not verdict.ok:
         raise SeedBError(f"the oscillator does not oscillate: {verdict.why}")
+    rp = config.ring_params()
+    analysis = st.analyse(rp.osc)
     cycle = st.find_limit_cycle(rp.osc, seed=config.seed)
     grid = grid_search(config.gait, config.grid_n, N_CYCLE, config.convention, config.include_inertia,
                        config.grid_refine)

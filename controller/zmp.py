@@ -173,16 +173,19 @@ class GridResult:
 
 
 def _grid(p: GaitParams, xed: np.ndarray, xsd: np.ndarray, t: np.ndarray, convention: str,
-          include_inertia: bool) -> np.ndarray:
+          include_inertia: bool) -> tuple[np.ndarray, str]:
     margin = np.full((xed.size, xsd.size), -np.inf)
+    example = ""
     for i, xe in enumerate(xed):
         for j, xs in enumerate(xsd):
             try:
                 g = plan_gait(p.with_hip(xe, xs), t)
-            except InfeasiblePlan:
+            except InfeasiblePlan as e:
+                if not example or (i, j) == (xed.size // 2, xsd.size // 2):
+                    example = f"at xed = {xe:.4f} m, xsd = {xs:.4f} m: {e}"
                 continue
             margin[i, j] = zmp_report(g, convention, include_inertia).margin_m
-    return margin
+    return margin, example
 
 
 def grid_search(p: GaitParams, n: int = 25, n_samples: int = 301, convention: str = "guarded",
@@ -194,10 +197,10 @@ def grid_search(p: GaitParams, n: int = 25, n_samples: int = 301, convention: st
         raise ValueError(f"grid size n must be >= 2, got {n}")
     vals = np.linspace(0.0, 0.5 * p.ds_m, n + 2)[1:-1]
     t = cycle_times(p, n_samples)
-    margin = _grid(p, vals, vals, t, convention, include_inertia)
+    margin, example = _grid(p, vals, vals, t, convention, include_inertia)
     n_bad = int(np.sum(~np.isfinite(margin)))
     if n_bad == margin.size:
-        raise InfeasiblePlan("every (xed, xsd) on the grid is kinematically infeasible for these gait parameters")
+        raise InfeasiblePlan(f"every (xed, xsd) on the grid is kinematically infeasible, e.g. {example}")
     i, j = np.unravel_index(int(np.argmax(margin)), margin.shape)
     best_xe, best_xs, best = vals[i], vals[j], float(margin[i, j])
     coarse = best
@@ -205,7 +208,7 @@ def grid_search(p: GaitParams, n: int = 25, n_samples: int = 301, convention: st
         step = vals[1] - vals[0]
         fe = np.linspace(max(vals[i] - step, 0.5 * step), vals[i] + step, refine)
         fs = np.linspace(max(vals[j] - step, 0.5 * step), vals[j] + step, refine)
-        fine = _grid(p, fe, fs, t, convention, include_inertia)
+        fine, _ = _grid(p, fe, fs, t, convention, include_inertia)
         a, b = np.unravel_index(int(np.argmax(fine)), fine.shape)
         if fine[a, b] > best:
             best_xe, best_xs, best = fe[a], fs[b], float(fine[a, b])

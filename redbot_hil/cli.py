@@ -15,6 +15,7 @@ from bus.config import ConfigError
 # Modules that add subcommands; each exposes register(subparsers).
 SUBCOMMAND_MODULES = (
     "controller.cli",
+    "controller.seedb_cli",
     "bus.cli",
     "plant.cli",
     "supervisor.cli",
