@@ -4,7 +4,9 @@
                                                time namespace (+ hostname, for people)
     announce(session, robot_id, role)          liveliness token redbot/<id>/host/<role>/<boot>/<timens>/<host>
                                                (keep the returned token alive; undeclared on close)
-    peer_clocks(session, robot_id, timeout_s)  {role: ClockId} of the roles announced now
+    peer_clocks(session, robot_id, timeout_s)  {role: [ClockId]} of the roles announced now
+    ClockWatcher(session, robot_id)            every clock announced since it started (also of
+                                               roles gone since): .clocks() -> {role: [ClockId]}
     latency_validity(own, peers) -> dict       which latency figures the supervisor may report
 
 Why: every role stamps frames with its CLOCK_MONOTONIC (bus.clock). Two stamps are comparable
@@ -113,3 +115,35 @@ def latency_validity(own: ClockId, peers: dict[str, list[ClockId]]) -> dict:
         text = ("one-way latency only where the sender shares the supervisor's clock (controller: "
                 f"{ctrl}, plant: {plant}); loop latency from the controller's own report (its clock) is always valid")
     return {"controller": ctrl, "plant": plant, "valid": valid, "latency_clock": text}
+
+
+class ClockWatcher:
+    """Liveliness subscriber (with history) that remembers every announced clock of the robot,
+    so a report written after a role stopped still knows where it ran."""
+
+    def __init__(self, session, robot_id: int):
+        import threading
+
+        self._lock = threading.Lock()
+        self._seen: dict[str, list[ClockId]] = {}
+        self._sub = session.liveliness().declare_subscriber(f"redbot/{int(robot_id)}/{HOST_TOPIC}/**", self._on,
+                                                            history=True)
+
+    def _on(self, sample) -> None:
+        parsed = parse_key(sample.key_expr)
+        if parsed is None:
+            return
+        role, cid = parsed
+        with self._lock:
+            if cid not in self._seen.setdefault(role, []):
+                self._seen[role].append(cid)
+
+    def clocks(self) -> dict[str, list[ClockId]]:
+        with self._lock:
+            return {k: list(v) for k, v in self._seen.items()}
+
+    def close(self) -> None:
+        try:
+            self._sub.undeclare()
+        except Exception:  # the session may already be closed
+            pass

@@ -92,3 +92,21 @@ def test_announcement_keys_round_trip_and_bad_role_is_refused():
     assert hosts.parse_key("redbot/3/servo/cmd") is None
     with pytest.raises(ValueError, match="allowed"):
         hosts.announce(None, 1, "intruder")
+
+
+def test_watcher_remembers_a_role_after_its_token_is_gone(listener):
+    s, ep, procs = listener
+    watcher = hosts.ClockWatcher(s, 1)
+    p = _announcer(ep, "plant", [])
+    procs.append(p)
+    p.stdout.readline()
+    deadline = time.monotonic() + 10
+    while "plant" not in watcher.clocks() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    p.stdin.write("\n")
+    p.stdin.flush()
+    p.wait(10)
+    time.sleep(0.3)
+    assert hosts.peer_clocks(s, 1, timeout_s=0.5).get("plant") is None  # gone now
+    assert watcher.clocks()["plant"] == [hosts.clock_id()]  # but remembered, with this host's clock
+    watcher.close()
