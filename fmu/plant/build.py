@@ -92,7 +92,7 @@ def plant_variables(fmi_version: int, config=None) -> list[Variable]:
     v.append(Variable("inputs_rejected", vr["VR_INPUTS_REJECTED"], "output", "discrete", "Integer",
                       description="values a setter refused (not finite, out of range)"))
     v.append(Variable("physics_dt_s", vr["VR_PHYSICS_DT_S"], "parameter", "fixed", start=cfg.plant.physics_dt_s, unit="s",
-                      min=1e-5, max=0.01, description="MuJoCo step; every communication step is a whole multiple of it"))
+                      max=0.01, description="MuJoCo step; every communication step is a whole multiple of it"))
     v.append(Variable("root", vr["VR_ROOT"], "parameter", "fixed", "Integer", start=0 if cfg.plant.root == "boom" else 1,
                       min=0, max=1, description="0 boom (torso pitch held), 1 free planar"))
     v.append(Variable("ankles_driven", vr["VR_ANKLES_DRIVEN"], "parameter", "fixed", "Boolean", start=False,

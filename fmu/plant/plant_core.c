@@ -205,7 +205,8 @@ int core_do_step(PlantCore *c, double t_s, double h_s) {
     if (!(k >= 1.0) || fabs(ratio - k) > 1e-6)
         return ERR(c, "communicationStepSize = %.17g s: must be a positive whole multiple of the physics step %g s", h_s, dt);
     double now = c->start_time_s + plant_time(c);
-    if (!isfinite(t_s) || fabs(t_s - now) > 1e-6 * dt + 1e-12 * fabs(now))
+    /* a master that skips or repeats a step is off by >= one physics step; float drift of a summed time is far less */
+    if (!isfinite(t_s) || fabs(t_s - now) > 0.01 * dt)
         return ERR(c, "currentCommunicationPoint = %.17g s, but the FMU is at %.17g s", t_s, now);
     long long n = (long long)k;
     ServoArray *s = c->servos;
