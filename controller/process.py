@@ -4,8 +4,8 @@ Real time: `bus.clock.Deadlines(1 / tick_hz)`; every tick: record the lateness (
 4 ticks), step the network (a command on the last tick of each command period), drain received
 frames with recv(0) (never blocks a tick), poll the re-configuration worker; STATUS_CONTROLLER at
 10 Hz. A stall of more than STALL_PERIODS periods skips the deadlines already past (each counted
-missed) instead of running a burst of late ticks and commands, but steps the network through them
-without I/O (up to MAX_CATCH_UP_S): measured on this loaded host, skipping without the catch-up lost
+missed, with its lateness in TICK_TIMING) instead of running a burst of late ticks and commands, but
+steps the network through them without I/O (up to MAX_CATCH_UP_S): measured on this loaded host, skipping without the catch-up lost
 ~15 % of the network's time and the plant walked at 1.85 Hz with 2.0 Hz params. The plant may disappear and come back (kill -9
 and restart): the loop keeps ticking and sending, and the report counts the feedback gaps.
 
@@ -177,27 +177,42 @@ class ControllerProcess:
             self._lost_at_ns = t_ns
             self.loop_lost += 1
 
+    def _catch_up(self, dl: Deadlines, max_ticks: int) -> None:
+        """After a stall: the deadlines already past are stepped at once without I/O (up to max_ticks,
+        the rest only counted), each with its lateness, so TICK_TIMING still covers every tick."""
+        first = dl.deadline_ns
+        lost = dl.skip_missed()
+        n = min(lost, max_ticks)
+        t = now_ns()
+        core, hist, period = self.core, self.lateness, dl.period_ns
+        for j in range(n):
+            late = t - (first + j * period)
+            core.record_lateness(late)
+            hist.add(late)
+        core.catch_up(n)
+        core.count_missed(lost - n)
+
     def run_realtime(self) -> None:
         core, reconf = self.core, self.reconf
         dl = Deadlines(self.period_s, spin_s=self.spin_us * 1e-6)
         stall_ns = STALL_PERIODS * dl.period_ns
         max_catch_up = int(MAX_CATCH_UP_S / self.period_s)
         status_every = status_every_ticks(self.tick_hz)
+        next_status = status_every
         end_ns = None if self.seconds is None else dl.start_ns + int(self.seconds * NS_PER_S)
         hist = self.lateness
         while not self.stop:
             late = dl.wait()
-            if late > stall_ns:
-                lost = dl.skip_missed()
-                core.count_missed(lost)
-                core.catch_up(min(lost, max_catch_up))
             core.record_lateness(late)
             hist.add(late)
             core.tick()
+            if late > stall_ns:
+                self._catch_up(dl, max_catch_up)
             self._drain()
             if reconf is not None:
                 reconf.poll()
-            if core.counters.ticks % status_every == 0:
+            if core.counters.ticks >= next_status:
+                next_status = core.counters.ticks + status_every
                 core.send_status()
                 t = now_ns()
                 self._watch_loop(t)

@@ -160,7 +160,7 @@ def test_realtime_commands_status_and_timing_on_the_bus_then_sigterm_exits_0(pro
     assert status[-1].state == ProcessState.STOPPING and status[-2].state == ProcessState.RUNNING, status[-3:]
     rep = report_of(out)
     assert rep["commands"] + rep["commands_skipped"] == rep["ticks"] // 20
-    assert rep["tick_lateness_us"]["n"] == rep["ticks"] - rep["caught_up"]
+    assert rep["tick_lateness_us"]["n"] == rep["ticks"] == rep["timing_frames"] * 4 + rep["ticks"] % 4
 
 
 @pytest.mark.parametrize("content, what", [(None, "cannot read"), ("{not json", "not valid JSON"),
