@@ -15,7 +15,7 @@ same shifted by Tc and Ds.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 from functools import lru_cache
 
 import numpy as np
@@ -238,7 +238,6 @@ class Gait:
     ankle_xz: np.ndarray               # (2 legs, 2, n)
     foot_pitch_rad: np.ndarray         # (2 legs, n)
     angles_rad: np.ndarray             # (6, n)
-    extra: dict = field(default_factory=dict, compare=False)
 
 
 def plan_gait(p: GaitParams, t_s) -> Gait:

@@ -1,6 +1,6 @@
 """Seed B pipeline (Lu & Tian 2015): oscillator analysis -> six-CPG ring -> gait plan + xed/xsd grid search ->
-six parallel CA-CMACs (ring output, its derivative) -> planned angles, then the gait rebuilt from the CMAC angles
-and its ZMP. Pure computation; `run(config)` returns a SeedBResult whose `summary()` is the CLI's JSON.
+six parallel CA-CMACs (one per joint, 2-D input from that joint's oscillator, see CMAC_INPUTS) -> planned angles,
+then the gait rebuilt from the CMAC angles and its ZMP. Pure computation; `run(config)` returns a SeedBResult whose `summary()` is the CLI's JSON.
 
 Sampling: one gait cycle 2 Tc = 301 planned samples (end excluded, so sample i and i + 301 share a phase). The
 ring runs at its own measured period T_ring (H10 tunes it to 2 Tc) and is sampled at T_ring / 301, so its 602
@@ -74,6 +74,8 @@ class SeedBConfig:
             raise SeedBError(f"convention must be one of {', '.join(CONVENTIONS)}, got {self.convention!r}")
         if not (isinstance(self.epochs, int) and 1 <= self.epochs <= 10000):
             raise SeedBError(f"epochs must be an integer in 1..10000, got {self.epochs!r}")
+        if not (isinstance(self.seed, int) and 0 <= self.seed < 2**32):
+            raise SeedBError(f"seed must be an integer in 0..2**32-1, got {self.seed!r}")
         if self.cmac_input not in CMAC_INPUTS:
             raise SeedBError(f"cmac_input must be one of {', '.join(CMAC_INPUTS)}, got {self.cmac_input!r}")
         if not (isinstance(self.learned_harmonics, int) and 0 <= self.learned_harmonics < N_CYCLE // 2):

@@ -102,6 +102,7 @@ def test_cli_json(capsys):
     (["--osc", "gamma=1"], ["--osc", "KEY one of"]),
     (["--gait", "hhmin_m=0.95", "--gait", "hhmax_m=0.97", "--grid", "3", "--refine", "0"], ["knee", "t = "]),
     (["--epochs", "0"], ["epochs"]),
+    (["--seed", "-1"], ["seed"]),
 ])
 def test_cli_bad_input_exit_2(capsys, argv, words):
     assert main(["seedb", *argv]) == 2
