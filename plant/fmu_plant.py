@@ -249,6 +249,7 @@ class FmuPlant(Plant):
         self._pending_pulses = np.zeros(self.n)
         self._pending_valid = np.zeros(self.n, dtype=bool)
         self._force = 0
+        self._sent_force = False   # a force_safe went out with the last doStep: clear it with the next one
         self._state = self._read_state()
         return self._state
 
@@ -308,8 +309,6 @@ class FmuPlant(Plant):
         self._steps += steps_for(dt_s, self.physics_dt_s)
         self._state = self._read_state()
         return self._state
-
-    _sent_force = False
 
     def _nv(self, n: int) -> tuple:
         return () if self.fmi_version == 2 else (n,)
