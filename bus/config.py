@@ -91,6 +91,9 @@ class ControllerConfig(_Model):
     command_hz: float = Field(50.0, gt=0.0, le=1000.0)
     params: str | None = None
     sched_fifo: bool = False
+    # Which CPG drives the joints: "ifa" = seed A's spiking network (params file, four servos), "matsuoka" =
+    # seed B's Matsuoka ring + CA-CMACs (controller/matsuoka_source.py), which drives the ankles too (six servos).
+    cpg: Literal["ifa", "matsuoka"] = "ifa"
 
     @model_validator(mode="after")
     def _command_divides_tick(self) -> "ControllerConfig":

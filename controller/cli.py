@@ -144,6 +144,9 @@ def _register_controller(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--spin-us", type=float, metavar="US", help="busy-wait this long before each deadline (default 200)")
     p.add_argument("--blend-s", type=float, metavar="S", help="cross-fade length of a live network swap (default 0.3)")
     p.add_argument("--no-reconfig", action="store_true", help="do not start the re-configuration worker")
+    p.add_argument("--cpg", choices=("ifa", "matsuoka"),
+                   help="ifa: seed A's spiking network (--params); matsuoka: seed B's ring + CA-CMACs, trained at "
+                        "start-up, six servos (run the plant with --ankles); default controller.cpg (ifa)")
     p.set_defaults(func=run_controller)
 
 
@@ -171,24 +174,50 @@ def run_controller(args: argparse.Namespace) -> int:
     from controller.params import ParamsError, load_params
     from controller.process import SPIN_US_DEFAULT, ControllerProcess, resolve_params_path
 
+    if getattr(args, "cpg", None) is not None:
+        args.overrides = [*args.overrides, f'controller.cpg="{args.cpg}"']
     cfg = config_from_args(args)
     for name, low, high in (("seconds", 0.0, 1e9), ("spin_us", 0.0, 100_000.0), ("blend_s", 0.0, 60.0)):
         v = getattr(args, name)
         if v is not None and not (low <= v <= high and (v > 0 or name == "spin_us")):
             raise UsageError(f"--{name.replace('_', '-')} {v}: must be {'>= 0' if name == 'spin_us' else '> 0'} "
                              f"and at most {high:g}")
-    path = resolve_params_path(cfg, args.params)
-    try:
-        params = load_params(path)
-    except ParamsError as e:
-        raise UsageError(str(e)) from None
+    if cfg.controller.cpg == "matsuoka":
+        params, extra = None, _matsuoka_source(cfg, args)
+    else:
+        path = resolve_params_path(cfg, args.params)
+        try:
+            params = load_params(path)
+        except ParamsError as e:
+            raise UsageError(str(e)) from None
+        extra = {}
     try:
         proc = ControllerProcess(cfg, params, seconds=args.seconds,
                                  spin_us=SPIN_US_DEFAULT if args.spin_us is None else args.spin_us,
-                                 record=args.record, blend_s=args.blend_s, reconfig=not args.no_reconfig)
+                                 record=args.record, blend_s=args.blend_s, reconfig=not args.no_reconfig, **extra)
     except (TransportError, ValueError, KeyError) as e:   # port in use, servo map vs config, bad log name
         raise UsageError(str(e).splitlines()[0] if str(e) else type(e).__name__) from None
     return proc.run(sched_fifo=args.sched_fifo or cfg.controller.sched_fifo)
+
+
+def _matsuoka_source(cfg, args: argparse.Namespace) -> dict:
+    """--cpg matsuoka: train seed B's CMACs now (timed, on stderr) -> ControllerProcess source/servo_map/servos."""
+    from redbot_hil.cli import UsageError
+
+    from controller.matsuoka_source import servo_map, six_servos, train_source
+    from controller.seedb import SeedBError
+
+    if args.params is not None:
+        raise UsageError(f"--params {args.params}: an IFA parameter file; --cpg matsuoka trains its own CMACs")
+    try:
+        source = train_source(1.0 / cfg.controller.tick_hz)
+    except (SeedBError, ValueError) as e:
+        raise UsageError(f"--cpg matsuoka: {e}") from None
+    smap, servos = servo_map(cfg.plant.root), six_servos(cfg.servos)
+    source.limits_report = source.limits(smap, servos)
+    print(f"controller: seed B CA-CMACs trained in {source.train_s:.2f} s (ring period {source.model.ring_period_s:.3f} s, "
+          f"servos {', '.join(s.name for s in servos)})", file=sys.stderr, flush=True)
+    return {"source": source, "servo_map": smap, "servos": servos}
 
 
 def run_set(args: argparse.Namespace) -> int:

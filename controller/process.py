@@ -116,7 +116,10 @@ class ControllerProcess:
     """Owns the transport, the core, the re-configuration and the loop; run() returns the exit code."""
 
     def __init__(self, cfg, params, *, seconds: float | None = None, spin_us: float = SPIN_US_DEFAULT,
-                 record: str | None = None, blend_s: float | None = None, reconfig: bool = True, out=None):
+                 record: str | None = None, blend_s: float | None = None, reconfig: bool = True, out=None,
+                 source=None, servo_map: dict | None = None, servos=None):
+        """params: the IFA network; or source (e.g. controller.matsuoka_source.MatsuokaSource) with its servo_map
+        and servos (default cfg.servos), then params is unused and there is no live re-configuration."""
         from bus.transport import open_transport
         from controller.reconfig import BLEND_S, BlendedSource, Reconfigurator, period_of
         from controller.servo_out import NetworkStepper
@@ -130,15 +133,20 @@ class ControllerProcess:
         self.tick_hz, self.command_hz = c.tick_hz, c.command_hz
         self.tpc = ticks_per_command(c.tick_hz, c.command_hz)
         self.period_s = 1.0 / c.tick_hz
-        stepper = NetworkStepper(params, dt_s=self.period_s)
-        self.source = BlendedSource(stepper, period_of(params), BLEND_S if blend_s is None else blend_s)
+        if source is None:
+            stepper = NetworkStepper(params, dt_s=self.period_s)
+            self.source = BlendedSource(stepper, period_of(params), BLEND_S if blend_s is None else blend_s)
+            servo_map = params.servo_map
+        else:
+            self.source, reconfig = source, False
         self.recorder = None
         if record:
             from bus.recording import Recorder
 
             self.recorder = Recorder(record)
         self.transport = open_transport(cfg, "controller", record_to=self.recorder)
-        self.core = ControllerCore(self.source, params.servo_map, cfg.servos, cfg.robot_id, self.tpc,
+        self.core = ControllerCore(self.source, servo_map, cfg.servos if servos is None else servos, cfg.robot_id,
+                                   self.tpc,
                                    self.transport.send, self.period_s)
         self.stop = Stop()
         self.stop.install()         # from here SIGTERM/SIGINT end the process cleanly (also during start-up)
@@ -301,6 +309,7 @@ class ControllerProcess:
             "transport": self.transport.counters.as_dict(), "sched_fifo": self.sched,
             "reconfig": None if self.reconf is None else {"worker_ready": self.reconf.worker_ready,
                                                           **self.reconf.report()},
+            "cpg": self.source.report() if hasattr(self.source, "report") else {"cpg": "ifa"},
         }
 
 

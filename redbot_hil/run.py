@@ -75,6 +75,8 @@ class RunOptions:
     ports: tuple[int, int, int] | None = None   # supervisor, plant, controller
     ready_timeout_s: float = READY_TIMEOUT_S
     extra: dict[str, list[str]] = field(default_factory=dict)   # additional flags per role
+    cpg: str | None = None                # ifa | matsuoka (default: config controller.cpg); matsuoka: plant --ankles
+    trajectory: str | None = None         # keep the plant's per-command qpos/qvel dump (.npz) here
 
 
 @dataclass
@@ -118,9 +120,14 @@ class Plan:
                 argv += ["--root", o.root]
             if self.trajectory_path is not None:
                 argv += ["--trajectory", str(self.trajectory_path)]
+            if cfg.controller.cpg == "matsuoka":
+                argv += ["--ankles"]
         elif role == "controller":
             if o.params:
                 argv += ["--params", o.params]
+            argv += ["--cpg", cfg.controller.cpg]
+            if o.root:   # the seed B servo map's hip offset depends on the root (controller/matsuoka_source.py)
+                argv += ["-o", f'plant.root="{o.root}"']
             if cfg.mode == "lockstep":
                 argv += ["--seconds", repr(float(o.seconds))]
         return argv + list(o.extra.get(role, ()))
@@ -194,7 +201,13 @@ def prepare(opts: RunOptions) -> Plan:
         if opts.root not in ("boom", "planar"):
             raise _usage(f"--root {opts.root!r}: allowed: boom, planar")
         overrides["plant.root"] = opts.root
+    if opts.cpg is not None:
+        if opts.cpg not in ("ifa", "matsuoka"):
+            raise _usage(f"--cpg {opts.cpg!r}: allowed: ifa, matsuoka")
+        overrides["controller.cpg"] = opts.cpg
     cfg = load_config(opts.config, overrides)          # ConfigError names the key
+    if cfg.controller.cpg == "matsuoka" and opts.params is not None:
+        raise _usage(f"--params {opts.params!r}: an IFA parameter file; --cpg matsuoka trains its own CMACs")
     if opts.params is not None:
         if not Path(opts.params).is_file():
             raise _usage(f"--params {opts.params!r}: file does not exist")
@@ -247,6 +260,11 @@ def prepare(opts: RunOptions) -> Plan:
     workdir = Path(tempfile.mkdtemp(prefix="redbot-run-"))
     if opts.video is not None:
         trajectory = workdir / "trajectory.npz"
+    if opts.trajectory is not None:
+        if not Path(opts.trajectory).resolve().parent.is_dir():
+            shutil.rmtree(workdir, ignore_errors=True)
+            raise _usage(f"--trajectory {opts.trajectory!r}: directory does not exist")
+        trajectory = Path(opts.trajectory).resolve()
     return Plan(opts, cfg, dict(zip(ROLES, ports)), workdir, workdir / "supervisor_report.json", trajectory, gl)
 
 
@@ -461,7 +479,8 @@ def run(opts: RunOptions, plan: Plan | None = None, progress=None) -> dict:
         loop.close()
         rep = loop.report()
     rep["run"] = {"seconds": opts.seconds, "mode": plan.config.mode, "transport": plan.config.transport.kind,
-                  "plant": opts.plant or plan.config.plant.kind, "root": plan.config.plant.root}
+                  "plant": opts.plant or plan.config.plant.kind, "root": plan.config.plant.root,
+                  "cpg": plan.config.controller.cpg}
     if opts.video and plan.trajectory_path is not None:
         from supervisor.video import render_gif
 

@@ -41,6 +41,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--baseline", action="store_true", help="run cyclictest in the same window, print beside ours")
     p.add_argument("--viewer", action="store_true", help="open MuJoCo's viewer (needs a display)")
     p.add_argument("--video", metavar="FILE.gif", help="render the run offscreen (needs an EGL/OSMesa GL backend)")
+    p.add_argument("--cpg", metavar="ifa|matsuoka",
+                   help="controller CPG: ifa (seed A, default) or matsuoka (seed B, ankles driven: plant --ankles)")
+    p.add_argument("--trajectory", metavar="FILE.npz", help="keep the plant's per-command qpos/qvel/time dump here")
     p.add_argument("--ready-timeout", type=float, default=None, metavar="S", help="wait this long for each READY (60)")
     p.set_defaults(func=run_command)
 
@@ -51,6 +54,7 @@ def run_command(args: argparse.Namespace) -> int:
     opts = RunOptions(seconds=args.seconds, transport=args.transport, plant=args.plant, mode=args.mode,
                       params=args.params, config=args.config, overrides=list(args.overrides), plot=args.plot,
                       baseline=args.baseline, viewer=args.viewer, video=args.video, root=args.root, ports=args.ports,
+                      cpg=args.cpg, trajectory=args.trajectory,
                       ready_timeout_s=READY_TIMEOUT_S if args.ready_timeout is None else args.ready_timeout)
     plan = prepare(opts)
 
