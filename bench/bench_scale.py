@@ -1,8 +1,8 @@
 """How the cost grows with the number of robots on one Zenoh router on this machine.
 
-For N = 1, 5, 10, 20: one `redbot-hil router` on a free loopback port; per robot id 1..N a
-plant and a controller (real time, 1 kHz ticks, 50 Hz commands), all Zenoh clients of the
-router. Plants first, then the controllers, each controller running --seconds S of wall time
+For N = 1, 5, 10, 20: one `redbot-hil router` on a free loopback port; per robot a plant and a
+controller (real time, 1 kHz ticks, 50 Hz commands), all Zenoh clients of the router. Robot ids
+are 1..15 (4 bits, bus/ids.py): robots 16.. run in the Zenoh namespace `fleet1` (robot_args). Plants first, then the controllers, each controller running --seconds S of wall time
 and reporting at its end (its own clock: tick lateness, missed ticks, loop latency = its command
 send -> the answering feedback's arrival). Printed per N: missed ticks (share of all ticks),
 loop latency p50 / p99 (median over the robots of each robot's figure, and the worst robot),
@@ -40,9 +40,17 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def _die_with_parent() -> None:
+    """Child: get SIGKILL when the bench dies, so no role outlives it."""
+    import ctypes
+
+    ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+
+
 class Proc:
     def __init__(self, argv: list[str]):
-        self.p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+        self.p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                                  preexec_fn=_die_with_parent)
         self.out: list[str] = []
         self.err: list[str] = []
         self.ready_at: float | None = None
@@ -75,7 +83,22 @@ def wait_ready(procs: list[Proc], deadline: float, what: str) -> None:
         time.sleep(0.05)
 
 
+def robot_args(index: int, tmp: Path) -> list[str]:
+    """Robot `index` (0-based): id 1..15 (the 4-bit id of the CAN layout, bus/ids.py); beyond 15
+    robots a Zenoh namespace per fleet of 15 ("fleet1/redbot/1/..."), set by a zenoh_config file."""
+    fleet, rid = divmod(index, 15)
+    args = ["--robot-id", str(rid + 1)]
+    if fleet:
+        zcfg = tmp / f"fleet{fleet}.json5"
+        zcfg.write_text(json.dumps({"namespace": f"fleet{fleet}"}))
+        args += ["-o", f"transport.zenoh.zenoh_config={json.dumps(str(zcfg))}"]
+    return args
+
+
 def run_n(n: int, seconds: float, spin_us: int | None, budget_s: float) -> dict:
+    import tempfile
+
+    tmp = Path(tempfile.mkdtemp(prefix="bench_scale_"))
     port = free_port()
     ep = f"tcp/127.0.0.1:{port}"
     deadline = time.monotonic() + budget_s
@@ -85,13 +108,13 @@ def run_n(n: int, seconds: float, spin_us: int | None, budget_s: float) -> dict:
         router = Proc([PY, "-m", "redbot_hil", "router", "--listen", ep])
         procs.append(router)
         wait_ready([router], deadline, "router")
-        plants = [Proc([PY, "-m", "plant", "--robot-id", str(i), *client]) for i in range(1, n + 1)]
+        plants = [Proc([PY, "-m", "plant", *robot_args(i, tmp), *client]) for i in range(n)]
         procs += plants
         wait_ready(plants, deadline, "plants")
         t0 = time.monotonic()
         spin = [] if spin_us is None else ["--spin-us", str(spin_us)]
-        ctrls = [Proc([PY, "-m", "controller", "--robot-id", str(i), *client, "--seconds", str(seconds),
-                       "--no-reconfig", *spin]) for i in range(1, n + 1)]
+        ctrls = [Proc([PY, "-m", "controller", *robot_args(i, tmp), *client, "--seconds", str(seconds),
+                       "--no-reconfig", *spin]) for i in range(n)]
         procs += ctrls
         wait_ready(ctrls, deadline, "controllers")
         spread = max(c.ready_at for c in ctrls) - min(c.ready_at for c in ctrls)
@@ -109,7 +132,7 @@ def run_n(n: int, seconds: float, spin_us: int | None, budget_s: float) -> dict:
     finally:
         for p in reversed(procs):
             p.end()
-    ticks = sum(r["ticks"] for r in reports)
+    ticks = sum(round(r["duration_s"] * r["tick_hz"]) for r in reports)  # deadlines due (missed counts skipped ones)
     missed = sum(r["missed_ticks"] for r in reports)
     p50 = [r["loop_latency_us"].get("p50", float("nan")) for r in reports]
     p99 = [r["loop_latency_us"].get("p99", float("nan")) for r in reports]
@@ -127,6 +150,7 @@ def main() -> int:
     ap.add_argument("--spin-us", type=int, default=None)
     ap.add_argument("--budget-s", type=float, default=240.0)
     a = ap.parse_args()
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # run the finally blocks: end every role
     print(f"bench_scale: N = {a.n}, {a.seconds:g} s per controller, spin {'default' if a.spin_us is None else a.spin_us} us, {os.cpu_count()} CPUs, "
           f"load {os.getloadavg()[0]:.1f}", flush=True)
     rows = []
@@ -138,20 +162,20 @@ def main() -> int:
             print(f"  N={n}: abandoned: {e}", flush=True)
             continue
         r = rows[-1]
-        print(f"  N={n}: missed {r['missed']}/{r['ticks']} ticks, loop p99 {r['p99_med']:.0f} us (worst {r['p99_worst']:.0f})",
+        print(f"  N={n}: missed {r['missed']}/{r['ticks']} tick deadlines, loop p99 {r['p99_med']:.0f} us (worst {r['p99_worst']:.0f})",
               flush=True)
     if not rows:
         return 1
     base = rows[0]
     print()
-    print(f"{'N':>3} {'ticks':>8} {'missed':>8} {'missed %':>9} {'loop p50 us':>12} {'loop p99 us':>12} "
+    print(f"{'N':>3} {'deadlines':>9} {'missed':>8} {'missed %':>9} {'loop p50 us':>12} {'loop p99 us':>12} "
           f"{'worst p99':>10} {'sent':>6} {'answered':>9} {'x p99':>6} {'load':>5}")
     for r in rows:
-        print(f"{r['n']:>3} {r['ticks']:>8} {r['missed']:>8} {100 * r['missed_share']:>8.2f}% {r['p50_med']:>12.0f} "
+        print(f"{r['n']:>3} {r['ticks']:>9} {r['missed']:>8} {100 * r['missed_share']:>8.2f}% {r['p50_med']:>12.0f} "
               f"{r['p99_med']:>12.0f} {r['p99_worst']:>10.0f} {r['commands']:>6} {r['answered']:>4}/{r['expected']:<4} "
               f"{r['p99_med'] / base['p99_med']:>6.1f} {r['load']:>5.1f}")
     print(f"(x p99: median per-robot loop p99 relative to N={base['n']} in this run; answered: feedback received / "
-          f"commands due in the controllers' windows)")
+          f"commands due in the controllers' windows; missed: ticks late by more than a period or never run)")
     return 0
 
 

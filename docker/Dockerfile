@@ -5,7 +5,8 @@ ARG BASE=python:3.11-slim-bookworm
 FROM ${BASE}
 
 # MuJoCo needs no GL to simulate; rendering (run --video) is not offered in the image.
-ENV PYTHONDONTWRITEBYTECODE=1 PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
+# A venv: works on python:* images and on plain Debian (python3, python3-venv; PEP 668).
+ENV PYTHONDONTWRITEBYTECODE=1 PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1 PATH=/opt/venv/bin:$PATH
 WORKDIR /opt/redbot-hil
 COPY pyproject.toml README.md ./
 COPY bus ./bus
@@ -14,7 +15,8 @@ COPY plant ./plant
 COPY supervisor ./supervisor
 COPY fmu ./fmu
 COPY redbot_hil ./redbot_hil
-RUN pip install . \
+RUN python3 -m venv /opt/venv \
+ && pip install . \
  && useradd --create-home --uid 10001 --user-group redbot \
  && mkdir -p /data /certs && chown redbot:redbot /data
 
