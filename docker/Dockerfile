@@ -7,6 +7,9 @@ FROM ${BASE}
 # MuJoCo needs no GL to simulate; rendering (run --video) is not offered in the image.
 # A venv: works on python:* images and on plain Debian (python3, python3-venv; PEP 668).
 ENV PYTHONDONTWRITEBYTECODE=1 PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1 PATH=/opt/venv/bin:$PATH
+# Behind a TLS-intercepting proxy: --build-arg PIP_CERT=/path/in/build (mount the CA bundle with
+# `podman build -v HOSTCA:/path:ro`); unset by default.
+ARG PIP_CERT
 WORKDIR /opt/redbot-hil
 COPY pyproject.toml README.md ./
 COPY bus ./bus
@@ -21,6 +24,8 @@ RUN python3 -m venv /opt/venv \
  && mkdir -p /data /certs && chown redbot:redbot /data
 
 USER redbot
+# numba's cache=True needs a writable cache: site-packages is root's (found running the image).
+ENV NUMBA_CACHE_DIR=/home/redbot/.cache/numba MPLCONFIGDIR=/home/redbot/.cache/matplotlib
 # ROLE: which status the health check waits for (router: a session to REDBOT_CONNECT opens);
 # REDBOT_CONFIG: optional profile (e.g. /certs/plant-1.toml from `redbot-hil certs --refer-dir /certs`).
 ENV ROLE=router REDBOT_ROBOT_ID=1 REDBOT_CONNECT=tcp/127.0.0.1:7447 REDBOT_CONFIG=

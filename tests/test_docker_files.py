@@ -137,3 +137,11 @@ def test_every_path_the_dockerfile_copies_exists_in_the_context():
     for args in copies:
         for src in shlex.split(args)[:-1]:
             assert f"!{src.rstrip('/')}" in ignore or f"!{src.rstrip('/')}/**" in ignore, f"{src} excluded from the context"
+
+
+def test_podman_smoke_script_is_valid_shell_and_builds_this_dockerfile():
+    script = DOCKER / "podman-smoke.sh"
+    r = subprocess.run(["sh", "-n", str(script)], capture_output=True, text=True, timeout=10)
+    assert r.returncode == 0, r.stderr
+    text = script.read_text()
+    assert "-f docker/Dockerfile" in text and "--ignorefile docker/Dockerfile.dockerignore" in text
