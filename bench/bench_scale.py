@@ -137,8 +137,12 @@ def run_n(n: int, seconds: float, spin_us: int | None, budget_s: float) -> dict:
     p50 = [r["loop_latency_us"].get("p50", float("nan")) for r in reports]
     p99 = [r["loop_latency_us"].get("p99", float("nan")) for r in reports]
     expected = sum(round(r["duration_s"] * r["command_hz"]) for r in reports)
+    fed = sum(1 for v in p99 if v == v)  # robots whose controller got at least one answer
+    with np.errstate(all="ignore"):
+        p50_med = float(np.nanmedian(p50)) if fed else float("nan")
+        p99_med = float(np.nanmedian(p99)) if fed else float("nan")
     return {"n": n, "ticks": ticks, "missed": missed, "missed_share": missed / ticks if ticks else float("nan"),
-            "p50_med": float(np.median(p50)), "p99_med": float(np.median(p99)), "p99_worst": float(np.nanmax(p99)),
+            "fed": fed, "p50_med": p50_med, "p99_med": p99_med, "p99_worst": float(np.nanmax(p99)) if fed else float("nan"),
             "answered": sum(r["feedback"] for r in reports), "commands": sum(r["commands"] for r in reports),
             "expected": expected, "load": os.getloadavg()[0]}
 
@@ -169,12 +173,14 @@ def main() -> int:
     base = rows[0]
     print()
     print(f"{'N':>3} {'deadlines':>9} {'missed':>8} {'missed %':>9} {'loop p50 us':>12} {'loop p99 us':>12} "
-          f"{'worst p99':>10} {'sent':>6} {'answered':>9} {'x p99':>6} {'load':>5}")
+          f"{'worst p99':>10} {'fed':>5} {'sent':>6} {'answered':>11} {'x p99':>6} {'load':>5}")
     for r in rows:
         print(f"{r['n']:>3} {r['ticks']:>9} {r['missed']:>8} {100 * r['missed_share']:>8.2f}% {r['p50_med']:>12.0f} "
-              f"{r['p99_med']:>12.0f} {r['p99_worst']:>10.0f} {r['commands']:>6} {r['answered']:>4}/{r['expected']:<4} "
+              f"{r['p99_med']:>12.0f} {r['p99_worst']:>10.0f} {r['fed']:>2}/{r['n']:<2} {r['commands']:>6} "
+              f"{r['answered']:>5}/{r['expected']:<5} "
               f"{r['p99_med'] / base['p99_med']:>6.1f} {r['load']:>5.1f}")
-    print(f"(x p99: median per-robot loop p99 relative to N={base['n']} in this run; answered: feedback received / "
+    print(f"(x p99: median per-robot loop p99 (robots with answers) relative to N={base['n']} in this run; "
+          f"fed: robots whose controller got any answer; answered: feedback received / "
           f"commands due in the controllers' windows; missed: ticks late by more than a period or never run)")
     return 0
 
