@@ -47,7 +47,9 @@ def run_router(args: argparse.Namespace) -> int:
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
     if args.seconds is not None:
-        threading.Timer(args.seconds, stop.set).start()
+        timer = threading.Timer(args.seconds, stop.set)
+        timer.daemon = True  # a SIGTERM before it fires must not wait for it
+        timer.start()
 
     def ready(line: str) -> None:
         print(line, flush=True)

@@ -102,3 +102,15 @@ def test_shipped_profiles_load_and_bind_nothing_beyond_loopback(name, mode):
 def test_unknown_profile_names_the_choices():
     with pytest.raises(ValueError, match="peer, client, router"):
         profile_path("mesh")
+
+
+def test_router_seconds_ends_it_and_sigterm_does_not_wait_for_the_timer(procs, free_port):
+    timed = _start(["--listen", f"tcp/127.0.0.1:{free_port}", "--seconds", "0.5"])
+    procs.append(timed)
+    assert _ready(timed) == "READY router"
+    assert timed.wait(20) == 0
+    long = _start(["--listen", f"tcp/127.0.0.1:{free_port}", "--seconds", "3600"])
+    procs.append(long)
+    assert _ready(long) == "READY router"
+    long.send_signal(signal.SIGTERM)
+    assert long.wait(10) == 0  # would block for an hour if the --seconds timer kept the process alive
