@@ -1,24 +1,32 @@
 """Bus latency and throughput: the project's Zenoh transport vs raw UDP on 127.0.0.1, same run.
 
-Method (identical for Zenoh and UDP): ping-pong between two OS processes on this host, one
-frame in flight. The pinger stamps bus.clock.now_ns into the 8 data bytes of a command frame;
-the echo process stamps its own now_ns right after its receive call returns and sends that back
-in a feedback frame. One-way latency = echo stamp - ping stamp (one CLOCK_MONOTONIC for both
-processes); RTT/2 is printed beside it. Throughput: the sender pushes a burst as fast as it can,
-the receiver counts what arrived and over how long. python-can's `virtual` bus in one process
-(codec encode + send + recv + decode) is the floor: no sockets, no process switch.
+Method (identical for every row): ping-pong between two OS processes started the same way (this
+script re-run as the echo process), one frame in flight, the same 10-byte payload (2-byte LE
+identifier + 8 data bytes, bus.raw.to_wire; the UDP datagrams carry exactly those bytes), each
+receive with a timeout on both sides. The pinger stamps bus.clock.now_ns into the data bytes; the
+echo process stamps its own now_ns right after its receive call returns and sends that back.
+One-way latency = echo stamp - ping stamp (one CLOCK_MONOTONIC for both processes); RTT/2 is
+printed beside it. Throughput: the sender pushes a burst as fast as it can, the receiver counts
+what arrived and over how long. Floors: zenoh-python alone (plain pub/sub, FIFO channel recv()
+in the main thread, no project code) and python-can's `virtual` bus in one process (codec +
+send + recv + decode, no socket, no process switch).
 
 Also measures the Zenoh QoS / receive-path variants the transport chose between (see
-bus/zenoh_transport.py). Prints figures and the ratio to UDP (target p50 <= 1.3x); asserts nothing.
+bus/zenoh_transport.py). `--cpus 0` pins both processes of every row (UDP included) to CPU 0,
+`--cpus 0/1` the pinger to 0 and the echo to 1: on this 2-core shared host where the threads
+run decides more than any Zenoh setting (docs/transports.md). Prints figures and the ratio to
+UDP (target p50 <= 1.3x); asserts nothing.
 
-    .venv/bin/python bench/bench_bus.py            # full run (~1 min)
-    .venv/bin/python bench/bench_bus.py --n 500    # quicker
+    .venv/bin/python bench/bench_bus.py --n 300 --rounds 5             # full run (~2 min)
+    .venv/bin/python bench/bench_bus.py --n 300 --rounds 5 --cpus 0    # every row on one core
+    .venv/bin/python bench/bench_bus.py --n 300 --no-variants          # quicker
 """
 from __future__ import annotations
 
 import argparse
 import json
 import os
+import queue
 import random
 import socket
 import struct
@@ -38,6 +46,9 @@ CMD_IDS = [make_id(Function.SERVO_CMD_0 + j, ROBOT) for j in range(3)]  # one co
 END_ID = make_id(Function.ESTOP, ROBOT)  # tells the echo process to stop
 FB_ID = make_id(Function.FEEDBACK_0, ROBOT)
 STAMP = struct.Struct("<Q")
+# UDP datagrams carry exactly the Zenoh payload (bus.raw.to_wire): 2-byte LE identifier + 8 data bytes
+CMD_WIRE = [i.to_bytes(2, "little") for i in CMD_IDS]
+FB_WIRE = FB_ID.to_bytes(2, "little")
 IDLE_END_S = 1.0
 
 
@@ -85,8 +96,16 @@ def _sink(recv) -> None:
     print(json.dumps({"n": n, "first_ns": first, "last_ns": last}), flush=True)
 
 
+ECHO_CPUS = ""  # --cpus after '/': the echo process's CPUs ("" = as this process)
+
+
+def _cpu_set(text: str) -> set[int]:
+    return {int(c) for c in text.split(",")}
+
+
 def _spawn(args: list[str]) -> subprocess.Popen:
-    p = subprocess.Popen([sys.executable, __file__, *args], stdout=subprocess.PIPE, text=True,
+    pin = ["--cpus", ECHO_CPUS] if ECHO_CPUS else []
+    p = subprocess.Popen([sys.executable, __file__, *args, *pin], stdout=subprocess.PIPE, text=True,
                          env={**os.environ, "PYTHONUNBUFFERED": "1"})
     line = p.stdout.readline().strip()
     if line != "ready":
@@ -137,6 +156,126 @@ def zenoh_throughput(n: int, variant: dict) -> dict:
     return _tput(n, send_s, r)
 
 
+# ------------------------------------------------------------------ zenoh-python floor (no project code)
+def _raw_session(endpoint: str, listen: bool):
+    import zenoh
+    from bus.zenoh_transport import session_config
+
+    s = zenoh.open(session_config(listen=[endpoint] if listen else [], connect=[] if listen else [endpoint]))
+    return zenoh, s
+
+
+def raw_echo(endpoint: str, k: int = 1) -> None:
+    """Same ping-pong with plain zenoh-python: FIFO channel recv() in the main thread, no Transport."""
+    zenoh, s = _raw_session(endpoint, listen=False)
+    pub = s.declare_publisher("redbot/1/servo/state", congestion_control=zenoh.CongestionControl.BLOCK)
+    sub = s.declare_subscriber("redbot/1/servo/cmd", zenoh.handlers.FifoChannel(1024))
+    while not _matching(pub):
+        time.sleep(0.005)
+    print("ready", flush=True)
+    while (b := sub.handler.recv().payload.to_bytes())[:2] != END_ID.to_bytes(2, "little"):
+        t1 = now_ns()
+        if b[:2] == CMD_WIRE[k - 1]:
+            pub.put(FB_WIRE + STAMP.pack(t1))
+    s.close()
+
+
+def stamp_echo(endpoint: str, indirect: bool) -> None:
+    """Breakdown echo: the zenoh callback stamps when Python first sees the sample (in Zenoh's
+    receive thread, or in zenoh-python's callback thread if `indirect`), the reading thread stamps
+    when it gets it from a SimpleQueue (the project transport's hand-off); both stamps go back."""
+    zenoh, s = _raw_session(endpoint, listen=False)
+    pub = s.declare_publisher("redbot/1/servo/state", congestion_control=zenoh.CongestionControl.BLOCK)
+    q: queue.SimpleQueue = queue.SimpleQueue()
+    cb = zenoh.handlers.Callback(lambda smp: q.put((now_ns(), smp.payload.to_bytes())), indirect=indirect)
+    sub = s.declare_subscriber("redbot/1/servo/cmd", cb)
+    while not _matching(pub):
+        time.sleep(0.005)
+    print("ready", flush=True)
+    end = END_ID.to_bytes(2, "little")
+    try:
+        while (item := q.get(timeout=IDLE_END_S * 5))[1][:2] != end:
+            t_read = now_ns()
+            pub.put(FB_WIRE + STAMP.pack(item[0]) + STAMP.pack(t_read))
+    except queue.Empty:
+        pass
+    del sub
+    s.close()
+
+
+def breakdown_pingpong(n: int, indirect: bool) -> dict:
+    """Where the one-way time goes with zenoh-python: send call, until the receiver's first Python
+    instruction, until its reading thread has the sample (medians, microseconds)."""
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    zenoh, s = _raw_session(ep, listen=True)
+    pub = s.declare_publisher("redbot/1/servo/cmd", congestion_control=zenoh.CongestionControl.BLOCK)
+    sub = s.declare_subscriber("redbot/1/servo/state", zenoh.handlers.FifoChannel(1024))
+    p = _spawn(["--echo", "zenoh-stamps-indirect" if indirect else "zenoh-stamps", "--endpoint", ep])
+    parts = []
+    try:
+        while not _matching(pub):
+            time.sleep(0.005)
+        for k in range(n + n // 10):
+            t0 = now_ns()
+            pub.put(CMD_WIRE[0] + STAMP.pack(t0))
+            ts = now_ns()
+            b = sub.handler.recv().payload.to_bytes()
+            t_cb, t_read = STAMP.unpack(b[2:10])[0], STAMP.unpack(b[10:18])[0]
+            if k >= n // 10:
+                parts.append((ts - t0, t_cb - t0, t_read - t_cb, t_read - t0))
+        pub.put(END_ID.to_bytes(2, "little"))
+    finally:
+        _finish(p)
+        s.close()
+    m = np.median(np.asarray(parts), axis=0) / 1e3
+    return {"send": m[0], "to_python": m[1], "to_reader": m[2], "one_way": m[3]}
+
+
+def breakdown(n: int, rounds: int) -> None:
+    rows: dict[str, list[dict]] = {"udp": [], "direct": [], "indirect": []}
+    rng = random.Random(1)
+    for _ in range(rounds):
+        jobs = list(rows)
+        rng.shuffle(jobs)
+        for j in jobs:
+            if j == "udp":
+                r = udp_pingpong(n)
+                rows[j].append({"send": r["send_p50"], "to_python": r["p50"], "to_reader": 0.0, "one_way": r["p50"]})
+            else:
+                rows[j].append(breakdown_pingpong(n, indirect=j == "indirect"))
+    names = {"udp": "raw UDP (recvfrom returns = first Python)",
+             "direct": "zenoh-python, callback in Zenoh's thread -> SimpleQueue",
+             "indirect": "zenoh-python, callback thread (indirect) -> SimpleQueue"}
+    print(f"\nbreakdown, {rounds} rounds x {n}, medians, microseconds")
+    print(f"{'path':58s} {'send call':>9s} {'t0 -> first Python':>19s} {'-> reader thread':>17s} {'one-way':>8s}")
+    for j, rs in rows.items():
+        med = {k: float(np.median([r[k] for r in rs])) for k in rs[0]}
+        print(f"{names[j]:58s} {med['send']:9.1f} {med['to_python']:19.1f} {med['to_reader']:17.1f} {med['one_way']:8.1f}")
+
+
+def _matching(pub) -> bool:
+    status = pub.matching_status
+    return bool(getattr(status, "matching", status))
+
+
+def raw_pingpong(n: int, k: int = 1) -> dict:
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    zenoh, s = _raw_session(ep, listen=True)
+    pub = s.declare_publisher("redbot/1/servo/cmd", congestion_control=zenoh.CongestionControl.BLOCK)
+    sub = s.declare_subscriber("redbot/1/servo/state", zenoh.handlers.FifoChannel(1024))
+    p = _spawn(["--echo", "zenoh-raw", "--endpoint", ep, "--k", str(k)])
+    try:
+        while not _matching(pub):
+            time.sleep(0.005)
+        one, rtt, lost = _pingpong(lambda j, b: pub.put(CMD_WIRE[j] + b),
+                                   lambda: RawFrame(FB_ID, sub.handler.recv().payload.to_bytes()[2:]), n, k)
+        pub.put(END_ID.to_bytes(2, "little"))
+    finally:
+        _finish(p)
+        s.close()
+    return _stats(one, rtt, lost)
+
+
 # ------------------------------------------------------------------ raw UDP baseline
 def udp_echo(port: int, sink: bool, k: int = 1) -> None:
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -155,10 +294,11 @@ def udp_echo(port: int, sink: bool, k: int = 1) -> None:
     if sink:
         _sink(recv)
     else:
+        last = CMD_IDS[k - 1].to_bytes(2, "little")
         while (r := recv(IDLE_END_S * 5)) is not None:
             t1 = now_ns()
-            if r[0][8] == k - 1:
-                s.sendto(STAMP.pack(t1), r[1])
+            if r[0][:2] == last:
+                s.sendto(FB_WIRE + STAMP.pack(t1), r[1])
     s.close()
 
 
@@ -179,12 +319,12 @@ def udp_pingpong(n: int, k: int = 1) -> dict:
     def recv():
         try:
             data, _ = s.recvfrom(64)
-            return RawFrame(FB_ID, data)
+            return RawFrame(FB_ID, data[2:])
         except socket.timeout:
             return None
 
     try:
-        one, rtt, lost = _pingpong(lambda j, b: s.sendto(b + bytes([j]), peer), recv, n, k)
+        one, rtt, lost = _pingpong(lambda j, b: s.sendto(CMD_WIRE[j] + b, peer), recv, n, k)
     finally:
         s.close()
         _finish(p)
@@ -198,7 +338,7 @@ def udp_throughput(n: int) -> dict:
     _, peer = s.recvfrom(64)
     t0 = now_ns()
     for _ in range(n):
-        s.sendto(STAMP.pack(now_ns()) + b"\0", peer)
+        s.sendto(CMD_WIRE[0] + STAMP.pack(now_ns()), peer)
     send_s = (now_ns() - t0) / 1e9
     r = _finish(p)
     s.close()
@@ -224,18 +364,20 @@ def virtual_floor(n: int) -> dict:
     finally:
         a.close()
         b.close()
+    _SEND_NS[:] = []
     return _stats(one, one, 0)
 
 
 # ------------------------------------------------------------------ shared
 def _pingpong(send, recv, n: int, frames: int = 1):
     """n ping-pongs of `frames` frames each (one command tick); latency to the last frame's arrival."""
-    one, rtt, lost = [], [], 0
+    one, rtt, lost, sent = [], [], 0, []
     for k in range(n + n // 10):  # the first 10 % warm up and are not counted
         t0 = now_ns()
         stamp = STAMP.pack(t0)
         for j in range(frames):
             send(j, stamp)
+        ts = now_ns()
         f = recv()
         t2 = now_ns()
         if f is None:
@@ -245,14 +387,20 @@ def _pingpong(send, recv, n: int, frames: int = 1):
         if k >= n // 10:
             one.append(t1 - t0)
             rtt.append(t2 - t0)
+            sent.append(ts - t0)
+    _SEND_NS[:] = sent
     return one, rtt, lost
+
+
+_SEND_NS: list[int] = []  # duration of the send calls of the last _pingpong (read by _stats)
 
 
 def _stats(one: list[int], rtt: list[int], lost: int) -> dict:
     o = np.asarray(one) / 1e3
     h = np.asarray(rtt) / 2e3
+    send = np.asarray(_SEND_NS or [0]) / 1e3
     return {"n": len(o), "lost": lost, "p50": float(np.percentile(o, 50)), "p99": float(np.percentile(o, 99)),
-            "max": float(o.max()), "half_rtt_p50": float(np.percentile(h, 50))}
+            "max": float(o.max()), "half_rtt_p50": float(np.percentile(h, 50)), "send_p50": float(np.median(send))}
 
 
 def _tput(n: int, send_s: float, r: dict | None) -> dict:
@@ -281,6 +429,7 @@ def _merge(rounds: list[dict], base: list[dict]) -> dict:
     med = lambda k: float(np.median([r[k] for r in rounds]))
     return {"n": sum(r["n"] for r in rounds), "lost": sum(r["lost"] for r in rounds), "p50": med("p50"),
             "p99": med("p99"), "max": max(r["max"] for r in rounds), "half_rtt_p50": med("half_rtt_p50"),
+            "send_p50": med("send_p50"),
             "ratio": float(np.median([r["p50"] / b["p50"] for r, b in zip(rounds, base)]))}
 
 
@@ -289,7 +438,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n", type=int, default=1000, help="ping-pongs per row and round")
     ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds (the host is shared: medians over rounds)")
     ap.add_argument("--burst", type=int, default=20000, help="frames per throughput burst")
-    ap.add_argument("--echo", choices=("zenoh", "udp"), help=argparse.SUPPRESS)
+    ap.add_argument("--echo", choices=("zenoh", "udp", "zenoh-raw", "zenoh-stamps", "zenoh-stamps-indirect"),
+                    help=argparse.SUPPRESS)
+    ap.add_argument("--breakdown", action="store_true",
+                    help="only print where zenoh-python's one-way time goes (send call, to Python, to the reader)")
+    ap.add_argument("--cpus", help="pin every row (UDP too) to CPUs: '0' both processes on CPU 0, '0/1' the pinging "
+                    "process on 0 and the echo process on 1")
     ap.add_argument("--endpoint", help=argparse.SUPPRESS)
     ap.add_argument("--port", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--variant", help=argparse.SUPPRESS)
@@ -299,6 +453,16 @@ def main(argv: list[str] | None = None) -> int:
                     help="frames per ping (a 6-servo command tick is 3); latency is to the last one")
     ap.add_argument("--variants", action=argparse.BooleanOptionalAction, default=True, help="also measure QoS variants")
     a = ap.parse_args(argv)
+    if a.cpus:  # before any Zenoh thread exists; the echo processes get the part after '/'
+        global ECHO_CPUS
+        mine, _, ECHO_CPUS = a.cpus.partition("/")
+        os.sched_setaffinity(0, _cpu_set(mine))
+    if a.echo == "zenoh-raw":
+        raw_echo(a.endpoint, a.k)
+        return 0
+    if a.echo in ("zenoh-stamps", "zenoh-stamps-indirect"):
+        stamp_echo(a.endpoint, indirect=a.echo.endswith("indirect"))
+        return 0
     if a.echo == "zenoh":
         zenoh_echo(a.endpoint, json.loads(a.variant), a.sink)
         return 0
@@ -308,28 +472,38 @@ def main(argv: list[str] | None = None) -> int:
 
     print(f"bench_bus: {a.rounds} interleaved rounds x {a.n} ping-pongs per row, {a.frames_per_tick} frame(s) per ping, "
           f"one-way by shared CLOCK_MONOTONIC, microseconds; figures = median over rounds")
-    print(f"host: {os.cpu_count()} cpus, load {os.getloadavg()[0]:.2f} (shared with other work: expect noise)")
+    print(f"host: {os.cpu_count()} cpus, pinging process on cpus {sorted(os.sched_getaffinity(0))}, echo process on "
+          f"{sorted(_cpu_set(ECHO_CPUS)) if ECHO_CPUS else 'the same'}, "
+          f"load {os.getloadavg()[0]:.2f} (shared with other work: expect noise)")
+    if a.breakdown:
+        breakdown(a.n, a.rounds)
+        return 0
     variants = VARIANTS if a.variants else {k: VARIANTS[k] for k in list(VARIANTS)[:1]}
-    udp_r, zen_r, virt_r = [], {k: [] for k in variants}, []
+    udp_r, zen_r, virt_r, raw_r = [], {k: [] for k in variants}, [], []
     rng = random.Random(0)
     for _ in range(a.rounds):  # rows in a new random order each round, so no row always runs first
-        jobs = [("udp", None)] + list(variants.items()) + [("virtual", None)]
+        jobs = [("udp", None)] + list(variants.items()) + [("virtual", None), ("raw", None)]
         rng.shuffle(jobs)
         for name, v in jobs:
             if name == "udp":
                 udp_r.append(udp_pingpong(a.n, a.frames_per_tick))
             elif name == "virtual":
                 virt_r.append(virtual_floor(a.n))
+            elif name == "raw":
+                raw_r.append(raw_pingpong(a.n, a.frames_per_tick))
             else:
                 zen_r[name].append(zenoh_pingpong(a.n, {**v, "k": a.frames_per_tick}))
     rows = [("raw UDP 127.0.0.1 (baseline)", _merge(udp_r, udp_r))]
     rows += [(f"Zenoh {name}", _merge(r, udp_r)) for name, r in zen_r.items()]
+    rows.append(("zenoh-python alone: FIFO recv, no project code (floor)", _merge(raw_r, udp_r)))
     rows.append(("python-can virtual + codec, 1 process (floor)", _merge(virt_r, udp_r)))
-    print(f"{'path':58s} {'p50':>8s} {'p99':>8s} {'max':>8s} {'RTT/2 p50':>10s} {'lost':>5s} {'x UDP p50':>9s}")
+    print(f"{'path':58s} {'p50':>8s} {'p99':>8s} {'max':>8s} {'RTT/2 p50':>10s} {'send':>6s} {'lost':>5s} {'x UDP p50':>9s}")
     for name, r in rows:
-        print(f"{name:58s} {r['p50']:8.1f} {r['p99']:8.1f} {r['max']:8.1f} {r['half_rtt_p50']:10.1f} {r['lost']:5d} "
-              f"{r['ratio']:9.2f}")
+        print(f"{name:58s} {r['p50']:8.1f} {r['p99']:8.1f} {r['max']:8.1f} {r['half_rtt_p50']:10.1f} {r['send_p50']:6.1f} "
+              f"{r['lost']:5d} {r['ratio']:9.2f}")
+    print("(send: p50 of the time the sending call itself takes)")
     ratio = rows[1][1]["ratio"]
+    print(f"load at the end {os.getloadavg()[0]:.2f}")
     print(f"project Zenoh transport / raw UDP one-way p50: {ratio:.2f}x (target <= 1.3x: {'met' if ratio <= 1.3 else 'NOT met'})")
 
     print(f"\nthroughput: burst of {a.burst} command frames, frames/s")

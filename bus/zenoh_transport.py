@@ -5,34 +5,41 @@ Session: peer mode by default, multicast scouting OFF, explicit endpoints (`list
 `redbot/<robot id of its identifier>/<topic of its function>` (bus.ids, bus.transport.topic_of);
 payload: bus.raw.to_wire (2-byte LE identifier + the CAN data bytes), so a bridge is a copy.
 
-Publisher QoS and receive path were chosen by measurement: bench/bench_bus.py, two processes on
-this 2-core shared host, ping-pong with one tick in flight, one-way latency by the shared
-CLOCK_MONOTONIC, medians over 5-8 interleaved rounds (the host is busy, so single runs vary 2x;
-docs/transports.md has the tables). Raw Python UDP on 127.0.0.1 measured 5 us p50 in the same
-runs; no Python Zenoh configuration came near 1.3x of that (best 32 us).
+Publisher QoS and receive path were chosen by measurement: bench/bench_bus.py, two processes,
+ping-pong, one frame in flight, one-way latency by the shared CLOCK_MONOTONIC, raw Python UDP with
+the same 10-byte payload in the same run, medians of 5 interleaved rounds; docs/transports.md has
+the tables. On this 2-core shared host where the threads run decides more than any setting here:
+both processes on one CPU (`--cpus 0`), this transport is 37-42 us p50 = 6.4-7.0x UDP (5.9 us);
+left to the scheduler 77-121 us (13-21x), with every variant's order changing from run to run.
+zenoh-python alone (no project code, FIFO recv) is 25 us = 4.6-5.0x on one CPU: the sample
+reaches the receiver's first Python instruction 22 us after put() starts (put call 6 us), so the
+1.3x target is out of reach with zenoh-python; the project adds 10-15 us (one thread hop for a
+receive with a timeout and counted drops; 2-3 us of Python per frame).
 
-- express=False (Zenoh's batching stays on): batching did not add latency (it only coalesces
-  frames while the link is busy): p50 65 vs 105 us with express (1 frame per ping, 8 rounds),
-  165 vs 175 us (3-frame command tick), p99 142 vs 401 us, and burst throughput 100-111 k vs
-  59-63 k frames/s.
-- congestion_control=BLOCK, reliability RELIABLE: with DROP, 20 k-frame bursts lost 1-10 % of
-  the frames on this loaded host even with a 16-batch queue and a 20 ms wait_before_drop; with
-  BLOCK none. BLOCK cannot block forever: the receive side never pushes back (see below) and
-  a link blocked for 1 s (wait_before_close) is closed; measured worst send with a SIGSTOPped
-  receiver: 1.0 s, then sends continue. Lease 2 s, so a vanished peer is noticed quickly.
+- express=False (Zenoh's batching stays on): express measured no faster (one CPU: 41-43 vs
+  37-42 us) and halves burst throughput (60-68 k vs 83-107 k frames/s).
+- congestion_control=BLOCK, reliability RELIABLE: DROP is no faster (one CPU: 37-41 us), and in
+  earlier runs 20 k-frame bursts lost 1-10 % of the frames with DROP on this loaded host even
+  with a 16-batch queue and a 20 ms wait_before_drop; with BLOCK none. BLOCK cannot block forever: a link blocked for 1 s (wait_before_close) is closed;
+  measured with a SIGSTOPped receiver: worst send 1.000 s over 12 s of sends, then sends go on.
+  Lease 2 s, so a vanished peer is noticed quickly.
 - priority=REAL_TIME for servo/cmd (ESTOP included), INTERACTIVE_HIGH for servo/state, DATA
-  for the rest: no measurable change on loopback (p50 within noise of DATA), kept so that
-  commands overtake status frames when a link is congested.
+  for the rest: no measurable change on loopback (DATA within noise), kept so that commands
+  overtake status frames when a link is congested.
 - receive path: a Zenoh callback (run by zenoh-python in its own Python thread, indirect=True)
-  appends to a bounded queue.SimpleQueue read with get(timeout). The requirements decide
-  first: Zenoh's FifoChannel blocks Zenoh's receive thread when full (back-pressure to the
-  sender, drops nobody counts) and, like RingChannel, has no receive with a timeout; RingChannel
-  drops the oldest silently and needs polling. Measured p50: this path 50-100 us; callback in
-  the Zenoh thread (indirect=False) 54-147 us; FifoChannel + blocking recv 42-95 us (fastest,
-  but unusable for the reasons above); RingChannel + busy polling 62-2200 us (it burns a core).
-- low_latency (off; config transport.zenoh.low_latency): Zenoh's low-latency transport halves
-  the latency (34 us p50) but has no priority lanes, must be set on every peer and router, and
-  with a stuck receiver a send blocked for more than 60 s in our test. Not a safe default.
+  appends to a bounded queue.SimpleQueue read with get(timeout). FifoChannel + blocking recv is
+  4-9 us faster (one hop fewer) but has no receive with a timeout and, when full, blocks Zenoh's
+  receive thread (back-pressure on the sender, drops nobody counts); RingChannel drops the
+  oldest silently and needs polling (busy polling burns a core: 55 us free, 4 ms on one CPU);
+  the callback in Zenoh's own thread (indirect=False) is 12-20 us slower (the reader waits for
+  the GIL the callback holds).
+- low_latency (off; config transport.zenoh.low_latency): Zenoh's low-latency transport is a
+  little faster on one CPU (32-33 us; 25 us with a FIFO), but it has no priority
+  lanes, must be set on every peer and router, and with a SIGSTOPped receiver a send blocked for
+  more than 60 s, with congestion DROP as with BLOCK (wait_before_close does not apply). Unsafe.
+- Also measured, no gain: shared memory for the 10-byte payloads (threshold forced to 1 byte),
+  a udp/ link instead of tcp/, ZENOH_RUNTIME worker threads (already 1 per runtime here); Zenoh
+  logging is never initialised, so it costs nothing.
 
 A process never receives its own puts (publisher allowed_destination and subscriber
 allowed_origin are REMOTE), as a CAN socket does not, so a bridge cannot loop.
@@ -188,6 +195,7 @@ class ZenohTransport(Transport):
         except zenoh.ZError as e:
             raise TransportError(f"cannot open zenoh {mode} session (connect={list(connect)}, listen={list(listen)}): {_zerr(e)}") from None
         self._publishers: dict[str, zenoh.Publisher] = {}
+        self._pub_by_id: dict[int, zenoh.Publisher] = {}  # saves frame_key (0.7 us) on every send
         self._pub_lock = threading.Lock()
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._handlers: list = []  # fifo/ring handlers, polled by _recv
@@ -273,7 +281,10 @@ class ZenohTransport(Transport):
 
     def _send(self, frame: RawFrame) -> None:
         try:
-            self._publisher(frame_key(frame.can_id)).put(to_wire(frame))
+            pub = self._pub_by_id.get(frame.can_id)
+            if pub is None:
+                pub = self._pub_by_id.setdefault(frame.can_id, self._publisher(frame_key(frame.can_id)))
+            pub.put(to_wire(frame))
         except zenoh.ZError as e:
             self.counters.send_errors += 1
             raise TransportError(f"zenoh put of frame 0x{frame.can_id:03X} failed: {_zerr(e)}") from None
