@@ -114,3 +114,42 @@ def test_router_seconds_ends_it_and_sigterm_does_not_wait_for_the_timer(procs, f
     assert _ready(long) == "READY router"
     long.send_signal(signal.SIGTERM)
     assert long.wait(10) == 0  # would block for an hour if the --seconds timer kept the process alive
+
+
+def _health(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([PY, "-m", "redbot_hil", "health", *args], capture_output=True, text=True, timeout=60)
+
+
+def test_health_answers_on_the_status_key_of_the_role(procs, free_port):
+    from bus.codec import encode
+    from bus.frames import PlantStatusFrame, ProcessState, WatchdogState
+    from bus.transport import open_transport
+
+    ep = f"tcp/127.0.0.1:{free_port}"
+    client = ["--zenoh-mode", "client", "--connect", ep]
+    assert _health("--role", "router", *client, "--timeout", "1").returncode == 1  # no router yet
+    r = _start(["--listen", ep])
+    procs.append(r)
+    assert _ready(r) == "READY router"
+    assert _health("--role", "router", *client).returncode == 0
+    cfg = load_config(None, {"transport.zenoh.mode": "client", "transport.zenoh.connect": [ep]})
+    plant_side = open_transport(cfg, "plant", subscribe=())
+    stop = threading.Event()
+
+    def publish() -> None:  # a real STATUS_PLANT frame at 10 Hz, as the plant sends it
+        while not stop.wait(0.1):
+            plant_side.send(encode(PlantStatusFrame(1, ProcessState.RUNNING, WatchdogState.OK, 0, 0, 0)))
+
+    t = threading.Thread(target=publish, daemon=True)
+    t.start()
+    try:
+        ok = _health("--role", "plant", *client)
+        assert ok.returncode == 0 and "plant: healthy" in ok.stdout
+        missing = _health("--role", "controller", *client, "--timeout", "1")
+        assert missing.returncode == 1 and "no status" in missing.stdout
+        other = _health("--role", "plant", "--robot-id", "2", *client, "--timeout", "1")
+        assert other.returncode == 1  # robot 2's plant is not the one publishing
+    finally:
+        stop.set()
+        t.join()
+        plant_side.close()
