@@ -9,16 +9,17 @@ Publisher QoS and receive path were chosen by measurement: bench/bench_bus.py, t
 ping-pong, one frame in flight, one-way latency by the shared CLOCK_MONOTONIC, raw Python UDP with
 the same 10-byte payload in the same run, medians of 5 interleaved rounds; docs/transports.md has
 the tables. On this 2-core shared host where the threads run decides more than any setting here:
-both processes on one CPU (`--cpus 0`), this transport is 37-42 us p50 = 6.4-7.0x UDP (5.9 us);
+both processes on one CPU (`--cpus 0`), this transport is 34-42 us p50 = 6.1-7.0x UDP (5.9 us);
 left to the scheduler 77-121 us (13-21x), with every variant's order changing from run to run.
-zenoh-python alone (no project code, FIFO recv) is 25 us = 4.6-5.0x on one CPU: the sample
+zenoh-python alone (no project code, FIFO recv) is 22-26 us = 4.0-5.0x on one CPU: the sample
 reaches the receiver's first Python instruction 22 us after put() starts (put call 6 us), so the
 1.3x target is out of reach with zenoh-python; the project adds 10-15 us (one thread hop for a
 receive with a timeout and counted drops; 2-3 us of Python per frame).
 
-- express=False (Zenoh's batching stays on): express measured no faster (one CPU: 41-43 vs
-  37-42 us) and halves burst throughput (60-68 k vs 83-107 k frames/s).
-- congestion_control=BLOCK, reliability RELIABLE: DROP is no faster (one CPU: 37-41 us), and in
+- express=False (Zenoh's batching stays on): express measured no faster (one CPU: 38-43 vs
+  34-42 us) and halves burst throughput (41-68 k vs 78-128 k frames/s); batching is why a
+  3-frame command tick is 3.4x UDP on one CPU (UDP wakes its receiver once per datagram).
+- congestion_control=BLOCK, reliability RELIABLE: DROP is no faster (one CPU: 34-41 us), and in
   earlier runs 20 k-frame bursts lost 1-10 % of the frames with DROP on this loaded host even
   with a 16-batch queue and a 20 ms wait_before_drop; with BLOCK none. BLOCK cannot block forever: a link blocked for 1 s (wait_before_close) is closed;
   measured with a SIGSTOPped receiver: worst send 1.000 s over 12 s of sends, then sends go on.
@@ -28,13 +29,13 @@ receive with a timeout and counted drops; 2-3 us of Python per frame).
   overtake status frames when a link is congested.
 - receive path: a Zenoh callback (run by zenoh-python in its own Python thread, indirect=True)
   appends to a bounded queue.SimpleQueue read with get(timeout). FifoChannel + blocking recv is
-  4-9 us faster (one hop fewer) but has no receive with a timeout and, when full, blocks Zenoh's
+  1-9 us faster (one hop fewer) but has no receive with a timeout and, when full, blocks Zenoh's
   receive thread (back-pressure on the sender, drops nobody counts); RingChannel drops the
   oldest silently and needs polling (busy polling burns a core: 55 us free, 4 ms on one CPU);
   the callback in Zenoh's own thread (indirect=False) is 12-20 us slower (the reader waits for
   the GIL the callback holds).
 - low_latency (off; config transport.zenoh.low_latency): Zenoh's low-latency transport is a
-  little faster on one CPU (32-33 us; 25 us with a FIFO), but it has no priority
+  little faster on one CPU (31-33 us; 24-26 us with a FIFO), but it has no priority
   lanes, must be set on every peer and router, and with a SIGSTOPped receiver a send blocked for
   more than 60 s, with congestion DROP as with BLOCK (wait_before_close does not apply). Unsafe.
 - Also measured, no gain: shared memory for the 10-byte payloads (threshold forced to 1 byte),
