@@ -268,5 +268,21 @@ def test_invalid_frames_are_refused_before_the_wire(endpoint):
         assert t.counters.sent == 0
 
 
+def test_each_identifier_goes_to_its_own_key_also_after_the_first_send(endpoint):
+    """Publishers are cached per identifier: interleaved frames of two topics and two robots
+    still reach only the subscribers of their own key."""
+    cmd2 = make_id(Function.SERVO_CMD_0, 2)
+    with ZenohTransport(1, listen=[endpoint], subscribe=("servo/state",)) as rx, \
+            ZenohTransport(1, connect=[endpoint], subscribe=()) as tx:
+        assert tx.wait_matched([FB], 20.0)
+        for i in range(3):
+            tx.send(RawFrame(CMD, payload(i)))   # robot 1 servo/cmd: not subscribed
+            tx.send(RawFrame(FB, payload(i)))    # robot 1 servo/state: subscribed
+            tx.send(RawFrame(cmd2, payload(i)))  # robot 2: not subscribed
+        got = _recv_n(rx, 3)
+        assert [(f.can_id, f.data) for f in got] == [(FB, payload(i)) for i in range(3)]
+        assert rx.recv(0.3) is None
+
+
 if __name__ == "__main__":
     sys.exit(_peer_main(sys.argv[1:]))
