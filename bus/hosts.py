@@ -147,3 +147,25 @@ class ClockWatcher:
             self._sub.undeclare()
         except Exception:  # the session may already be closed
             pass
+
+
+# -- wiring helpers for the roles (a transport without a Zenoh session, e.g. CAN, has no announcements) --
+def announce_on(transport, robot_id: int, role: str):
+    """announce() on a Zenoh transport's session; None for a transport without one (CAN)."""
+    session = getattr(transport, "session", None)
+    return None if session is None else announce(session, robot_id, role)
+
+
+def watch_on(transport, robot_id: int) -> ClockWatcher | None:
+    """A ClockWatcher on a Zenoh transport's session; None for a transport without one (CAN)."""
+    session = getattr(transport, "session", None)
+    return None if session is None else ClockWatcher(session, robot_id)
+
+
+def assumed_single_host(kind: str = "can") -> dict:
+    """latency_validity() for a bus with no announcements (CAN): every figure is valid only on the
+    operator's word that all roles share this host (a CAN bus reaches no other host's clock here)."""
+    return {"controller": "assumed-same-clock", "plant": "assumed-same-clock",
+            "valid": {"command_latency": True, "feedback_latency": True, "loop_latency": True},
+            "latency_clock": f"assumed: {kind.upper()}, single host (no clock announcements on this bus: one-way "
+                             "and loop latency are valid only if every role runs on the supervisor's host)"}

@@ -36,6 +36,9 @@ keeps the long-lived objects out of the cyclic collector's passes.
 
 stdout: `READY controller` once the transport is open and the network loaded, then (at exit) one
 JSON line with the run's figures (`report()`); bad input: one line on stderr, exit code 2.
+Clock: announced on a Zenoh transport (bus/hosts.py) so the supervisor knows which latencies compare;
+its own loop latency here is always valid. Exit: a Zenoh session still closing 3 s after the report
+does not hold the process (bus.cli._exit_if_sessions_hang).
 """
 from __future__ import annotations
 
@@ -145,6 +148,9 @@ class ControllerProcess:
 
             self.recorder = Recorder(record)
         self.transport = open_transport(cfg, "controller", record_to=self.recorder)
+        from bus import hosts
+
+        self.clock_token = hosts.announce_on(self.transport, cfg.robot_id, "controller")  # None on CAN
         self.core = ControllerCore(self.source, servo_map, cfg.servos if servos is None else servos, cfg.robot_id,
                                    self.tpc,
                                    self.transport.send, self.period_s)
@@ -277,6 +283,9 @@ class ControllerProcess:
             self._cpu_s = time.process_time() - self._cpu0
             self.close()
         print(json.dumps(self.report()), file=self.out, flush=True)
+        from bus.cli import _exit_if_sessions_hang   # a session still closing does not hold the exit
+
+        _exit_if_sessions_hang(0)
         return 0
 
     def close(self) -> None:

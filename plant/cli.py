@@ -125,6 +125,9 @@ def run_plant(args: argparse.Namespace) -> int:
         if recorder is not None:
             recorder.close()
         raise _usage_error(f"--transport {config.transport.kind}: {e}") from None
+    from bus import hosts
+
+    clock_token = hosts.announce_on(transport, config.robot_id, "plant")  # its clock, for the supervisor (None: CAN)
     trajectory = Trajectory() if args.trajectory else None
     proc = PlantProcess(config, plant, transport, trajectory)
     print("READY plant", flush=True)
@@ -143,6 +146,10 @@ def run_plant(args: argparse.Namespace) -> int:
                 rc = 2
         plant.close()
         print("plant: stopped " + json.dumps(proc.summary()), file=sys.stderr, flush=True)
+    del clock_token   # undeclared with the session
+    from bus.cli import _exit_if_sessions_hang   # a session still closing does not hold the exit
+
+    _exit_if_sessions_hang(rc)
     return rc
 
 

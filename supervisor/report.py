@@ -1,10 +1,12 @@
 """The supervisor's report: JSON file, a human-readable table (rich) and PNG plots (matplotlib, Agg).
 
     write_json(report, path)                       one JSON object (NaN never appears: the metrics give None)
-    render_table(report) -> rich.table.Table       the headline figures, baseline beside ours when present
+    render_table(report) -> rich.table.Table       the headline figures, baseline beside ours when present;
+                                                   a latency whose clocks differ: "n/a (reason)"
     print_table(report, file=None)
-    write_plots(metrics, out_dir, baseline=None) -> list[str]
-        latency_histogram.png   one-way (command, feedback) and loop latency histograms
+    write_plots(metrics, out_dir, baseline=None, valid=None) -> list[str]
+        latency_histogram.png   one-way (command, feedback) and loop latency histograms (only the
+                                series `valid` (report["latency_valid"]) allows)
         tick_lateness.png       every tick's lateness over time (TICK_TIMING), the 1-period miss line,
                                 and cyclictest's p99 from the same window when given
 """
@@ -26,6 +28,13 @@ def write_json(report: dict, path: str | Path) -> None:
 def _us(d: dict | None, key: str) -> str:
     v = None if not d else d.get(key)
     return "-" if v is None else f"{v:,.1f}"
+
+
+def _latency(report: dict, key: str) -> str:
+    d = report.get(key)
+    if d is None and key in (report.get("latency_na") or {}):
+        return f"n/a ({report['latency_na'][key]})"
+    return f"{_us(d, 'p50')} / {_us(d, 'p99')} / {_us(d, 'max')}"
 
 
 def render_table(report: dict):
@@ -54,8 +63,11 @@ def render_table(report: dict):
         rows.append((f"tick lateness {k} (us)", _us(tl, k), "-" if base is None else str(base)))
     for name, key in (("command jitter", "command_jitter_us"), ("one-way latency", "latency_us"),
                       ("loop latency", "loop_latency_us")):
-        d = report.get(key)
-        rows.append((f"{name} p50 / p99 / max (us)", f"{_us(d, 'p50')} / {_us(d, 'p99')} / {_us(d, 'max')}"))
+        rows.append((f"{name} p50 / p99 / max (us)", _latency(report, key)))
+    ctrl_loop = (((report.get("roles") or {}).get("controller") or {}).get("report") or {}).get("loop_latency_us")
+    if ctrl_loop:   # `redbot-hil run`: the controller's own round trip (one clock: always valid)
+        rows.append(("loop latency at the controller p50 / p99 / max (us)",
+                     " / ".join("-" if ctrl_loop.get(k) is None else f"{ctrl_loop[k]:,.1f}" for k in ("p50", "p99", "max"))))
     rows += [
         ("late commands", str(report.get("late_commands"))),
         ("frames sent / received / lost", f"{report.get('frames_sent')} / {report.get('frames_received')} / "
@@ -68,9 +80,9 @@ def render_table(report: dict):
     if b and not has_b:
         t.caption = f"baseline: {b.get('error')}"
     elif has_b:
-        t.caption = f"baseline: cyclictest {b.get('policy')}, {b.get('samples')} wake-ups; latencies: same-host clock"
-    else:
-        t.caption = "latencies compare sender stamps with arrivals on this host's CLOCK_MONOTONIC (same host only)"
+        t.caption = f"baseline: cyclictest {b.get('policy')}, {b.get('samples')} wake-ups"
+    clock = report.get("latency_clock") or "latencies compare sender stamps with arrivals on this host's CLOCK_MONOTONIC"
+    t.caption = f"{t.caption}; latency clocks: {clock}" if t.caption else f"latency clocks: {clock}"
     return t
 
 
@@ -83,8 +95,9 @@ def print_table(report: dict, file=None) -> None:
     console.print(render_table(report))
 
 
-def write_plots(metrics, out_dir: str | Path, baseline: dict | None = None) -> list[str]:
-    """PNGs from a supervisor.metrics.LoopMetrics; returns the paths written."""
+def write_plots(metrics, out_dir: str | Path, baseline: dict | None = None, valid: dict | None = None) -> list[str]:
+    """PNGs from a supervisor.metrics.LoopMetrics; returns the paths written. `valid`: report["latency_valid"]
+    (a latency series whose clocks differ is left out of the histogram)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -94,7 +107,8 @@ def write_plots(metrics, out_dir: str | Path, baseline: dict | None = None) -> l
     out.mkdir(parents=True, exist_ok=True)
     paths = []
 
-    lat = metrics.latency_values_us()
+    lat = {name: v for name, v in metrics.latency_values_us().items()
+           if valid is None or valid.get(f"{name}_latency_us", True)}
     fig, ax = plt.subplots(figsize=(7, 4))
     allv = np.concatenate([v for v in lat.values() if v.size] or [np.ones(1)])
     bins = np.logspace(np.log10(max(float(allv.min()), 1.0)), np.log10(max(float(allv.max()), 10.0)) + 1e-9, 80)

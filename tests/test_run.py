@@ -77,6 +77,10 @@ def test_a_short_realtime_run_reports_every_figure(run_proc):
         assert k in r, k
     for k in ("tick_lateness_us", "latency_us", "loop_latency_us"):
         assert {"p50", "p99", "max"} <= set(r[k]) and r[k]["count"] > 0, k
+    # every role announced its clock (bus/hosts.py): one host, one clock, every latency figure valid
+    assert r["latency_clocks"] == {"controller": "same-clock", "plant": "same-clock"}
+    assert r["latency_valid"] == dict.fromkeys(("command_latency_us", "feedback_latency_us", "latency_us",
+                                                "loop_latency_us"), True) and r["latency_na"] == {}
     # the controller ran for the asked 5 s (it is stopped after them), the supervisor saw commands meanwhile
     assert 5.0 <= r["roles"]["controller"]["report"]["duration_s"] < 30.0
     assert 0 < r["duration_s"] <= r["roles"]["controller"]["report"]["duration_s"] + 0.5
