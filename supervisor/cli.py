@@ -6,16 +6,32 @@ config supervisor.baseline), `--baseline-priority N` (0 = SCHED_OTHER; default S
 permitted), `--json` (the report as one JSON line on stdout at exit), `--record FILE`.
 Prints `READY supervisor` once subscribed; SIGTERM/SIGINT: stop, write the report, exit 0.
 Bad input: one line on stderr, exit code 2.
+
+Zenoh: announces its clock and watches the other roles' announcements (bus/hosts.py), so the report
+gives a one-way latency only where the sender shares its clock.
+
+Stop (SIGTERM must end it promptly, also on a loaded host): the post-stop drain is bounded
+(supervisor/process.py); once the report is written and stdout flushed, a Zenoh session still
+closing is waited for at most EXIT_WAIT_S, then the process leaves with os._exit: neither Zenoh's
+non-daemon closer thread nor the interpreter's finalization (which drops Zenoh objects while Zenoh's
+own threads may still wait for the GIL) can hold the exit; nothing is left to write by then. If the
+supervisor is still alive STUCK_DUMP_S after SIGTERM, faulthandler prints every thread's stack on
+stderr, so a stop that hangs says where.
 """
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import json
+import os
 import math
 import signal
 import sys
 import threading
 from pathlib import Path
+
+EXIT_WAIT_S = 3.0   # at exit: wait this long for Zenoh sessions still closing, then leave anyway
+STUCK_DUMP_S = 5.0  # still running this long after SIGTERM: dump the threads' stacks (faulthandler)
 
 
 def add_supervisor_args(p: argparse.ArgumentParser) -> None:
@@ -65,8 +81,14 @@ def check_args(args: argparse.Namespace) -> None:
 
 def run_supervisor(args: argparse.Namespace) -> int:
     stop = threading.Event()
+
+    def on_signal(*_) -> None:
+        if not stop.is_set():
+            faulthandler.dump_traceback_later(STUCK_DUMP_S, exit=False)
+        stop.set()
+
     for sig in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(sig, lambda *_: stop.set())
+        signal.signal(sig, on_signal)
     from bus.roleargs import config_from_args
 
     config = config_from_args(args)
@@ -92,18 +114,37 @@ def run_supervisor(args: argparse.Namespace) -> int:
     baseline = None
     if args.baseline or config.supervisor.baseline:
         baseline = Cyclictest(interval_us=round(1e6 / config.controller.tick_hz), priority=args.baseline_priority)
-    proc = SupervisorProcess(config, transport, baseline=baseline, plot_dir=args.plot, report_path=args.report)
+    from bus import hosts
+
+    token = hosts.announce_on(transport, config.robot_id, "supervisor")
+    watcher = hosts.watch_on(transport, config.robot_id)   # None on CAN: "assumed: CAN, single host"
+    proc = SupervisorProcess(config, transport, baseline=baseline, plot_dir=args.plot, report_path=args.report,
+                             clocks=watcher)
     print("READY supervisor", flush=True)
     try:
         proc.run(stop, args.seconds)
-    finally:
+    finally:   # token and watcher go with the session: transport.close() bounds that, an undeclare here would not
         transport.close()
         if recorder is not None:
             recorder.close()
     report = proc.finish()
     if args.json:
         print(json.dumps(report, allow_nan=False), flush=True)
+    leave(0)
     return 0
+
+
+def leave(rc: int) -> None:
+    """The report is out: wait at most EXIT_WAIT_S for Zenoh sessions still closing, then exit now
+    (os._exit), without the interpreter finalization that can hang on Zenoh's threads."""
+    zt = sys.modules.get("bus.zenoh_transport")
+    if zt is not None and not zt.wait_all_closed(EXIT_WAIT_S):
+        print(f"supervisor: a Zenoh session did not finish closing in {EXIT_WAIT_S:g} s; exiting anyway",
+              file=sys.stderr)
+    faulthandler.cancel_dump_traceback_later()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(rc)
 
 
 class _OneLineParser(argparse.ArgumentParser):

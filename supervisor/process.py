@@ -1,9 +1,20 @@
 """The supervisor process: every frame of the robot in, timestamped by the transport, into LoopMetrics.
 
-    SupervisorProcess(config, transport, baseline=None, plot_dir=None, report_path=None)
+    SupervisorProcess(config, transport, baseline=None, plot_dir=None, report_path=None, clocks=None)
         .run(stop, seconds=None)   receive until stop is set (SIGTERM) or `seconds` of wall time passed;
-                                   STATUS_SUPERVISOR once a second
+                                   STATUS_SUPERVISOR once a second; then what is queued, bounded
         .finish() -> dict          stop the baseline, build the report, write JSON and plots
+    apply_latency_validity(report, validity)   null (with a reason) every latency figure whose
+                                   sender's clock is not the supervisor's (bus.hosts.latency_validity)
+
+Clocks (bus/hosts.py): `clocks` is a bus.hosts.ClockWatcher (Zenoh: every role announces its clock) or
+None (CAN: no announcements, the figures are "assumed: CAN, single host"). A one-way or loop figure
+whose sender runs on another clock (host or time namespace) is null in the report, its reason in
+`latency_na`; `latency_valid` says per figure, `latency_clock` in words.
+
+Stop: after stop is set, the frames already queued are taken for at most DRAIN_MAX_S and
+DRAIN_MAX_FRAMES, so a stream that keeps coming (faster than this loop on a loaded host) cannot keep
+the supervisor from ending after SIGTERM.
 
 Arrival times are the transport's (`RawFrame.timestamp_ns`, bus.clock.now_ns in the receive
 callback), so a slow loop here does not inflate the latencies. The baseline (cyclictest) starts
@@ -23,11 +34,34 @@ from supervisor.metrics import LoopMetrics
 
 STATUS_PERIOD_S = 1.0
 _U32 = 1 << 32
+DRAIN_MAX_S = 0.5           # after stop: take what is queued for at most this long ...
+DRAIN_MAX_FRAMES = 8192     # ... and at most this many frames (the Zenoh receive queue holds 4096)
+# report key -> the latency_validity() figures it needs; who stamps each figure
+LATENCY_FIGURES = {"command_latency_us": ("command_latency",), "feedback_latency_us": ("feedback_latency",),
+                   "latency_us": ("command_latency", "feedback_latency"), "loop_latency_us": ("loop_latency",)}
+_STAMPED_BY = {"command_latency": "controller", "feedback_latency": "plant", "loop_latency": "controller"}
+_WHY = {"different-clock": "runs on another clock (host or time namespace) than the supervisor",
+        "unknown": "did not announce its clock (bus.hosts), so its stamps are not known to be comparable"}
+
+
+def apply_latency_validity(report: dict, validity: dict) -> dict:
+    """Set latency_clock, latency_clocks, latency_valid and latency_na; null the figures not valid."""
+    report["latency_clock"] = validity["latency_clock"]
+    report["latency_clocks"] = {"controller": validity["controller"], "plant": validity["plant"]}
+    report["latency_valid"], report["latency_na"] = {}, {}
+    for key, needs in LATENCY_FIGURES.items():
+        senders = dict.fromkeys(_STAMPED_BY[n] for n in needs if not validity["valid"][n])
+        report["latency_valid"][key] = not senders
+        if senders:
+            report[key] = None
+            report["latency_na"][key] = "; ".join(f"{r} {_WHY.get(validity[r], validity[r])}" for r in senders)
+    return report
 
 
 class SupervisorProcess:
-    def __init__(self, config, transport: Transport, baseline=None, plot_dir=None, report_path=None):
+    def __init__(self, config, transport: Transport, baseline=None, plot_dir=None, report_path=None, clocks=None):
         self.config = config
+        self.clocks = clocks
         self.transport = transport
         self.baseline = baseline
         self.plot_dir = plot_dir
@@ -70,11 +104,24 @@ class SupervisorProcess:
                 next_status = t + int(STATUS_PERIOD_S * NS_PER_S)
             if end is not None and t >= end:
                 break
-        # what is already queued arrived inside the window: take it
-        while (raw := recv(0)) is not None:
+        # what is already queued arrived inside the window: take it, bounded (frames may keep coming)
+        drain_end = now_ns() + int(DRAIN_MAX_S * NS_PER_S)
+        for i in range(DRAIN_MAX_FRAMES):
+            if i % 64 == 63 and now_ns() >= drain_end:
+                break
+            raw = recv(0)
+            if raw is None:
+                break
             f = decode(raw)
             feed(f) if f is not None else rejected(self.decoder.last_error.kind)
         self.window_ns = (start, now_ns())
+
+    def latency_validity(self) -> dict:
+        from bus import hosts
+
+        if self.clocks is None:
+            return hosts.assumed_single_host(self.transport.kind)
+        return hosts.latency_validity(hosts.clock_id(), self.clocks.clocks())
 
     def finish(self) -> dict:
         from supervisor import report as rep
@@ -88,13 +135,14 @@ class SupervisorProcess:
                        "fall_height_m": cfg.supervisor.fall_height_m, "plant_root": cfg.plant.root}
         r["transport"] = self.transport.counters.as_dict()
         r["supervisor_cpu_s"] = time.process_time()   # what watching the loop cost this host
+        apply_latency_validity(r, self.latency_validity())
         if baseline is not None:
             r["baseline"] = baseline
             p99 = r["tick_lateness_us"].get("p99")
             if baseline.get("available") and p99 is not None and baseline.get("p99_us"):
                 r["tick_lateness_p99_vs_cyclictest"] = p99 / baseline["p99_us"]
         if self.plot_dir:
-            r["plots"] = rep.write_plots(self.metrics, self.plot_dir, baseline)
+            r["plots"] = rep.write_plots(self.metrics, self.plot_dir, baseline, valid=r["latency_valid"])
         if self.report_path:
             rep.write_json(r, self.report_path)
         return r
