@@ -46,7 +46,7 @@ real-time controller), so it gives the same spikes as simulate().
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -136,22 +136,46 @@ class Population:
         return Population(**kw)
 
 
-@dataclass
 class Spikes:
-    """Recorded spike times of a population (see the module docstring)."""
+    """Recorded spike times of a population (see the module docstring).
 
-    times: np.ndarray
-    counts: np.ndarray
-    duration_s: float
-    overflow: np.ndarray = field(init=False)
+    Built either from the dense NaN-padded `times` (P, N, K), or compactly by simulate(): `flat` holds the
+    stored times of network p, neuron i at flat[starts[p, i] : starts[p, i] + min(counts[p, i], k)], and
+    the dense `times` is built on first access (most callers only need train())."""
 
-    def __post_init__(self) -> None:
-        self.overflow = self.counts > self.times.shape[2]
+    def __init__(self, times: np.ndarray | None = None, counts: np.ndarray | None = None, duration_s: float = 0.0,
+                 *, flat: np.ndarray | None = None, starts: np.ndarray | None = None, k: int | None = None) -> None:
+        self.counts = np.asarray(counts)
+        self.duration_s = duration_s
+        self._times = times
+        if times is not None:
+            k = times.shape[2]
+        self._k = int(k)
+        self._flat = flat
+        self._starts = starts
+        self.overflow = self.counts > self._k
+
+    @property
+    def times(self) -> np.ndarray:
+        """(P, N, K) spike times, NaN-padded, ascending."""
+        if self._times is None:
+            P, N = self.counts.shape
+            times = np.full((P, N, self._k), np.nan)
+            stored = np.minimum(self.counts, self._k)
+            rows = np.repeat(np.arange(P * N), stored.reshape(-1))
+            cols = np.arange(rows.size) - np.repeat(np.cumsum(stored.reshape(-1)) - stored.reshape(-1),
+                                                     stored.reshape(-1))
+            times.reshape(P * N, self._k)[rows, cols] = self._flat[:rows.size]
+            self._times = times
+        return self._times
 
     def train(self, net: int, neuron: int) -> np.ndarray:
         """Spike times (s) of one neuron of one network, ascending."""
-        k = min(int(self.counts[net, neuron]), self.times.shape[2])
-        return self.times[net, neuron, :k].copy()
+        k = min(int(self.counts[net, neuron]), self._k)
+        if self._times is None:
+            s0 = int(self._starts[net, neuron])
+            return self._flat[s0:s0 + k].copy()
+        return self._times[net, neuron, :k].copy()
 
 
 def _csr(key: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -163,15 +187,21 @@ def _csr(key: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _net_steps(p, n0, n_steps, v, g, t_last, s, eff, I, vend, fired, rem, a, b, ginc, d, vth, c, t_reset, tau,
-               dec_g, w, pre, post, in_starts, in_order, out_starts, out_order, dt, tau_s, dec_s, f_avg, times, counts):
-    """Advance network p by steps n0 .. n0 + n_steps - 1, event by event; spike times go to times[p]/counts[p].
+               dec_g, w, pre, post, in_starts, in_order, out_starts, out_order, dt, tau_s, dec_s, f_avg, times, counts,
+               pt):
+    """Advance network p by steps n0 .. n0 + n_steps - 1, event by event; spike times go to times[pt]/counts[pt].
 
     Within a step the input of each neuron is held at the step average of its presynaptic traces;
     neurons advance together to the earliest threshold crossing (closed form), that neuron fires
     (v <- c, g += ginc), its targets' inputs rise for the rest of the step by w times the mean of the new
     synaptic kernel over that remainder, and the search repeats until the step ends. At most one spike
     per neuron per step. Parameter arrays are (networks, neurons), w is (networks, edges), both read at
-    row p; state arrays (v, g, t_last, s, eff) are this network's, 1-D, updated in place."""
+    row p; state arrays (v, g, t_last, s, eff) are this network's, 1-D, updated in place.
+
+    Work saved without changing a single result bit: the end-of-step projection vend is computed only for
+    a neuron whose rigorous upper bound (v for a falling path, v + (v_inf - v) k R for a rising one, with a
+    margin far above rounding) can reach the threshold, or when the step ends; equal arguments of exp()
+    (neurons with g = 0 share k = b; neurons share tau) reuse the last value; g = 0 stays 0 unscaled."""
     N = v.shape[0]
     K = times.shape[2]
     for stp in range(n0, n0 + n_steps):
@@ -191,57 +221,102 @@ def _net_steps(p, n0, n_steps, v, g, t_last, s, eff, I, vend, fired, rem, a, b, 
             R = dt - t_loc
             best = math.inf
             j = -1
+            k_m = math.nan
+            e_m = 1.0
             for i in range(N):
-                k = b[p, i] + g[i]
-                drive = a[p, i] + I[i] + g[i] * d[p, i]
-                if k > 1e-12:
-                    v_inf = drive / k
-                    vend[i] = v_inf + (v[i] - v_inf) * math.exp(-k * R)
-                else:
-                    v_inf = math.inf
-                    vend[i] = v[i] + drive * R
+                vend[i] = math.nan
                 if fired[i]:
                     continue
-                if v[i] >= vth[p, i]:
+                vi = v[i]
+                k = b[p, i] + g[i]
+                drive = a[p, i] + I[i] + g[i] * d[p, i]
+                if vi >= vth[p, i]:
                     delta = 0.0
-                elif vend[i] > vth[p, i]:
-                    if k > 1e-12:
-                        delta = math.log((v[i] - v_inf) / (vth[p, i] - v_inf)) / k
-                    else:
-                        delta = (vth[p, i] - v[i]) / drive
-                    if delta < 0.0:
-                        delta = 0.0
-                    elif delta > R:
-                        delta = R
                 else:
-                    continue
+                    if k > 1e-12:
+                        v_inf = drive / k
+                        margin = 1e-12 * (abs(vi) + abs(v_inf) + 1.0)
+                        ub = vi if v_inf <= vi else vi + (v_inf - vi) * (k * R)
+                        if ub < vth[p, i] - margin:
+                            continue
+                        if k != k_m:
+                            k_m = k
+                            e_m = math.exp(-k * R)
+                        ve = v_inf + (vi - v_inf) * e_m
+                    else:
+                        ve = vi + drive * R
+                    vend[i] = ve
+                    if ve > vth[p, i]:
+                        if k > 1e-12:
+                            delta = math.log((vi - v_inf) / (vth[p, i] - v_inf)) / k
+                        else:
+                            delta = (vth[p, i] - vi) / drive
+                        if delta < 0.0:
+                            delta = 0.0
+                        elif delta > R:
+                            delta = R
+                    else:
+                        continue
                 if delta < best:
                     best = delta
                     j = i
             if j < 0:  # no (further) spike in this step: finish it
+                tau_m = math.nan
+                eg = 1.0
                 for i in range(N):
-                    v[i] = vend[i]
-                    g[i] = g[i] * (dec_g[i] if R == dt else math.exp(-R / tau[p, i]))
+                    ve = vend[i]
+                    if ve != ve:  # not computed above (or NaN state: recomputed, same value)
+                        k = b[p, i] + g[i]
+                        drive = a[p, i] + I[i] + g[i] * d[p, i]
+                        if k > 1e-12:
+                            v_inf = drive / k
+                            if k != k_m:
+                                k_m = k
+                                e_m = math.exp(-k * R)
+                            ve = v_inf + (v[i] - v_inf) * e_m
+                        else:
+                            ve = v[i] + drive * R
+                    v[i] = ve
+                    if g[i] != 0.0:
+                        if R == dt:
+                            g[i] = g[i] * dec_g[i]
+                        else:
+                            if tau[p, i] != tau_m:
+                                tau_m = tau[p, i]
+                                eg = math.exp(-R / tau_m)
+                            g[i] = g[i] * eg
                 break
+            k_m = math.nan
+            tau_m = math.nan
+            eg = 1.0
             for i in range(N):  # everybody to the crossing time
                 k = b[p, i] + g[i]
                 drive = a[p, i] + I[i] + g[i] * d[p, i]
                 if k > 1e-12:
                     v_inf = drive / k
-                    v[i] = v_inf + (v[i] - v_inf) * math.exp(-k * best)
+                    if best == 0.0:
+                        e_m = 1.0  # exp(-0) exactly; k_m stays nan
+                    elif k != k_m:
+                        k_m = k
+                        e_m = math.exp(-k * best)
+                    v[i] = v_inf + (v[i] - v_inf) * e_m
                 else:
                     v[i] = v[i] + drive * best
-                g[i] = g[i] * math.exp(-best / tau[p, i])
+                if g[i] != 0.0 and best != 0.0:
+                    if tau[p, i] != tau_m:
+                        tau_m = tau[p, i]
+                        eg = math.exp(-best / tau_m)
+                    g[i] = g[i] * eg
             t_loc = t_loc + best
             fired[j] = True
             rem[j] = dt - t_loc
             v[j] = c[p, j]
             g[j] = g[j] + ginc[p, j]
             t_last[j] = t + t_loc
-            n = counts[p, j]
+            n = counts[pt, j]
             if n < K:
-                times[p, j, n] = t + t_loc
-            counts[p, j] = n + 1
+                times[pt, j, n] = t + t_loc
+            counts[pt, j] = n + 1
             if rem[j] > 0.0:
                 h = tau_s / rem[j] * (1.0 - math.exp(-rem[j] / tau_s))
                 for q in range(out_starts[j], out_starts[j + 1]):
@@ -256,8 +331,9 @@ def _net_steps(p, n0, n_steps, v, g, t_last, s, eff, I, vend, fired, rem, a, b, 
 
 
 def _loop(a, b, ginc, d, tau, vth, c, t_reset, v0, w, pre, post, in_starts, in_order, out_starts, out_order,
-          n_steps, dt, tau_s, times, counts):
-    """All networks, all steps (compiled by numba); fills times and counts in place."""
+          n_steps, dt, tau_s, K, counts, starts):
+    """All networks, all steps (compiled by numba); fills counts and starts in place and returns the flat
+    store of spike times (network by network, neuron by neuron, at most K per neuron; see Spikes)."""
     P, N = a.shape
     dec_s = math.exp(-dt / tau_s)
     f_avg = tau_s / dt * (1.0 - dec_s)
@@ -271,6 +347,10 @@ def _loop(a, b, ginc, d, tau, vth, c, t_reset, v0, w, pre, post, in_starts, in_o
     fired = np.zeros(N, dtype=np.bool_)
     rem = np.empty(N)
     dec_g = np.empty(N)
+    times1 = np.empty((1, N, K))      # one network's spikes, copied to flat after it
+    counts1 = np.zeros((1, N), dtype=np.int64)
+    flat = np.empty(max(1024, P * N * 16))
+    used = 0
     for p in range(P):
         for i in range(N):
             v[i] = v0[p, i]
@@ -279,9 +359,24 @@ def _loop(a, b, ginc, d, tau, vth, c, t_reset, v0, w, pre, post, in_starts, in_o
             s[i] = 0.0
             eff[i] = 0.0
             dec_g[i] = math.exp(-dt / tau[p, i])
+            counts1[0, i] = 0
         _NET_STEPS(p, 0, n_steps, v, g, t_last, s, eff, I, vend, fired, rem, a, b, ginc, d, vth, c, t_reset, tau,
-                   dec_g, w, pre, post, in_starts, in_order, out_starts, out_order, dt, tau_s, dec_s, f_avg, times,
-                   counts)
+                   dec_g, w, pre, post, in_starts, in_order, out_starts, out_order, dt, tau_s, dec_s, f_avg, times1,
+                   counts1, 0)
+        need = 0
+        for i in range(N):
+            need += min(counts1[0, i], K)
+        if used + need > flat.size:
+            grown = np.empty(max(2 * flat.size, used + need))
+            grown[:used] = flat[:used]
+            flat = grown
+        for i in range(N):
+            counts[p, i] = counts1[0, i]
+            starts[p, i] = used
+            for q in range(min(counts1[0, i], K)):
+                flat[used] = times1[0, i, q]
+                used += 1
+    return flat[:used]
 
 
 if numba is not None:
@@ -381,18 +476,20 @@ def simulate(pop: Population, duration_s: float, dt_s: float = DEFAULTS.dt_s, ba
     n_steps = int(round(duration_s / dt_s))
     K = int(math.ceil(duration_s * max_rate_hz)) + 1
     P, N = pop.a.shape
-    times = np.full((P, N, K), np.nan)
     counts = np.zeros((P, N), dtype=np.int64)
     if backend == "numba" and numba is not None:
         in_starts, in_order = _csr(pop.post, N)
         out_starts, out_order = _csr(pop.pre, N)
-        _LOOP(pop.a, pop.b, pop.ginc, pop.d, pop.tau, pop.v_thresh, pop.c, pop.t_reset, pop.v0, pop.w, pop.pre,
-              pop.post, in_starts, in_order, out_starts, out_order, n_steps, dt_s, pop.tau_s, times, counts)
-    elif backend in ("numpy", "numba"):
+        starts = np.zeros((P, N), dtype=np.int64)
+        flat = _LOOP(pop.a, pop.b, pop.ginc, pop.d, pop.tau, pop.v_thresh, pop.c, pop.t_reset, pop.v0, pop.w,
+                     pop.pre, pop.post, in_starts, in_order, out_starts, out_order, n_steps, dt_s, pop.tau_s, K,
+                     counts, starts)
+        return Spikes(counts=counts, duration_s=n_steps * dt_s, flat=flat, starts=starts, k=K)
+    if backend in ("numpy", "numba"):
+        times = np.full((P, N, K), np.nan)
         _simulate_numpy(pop, n_steps, dt_s, times, counts)
-    else:
-        raise ValueError(f"backend must be 'numba' or 'numpy', got {backend!r}")
-    return Spikes(times=times, counts=counts, duration_s=n_steps * dt_s)
+        return Spikes(times=times, counts=counts, duration_s=n_steps * dt_s)
+    raise ValueError(f"backend must be 'numba' or 'numpy', got {backend!r}")
 
 
 class Stepper:
@@ -437,6 +534,6 @@ class Stepper:
         _NET_STEPS(0, self.n_steps, 1, self.v, self.g, self.t_last, self.s, self.eff, I, vend, fired, rem, a, b, ginc,
                    d, vth, c, t_reset, tau, self._dec_g, self._w, self.pop.pre, self.pop.post, self._in[0], self._in[1],
                    self._out[0], self._out[1], self.dt_s, self.pop.tau_s, self._dec_s, self._f_avg, self._times,
-                   self._counts)
+                   self._counts, 0)
         self.n_steps += 1
         return [(int(i), float(self._times[0, i, 0])) for i in np.nonzero(self._counts[0])[0]]
