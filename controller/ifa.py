@@ -35,6 +35,8 @@ Signature and array layout (P networks, N neurons, E edges; float64 unless noted
       counts : (P, N) int64 number of spikes (may exceed K: then `overflow` is True for that neuron
                and only the first K times are stored)
       duration_s : float
+    simulate() keeps the times compactly (flat, per network and neuron) and builds the dense `times` on
+    first access; train() reads the compact store, so a caller that only needs trains never pays for it.
 
 Initial state: v = v0, g = 0, s = 0, time of last spike = 0.
 

@@ -57,6 +57,19 @@ def test_numba_and_numpy_give_the_same_spikes():
     np.testing.assert_allclose(s1.times, s2.times, atol=1e-6, equal_nan=True)
 
 
+def test_compact_trains_and_the_dense_times_agree():
+    # simulate() stores spikes compactly; the NaN-padded dense array is built on first access
+    sp = ifa.simulate(half_centre(P=3, rng=np.random.default_rng(5)), 2.0, max_rate_hz=20.0)
+    trains = [[sp.train(p, i) for i in range(2)] for p in range(3)]
+    assert sp.overflow.any() and not sp.overflow.all() and sp.counts.sum() > 100
+    for p in range(3):
+        for i in range(2):
+            k = min(sp.counts[p, i], sp.times.shape[2])
+            assert trains[p][i].size == k
+            np.testing.assert_array_equal(sp.times[p, i, :k], trains[p][i])
+            assert np.isnan(sp.times[p, i, k:]).all()
+
+
 def test_stepper_gives_the_same_spikes_as_simulate():
     pop = half_centre(P=1)
     sp = ifa.simulate(pop, 2.5)
