@@ -20,6 +20,12 @@ the servo calibrations and a frame sink (`send(RawFrame)`):
 
 Nothing here sleeps or reads the wall clock except through `clock_ns` (default bus.clock.now_ns),
 so tests drive it tick by tick. `ServoMapper` is the joint -> servo path alone.
+
+`WakeupStats` measures what cyclictest measures: the lateness of each wake-up only (a tick whose
+`Deadlines.wait` began before its deadline, so it slept or spun), not of the ticks run late without
+sleeping after a stall (`ticks_caught_up`: the waits that began past their deadline and the
+deadlines stepped by catch_up). One 50 ms stall is then one late wake-up, as in cyclictest, where
+the per-tick figures (record_lateness, TICK_TIMING) show ~50 late ticks.
 """
 from __future__ import annotations
 
@@ -37,10 +43,12 @@ from bus.frames import (
     ProcessState, TickTimingBatcher, seq_wrap, stamp_us_from_ns,
 )
 from bus.raw import RawFrame
+from supervisor.stats import Recorder
 
 STATUS_HZ = 10.0
 MISSED_MAX = 4095
 LATENESS_MAX_US = 65535
+LATE_WAKEUP_US = 1000       # a wake-up later than this counts late (whole us, as cyclictest's histogram bins)
 
 
 class AngleSource(Protocol):
@@ -251,6 +259,46 @@ class ControllerCore:
             return False
         d = (fb.seq - seq_wrap(seq) + SEQ_MOD // 2) % SEQ_MOD - SEQ_MOD // 2
         return d >= 0
+
+
+class WakeupStats:
+    """Wake-up lateness (exact percentiles), late wake-ups and ticks caught up without sleeping; see the module docstring."""
+
+    def __init__(self, late_us: int = LATE_WAKEUP_US, clock_ns: Callable[[], int] = now_ns):
+        self.lateness = Recorder(capacity=1 << 16)
+        self.late_us = int(late_us)
+        self.late = 0               # wake-ups later than late_us (lateness in whole us > late_us)
+        self.caught_up = 0          # ticks run without sleeping: late waits plus catch_up steps
+        self.dropped = 0            # deadlines past after a stall and never stepped (beyond the catch-up limit)
+        self.clock_ns = clock_ns
+
+    def record(self, entered_ns: int, deadline_ns: int, lateness_ns: int) -> bool:
+        """One tick's wait, begun at entered_ns for deadline_ns, ended lateness_ns late; True if it was a wake-up."""
+        if entered_ns >= deadline_ns:
+            self.caught_up += 1
+            return False
+        self.lateness.record_ns(lateness_ns)
+        if lateness_ns // 1000 > self.late_us:
+            self.late += 1
+        return True
+
+    def wait(self, deadlines) -> int:
+        """deadlines.wait() (bus.clock.Deadlines: it does the sleeping), classified; returns its lateness in ns."""
+        entered, deadline = self.clock_ns(), deadlines.deadline_ns
+        late = deadlines.wait()
+        self.record(entered, deadline, late)
+        return late
+
+    def add_caught_up(self, stepped: int, dropped: int = 0) -> None:
+        """Deadlines past after a stall: `stepped` run at once without sleeping, `dropped` never run."""
+        self.caught_up += stepped
+        self.dropped += dropped
+
+    def report(self) -> dict:
+        s = self.lateness.summary().as_dict()
+        return {"wakeup_lateness_us": {k: (v if s["count"] else None) for k, v in s.items()},
+                "wakeups_late_1ms": self.late, "ticks_caught_up": self.caught_up,
+                "deadlines_dropped": self.dropped}
 
 
 def ticks_per_command(tick_hz: float, command_hz: float) -> int:

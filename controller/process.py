@@ -35,7 +35,11 @@ report says whether it took (it needs CAP_SYS_NICE / an rtprio limit). gc.freeze
 keeps the long-lived objects out of the cyclic collector's passes.
 
 stdout: `READY controller` once the transport is open and the network loaded, then (at exit) one
-JSON line with the run's figures (`report()`); bad input: one line on stderr, exit code 2.
+JSON line with the run's figures (`report()`): `tick_lateness_us` over every tick (catch-up ticks
+included, as TICK_TIMING), and cyclictest's like-for-like measure (controller.loop.WakeupStats):
+`wakeup_lateness_us` {count, p50, p90, p99, p99.9, max} over wake-ups only, `wakeups_late_1ms`,
+`ticks_caught_up` (ran without sleeping; wake-ups + ticks_caught_up == ticks) and `deadlines_dropped`
+(never run, beyond MAX_CATCH_UP_S); None in lock step. Bad input: one line on stderr, exit code 2.
 Clock: announced on a Zenoh transport (bus/hosts.py) so the supervisor knows which latencies compare;
 its own loop latency here is always valid. Exit: a Zenoh session still closing 3 s after the report
 does not hold the process (bus.cli._exit_if_sessions_hang).
@@ -56,7 +60,7 @@ import numpy as np
 
 from bus.clock import NS_PER_S, Deadlines, now_ns
 from bus.codec import encode
-from controller.loop import ControllerCore, status_every_ticks, ticks_per_command
+from controller.loop import ControllerCore, WakeupStats, status_every_ticks, ticks_per_command
 
 # Wake-up spin before each deadline (measured, module docstring): p50 lateness 92 us -> 0 for ~8 % of a core.
 SPIN_US_DEFAULT = 200.0
@@ -163,6 +167,7 @@ class ControllerProcess:
         if self.reconf is not None:
             self.core.on_gait_set = self.reconf.on_gait_set
         self.lateness = LatencyHistogram()
+        self.wakeups = WakeupStats()    # cyclictest's measure: one lateness per wake-up, catch-up ticks apart
         self.sched = {"requested": False, "taken": False}
         self.loop_lost = 0          # times the feedback stopped for LOOP_LOST_PERIODS command periods
         self.loop_resumed = 0       # times it came back after that
@@ -205,6 +210,7 @@ class ControllerProcess:
             hist.add(late)
         core.catch_up(n)
         core.count_missed(lost - n)
+        self.wakeups.add_caught_up(n, lost - n)
 
     def run_realtime(self) -> None:
         core, reconf = self.core, self.reconf
@@ -214,9 +220,9 @@ class ControllerProcess:
         status_every = status_every_ticks(self.tick_hz)
         next_status = status_every
         end_ns = None if self.seconds is None else dl.start_ns + int(self.seconds * NS_PER_S)
-        hist = self.lateness
+        hist, wait = self.lateness, self.wakeups.wait
         while not self.stop:
-            late = dl.wait()
+            late = wait(dl)
             core.record_lateness(late)
             hist.add(late)
             core.tick()
@@ -312,6 +318,8 @@ class ControllerProcess:
             "cpu_s": round(getattr(self, "_cpu_s", 0.0), 3),
             "tick_hz": self.tick_hz, "command_hz": self.command_hz, "spin_us": self.spin_us, **asdict(c),
             "tick_lateness_us": self.lateness.summary() if self.mode == "realtime" else None,
+            **(self.wakeups.report() if self.mode == "realtime" else
+               dict.fromkeys(("wakeup_lateness_us", "wakeups_late_1ms", "ticks_caught_up", "deadlines_dropped"))),
             "loop_latency_us": loop, "loop_lost": self.loop_lost, "loop_resumed": self.loop_resumed,
             "last_feedback_seq": None if self.core.last_feedback is None else self.core.last_feedback.seq,
             "decoder": dict(self.core.decoder.counters), "assembler": dict(self.core.assembler.counters),

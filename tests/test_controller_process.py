@@ -161,6 +161,12 @@ def test_realtime_commands_status_and_timing_on_the_bus_then_sigterm_exits_0(pro
     rep = report_of(out)
     assert rep["commands"] + rep["commands_skipped"] == rep["ticks"] // 20
     assert rep["tick_lateness_us"]["n"] == rep["ticks"] == rep["timing_frames"] * 4 + rep["ticks"] % 4
+    # cyclictest's measure beside it: every tick is either a wake-up or ran without sleeping (caught up)
+    w = rep["wakeup_lateness_us"]
+    assert w["count"] + rep["ticks_caught_up"] == rep["ticks"] and w["count"] > 0.5 * rep["ticks"], (w, rep)
+    assert rep["ticks_caught_up"] >= rep["caught_up"] and rep["deadlines_dropped"] >= 0
+    assert 0 <= w["p50"] <= w["p90"] <= w["p99"] <= w["p99.9"] <= w["max"] <= rep["tick_lateness_us"]["max"] + 1
+    assert 0 <= rep["wakeups_late_1ms"] <= min(w["count"], rep["missed_ticks"])   # a late wake-up is a missed tick
 
 
 @pytest.mark.parametrize("content, what", [(None, "cannot read"), ("{not json", "not valid JSON"),
