@@ -21,11 +21,13 @@ the servo calibrations and a frame sink (`send(RawFrame)`):
 Nothing here sleeps or reads the wall clock except through `clock_ns` (default bus.clock.now_ns),
 so tests drive it tick by tick. `ServoMapper` is the joint -> servo path alone.
 
-`WakeupStats` measures what cyclictest measures: the lateness of each wake-up only (a tick whose
-`Deadlines.wait` began before its deadline, so it slept or spun), not of the ticks run late without
-sleeping after a stall (`ticks_caught_up`: the waits that began past their deadline and the
-deadlines stepped by catch_up). One 50 ms stall is then one late wake-up, as in cyclictest, where
-the per-tick figures (record_lateness, TICK_TIMING) show ~50 late ticks.
+`WakeupStats` measures what cyclictest measures: one lateness per wake-up. cyclictest sleeps to its
+next deadline, reads the clock (a sample), then skips every deadline already past at that reading.
+Here a tick is a wake-up if its deadline was not yet past at the previous wake-up (whether its wait
+slept or began late because the work overran); a tick whose deadline was already past then is
+`ticks_caught_up` (run without sleeping after a stall, or stepped by catch_up), a period cyclictest
+skips. One 50 ms stall is then one late wake-up, as in cyclictest, where the per-tick figures
+(record_lateness, TICK_TIMING) show ~50 late ticks.
 """
 from __future__ import annotations
 
@@ -264,19 +266,20 @@ class ControllerCore:
 class WakeupStats:
     """Wake-up lateness (exact percentiles), late wake-ups and ticks caught up without sleeping; see the module docstring."""
 
-    def __init__(self, late_us: int = LATE_WAKEUP_US, clock_ns: Callable[[], int] = now_ns):
+    def __init__(self, late_us: int = LATE_WAKEUP_US):
         self.lateness = Recorder(capacity=1 << 16)
         self.late_us = int(late_us)
         self.late = 0               # wake-ups later than late_us (lateness in whole us > late_us)
-        self.caught_up = 0          # ticks run without sleeping: late waits plus catch_up steps
+        self.caught_up = 0          # ticks whose deadline was past at the previous wake-up
         self.dropped = 0            # deadlines past after a stall and never stepped (beyond the catch-up limit)
-        self.clock_ns = clock_ns
+        self.last_wake_ns: int | None = None
 
-    def record(self, entered_ns: int, deadline_ns: int, lateness_ns: int) -> bool:
-        """One tick's wait, begun at entered_ns for deadline_ns, ended lateness_ns late; True if it was a wake-up."""
-        if entered_ns >= deadline_ns:
+    def record(self, deadline_ns: int, lateness_ns: int) -> bool:
+        """One tick, due at deadline_ns, begun lateness_ns after it; True if it counts as a wake-up."""
+        if self.last_wake_ns is not None and deadline_ns < self.last_wake_ns:
             self.caught_up += 1
             return False
+        self.last_wake_ns = deadline_ns + lateness_ns
         self.lateness.record_ns(lateness_ns)
         if lateness_ns // 1000 > self.late_us:
             self.late += 1
@@ -284,9 +287,9 @@ class WakeupStats:
 
     def wait(self, deadlines) -> int:
         """deadlines.wait() (bus.clock.Deadlines: it does the sleeping), classified; returns its lateness in ns."""
-        entered, deadline = self.clock_ns(), deadlines.deadline_ns
+        deadline = deadlines.deadline_ns
         late = deadlines.wait()
-        self.record(entered, deadline, late)
+        self.record(deadline, late)
         return late
 
     def add_caught_up(self, stepped: int, dropped: int = 0) -> None:

@@ -38,8 +38,9 @@ stdout: `READY controller` once the transport is open and the network loaded, th
 JSON line with the run's figures (`report()`): `tick_lateness_us` over every tick (catch-up ticks
 included, as TICK_TIMING), and cyclictest's like-for-like measure (controller.loop.WakeupStats):
 `wakeup_lateness_us` {count, p50, p90, p99, p99.9, max} over wake-ups only, `wakeups_late_1ms`,
-`ticks_caught_up` (ran without sleeping; wake-ups + ticks_caught_up == ticks) and `deadlines_dropped`
-(never run, beyond MAX_CATCH_UP_S); None in lock step. Bad input: one line on stderr, exit code 2.
+`ticks_caught_up` (due before the previous wake-up, run without sleeping: the periods cyclictest
+skips; wake-ups + ticks_caught_up == ticks) and `deadlines_dropped` (never run, beyond
+MAX_CATCH_UP_S); None in lock step. Bad input: one line on stderr, exit code 2.
 Clock: announced on a Zenoh transport (bus/hosts.py) so the supervisor knows which latencies compare;
 its own loop latency here is always valid. Exit: a Zenoh session still closing 3 s after the report
 does not hold the process (bus.cli._exit_if_sessions_hang).

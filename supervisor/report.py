@@ -2,7 +2,9 @@
 
     write_json(report, path)                       one JSON object (NaN never appears: the metrics give None)
     render_table(report) -> rich.table.Table       the headline figures, baseline beside ours when present;
-                                                   a latency whose clocks differ: "n/a (reason)"
+                                                   a latency whose clocks differ: "n/a (reason)"; with the
+                                                   controller's exit report (`redbot-hil run`), its wake-up
+                                                   lateness (cyclictest's measure) beside cyclictest's
     print_table(report, file=None)
     write_plots(metrics, out_dir, baseline=None, valid=None) -> list[str]
         latency_histogram.png   one-way (command, feedback) and loop latency histograms (only the
@@ -64,7 +66,16 @@ def render_table(report: dict):
     for name, key in (("command jitter", "command_jitter_us"), ("one-way latency", "latency_us"),
                       ("loop latency", "loop_latency_us")):
         rows.append((f"{name} p50 / p99 / max (us)", _latency(report, key)))
-    ctrl_loop = (((report.get("roles") or {}).get("controller") or {}).get("report") or {}).get("loop_latency_us")
+    ctrl = ((report.get("roles") or {}).get("controller") or {}).get("report") or {}
+    wake = ctrl.get("wakeup_lateness_us")
+    if wake and wake.get("count"):   # `redbot-hil run`: one lateness per wake-up, as cyclictest measures
+        rows.append(("controller wake-up lateness p50 / p99 / max (us)", _us(wake, "p50") + " / " + _us(wake, "p99")
+                     + " / " + _us(wake, "max"),
+                     " / ".join(str(b.get(f"{k}_us", "-")) for k in ("p50", "p99", "max")) if has_b else "-"))
+        rows.append(("controller wake-ups > 1 ms late (of wake-ups)", f"{ctrl.get('wakeups_late_1ms')} "
+                     f"(of {wake['count']})", f"{b.get('late_over_1ms', '-')} (of {b.get('samples', '-')})" if has_b else "-"))
+        rows.append(("controller ticks caught up without sleeping", str(ctrl.get("ticks_caught_up"))))
+    ctrl_loop = ctrl.get("loop_latency_us")
     if ctrl_loop:   # `redbot-hil run`: the controller's own round trip (one clock: always valid)
         rows.append(("loop latency at the controller p50 / p99 / max (us)",
                      " / ".join("-" if ctrl_loop.get(k) is None else f"{ctrl_loop[k]:,.1f}" for k in ("p50", "p99", "max"))))

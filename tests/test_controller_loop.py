@@ -241,33 +241,34 @@ def test_wakeups_are_told_from_catch_up_ticks_with_a_fake_clock(monkeypatch):
     monkeypatch.setattr(bus.clock, "now_ns", ft.now_ns)
     monkeypatch.setattr(bus.clock, "time", ft)
     dl = Deadlines(1e-3, spin_s=200e-6)
-    wake = WakeupStats(clock_ns=ft.now_ns)
-    late = [wake.wait(dl) for _ in range(5)]                # the first deadline is the start (already due),
-                                                            # then on time: sleep, spin, wake at the deadline
+    wake = WakeupStats()
+    late = [wake.wait(dl) for _ in range(5)]                # on time: sleep, spin, wake at the deadline
     ft.overshoot_ns.append(3_500_000)                       # preempted 3.5 ms in the 6th sleep
     late.append(wake.wait(dl))
-    late += [wake.wait(dl) for _ in range(5)]               # 3 deadlines already past, then on time again
-    ft.t_ns += 1_500_000                                    # a tick's work overran: next wait begins late
-    late += [wake.wait(dl) for _ in range(3)]
+    late += [wake.wait(dl) for _ in range(5)]               # 3 deadlines past at that wake-up, then on time
+    ft.t_ns += 2_500_000                                    # a tick's work overran: the next wait begins late,
+    late += [wake.wait(dl) for _ in range(3)]               # a late wake-up (cyclictest's too), then 1 caught up
     r = wake.report()
-    assert wake.caught_up == r["ticks_caught_up"] == 1 + 3 + 1
-    assert r["wakeup_lateness_us"]["count"] == len(late) - 5 == wake.lateness.count
-    assert r["wakeups_late_1ms"] == 1 and r["deadlines_dropped"] == 0
+    assert wake.caught_up == r["ticks_caught_up"] == 3 + 1
+    assert r["wakeup_lateness_us"]["count"] == len(late) - 4 == wake.lateness.count
+    assert r["wakeups_late_1ms"] == 2 and r["deadlines_dropped"] == 0
     big = late[5]
     assert 3_000_000 < big < 3_500_000 and r["wakeup_lateness_us"]["max"] == big / 1000
     assert late[6] > 1_000_000 and late[8] < 1_000_000      # caught-up ticks: late, yet not wake-ups
+    assert 1_000_000 < late[11] < 2_000_000                  # the overrun's wake-up
     assert r["wakeup_lateness_us"]["p50"] <= 5                # the on-time wake-ups
     s = r["wakeup_lateness_us"]
     assert 0 <= s["p50"] <= s["p90"] <= s["p99"] <= s["p99.9"] <= s["max"]
     wake.add_caught_up(40, dropped=7)                       # a long stall (controller.process._catch_up)
-    assert wake.report()["ticks_caught_up"] == 45 and wake.report()["deadlines_dropped"] == 7
+    assert wake.report()["ticks_caught_up"] == 44 and wake.report()["deadlines_dropped"] == 7
 
 
 def test_a_wakeup_is_late_above_1000_whole_us_as_cyclictest_bins_it():
     from controller.loop import WakeupStats
 
     wake = WakeupStats()
-    assert wake.record(0, 10, 1_000_999) and wake.late == 0      # bin 1000 us: not later than 1 ms
-    assert wake.record(0, 10, 1_001_000) and wake.late == 1
-    assert not wake.record(10, 10, 5_000_000) and wake.late == 1 and wake.caught_up == 1   # began at its deadline
+    assert wake.record(0, 1_000_999) and wake.late == 0                  # bin 1000 us: not later than 1 ms
+    assert wake.record(2_000_000, 1_001_000) and wake.late == 1           # woke at 3.001 ms
+    assert not wake.record(3_000_000, 5_000) and wake.caught_up == 1      # due before that wake-up
+    assert wake.record(3_001_000, 4_000) and wake.caught_up == 1          # due at it: cyclictest samples it
     assert WakeupStats().report()["wakeup_lateness_us"]["p99"] is None   # no wake-ups: no figure (JSON-safe)

@@ -94,6 +94,9 @@ def test_a_short_realtime_run_reports_every_figure(run_proc):
     ctrl = r["roles"]["controller"]["report"]
     assert 0 <= ctrl["tick_lateness_us"]["n"] - r["ticks"] < 4
     assert r["missed_ticks_timing"] <= ctrl["missed_ticks"]
+    # the controller's wake-up figures (cyclictest's measure) reach the report: wake-ups + caught-up ticks = ticks
+    assert ctrl["wakeup_lateness_us"]["count"] + ctrl["ticks_caught_up"] == ctrl["ticks"]
+    assert ctrl["wakeups_late_1ms"] <= ctrl["missed_ticks"]
     assert r["fell"] is False and r["distance_m"] is not None
     # every command the plant answered was matched to its feedback
     assert r["loop_latency_us"]["count"] >= r["streams"]["FEEDBACK_0"]["received"] - 2
@@ -194,6 +197,7 @@ def test_plain_run_prints_a_table_writes_plots_and_a_video(run_proc, tmp_path):
     out, err = p.communicate(timeout=180)
     assert p.returncode == 0, err
     assert "tick lateness p99" in out and "frames sent / received / lost" in out
+    assert "controller wake-up lateness p50 / p99 / max" in out and "caught up without sleeping" in out
     for name in ("latency_histogram.png", "tick_lateness.png"):
         assert (tmp_path / "plots" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert (tmp_path / "plots" / name).stat().st_size > 1000
