@@ -8,6 +8,7 @@ SIGINT end a tool cleanly: the loop stops, files are flushed, sessions closed, e
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import os
 import signal
 import sys
@@ -15,6 +16,8 @@ import threading
 
 from bus.config import Config
 from bus.roleargs import add_common_args, config_from_args
+
+STUCK_DUMP_S = 5.0  # a tool still running this long after SIGTERM/SIGINT prints its threads' stacks
 
 
 def stop_on_signals() -> threading.Event:
@@ -26,6 +29,8 @@ def stop_on_signals() -> threading.Event:
 
     def handler(signum, frame):  # noqa: ARG001
         stop.set()
+        # still running STUCK_DUMP_S after the signal: print every thread's stack, so a hang is diagnosable
+        faulthandler.dump_traceback_later(STUCK_DUMP_S, exit=False)
 
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, handler)
@@ -68,10 +73,20 @@ def _bus_errors_are_one_line(handler):
         except TransportError as e:
             _err(f"redbot-hil {args.command}: error: {e}")
             rc = 1
-        _exit_if_sessions_hang(rc)
-        return rc
+        _exit_now(rc)
 
     return run
+
+
+def _exit_now(rc: int) -> None:
+    """A tool's work is done and its summary printed: wait (bounded) for Zenoh sessions still
+    closing, then leave with os._exit, so interpreter finalization never drops Zenoh objects
+    while Zenoh's own threads wait for the GIL (seen as a rare hang after SIGTERM)."""
+    _exit_if_sessions_hang(rc)
+    faulthandler.cancel_dump_traceback_later()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(rc)
 
 
 def _exit_if_sessions_hang(rc: int, timeout_s: float = 3.0) -> None:
