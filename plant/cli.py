@@ -147,10 +147,9 @@ def run_plant(args: argparse.Namespace) -> int:
         plant.close()
         print("plant: stopped " + json.dumps(proc.summary()), file=sys.stderr, flush=True)
     del clock_token   # undeclared with the session
-    from bus.cli import _exit_if_sessions_hang   # a session still closing does not hold the exit
+    from bus.cli import _exit_now   # a closing session or interpreter finalization never holds the exit
 
-    _exit_if_sessions_hang(rc)
-    return rc
+    _exit_now(rc)
 
 
 class _OneLineParser(argparse.ArgumentParser):
