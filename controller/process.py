@@ -142,6 +142,9 @@ class ControllerProcess:
         self.tpc = ticks_per_command(c.tick_hz, c.command_hz)
         self.period_s = 1.0 / c.tick_hz
         if source is None:
+            # Warm-up on a throwaway copy: the first step loads/compiles the numba kernel (~0.25 s),
+            # which must not land on the first real-time deadline.
+            NetworkStepper(params, dt_s=self.period_s).step()
             stepper = NetworkStepper(params, dt_s=self.period_s)
             self.source = BlendedSource(stepper, period_of(params), BLEND_S if blend_s is None else blend_s)
             servo_map = params.servo_map
