@@ -109,6 +109,7 @@ class CanTransport(Transport):
         self.robot_id = check_robot_id(robot_id)
         self.topics = check_topics(subscribe)
         self.channel = channel
+        self._last_rx_ns = 0
         self.interface = interface
         self.filters = can_filters(self.robot_id, self.topics, any_robot)
         try:
@@ -139,7 +140,10 @@ class CanTransport(Transport):
             except (OSError, ValueError):  # socket closed under us by close()
                 return None
             if msg is not None:
-                t = _arrival_ns(msg)
+                # frames of one socket arrive in order: the wall-to-monotonic conversion (two clock
+                # reads) may jitter by microseconds, so arrival stamps are kept non-decreasing
+                t = max(_arrival_ns(msg), self._last_rx_ns)
+                self._last_rx_ns = t
                 if msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id or msg.is_fd \
                         or msg.dlc > MAX_DLC or msg.arbitration_id > MAX_STD_ID:
                     self.counters.wire_errors += 1
