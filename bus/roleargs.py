@@ -53,3 +53,32 @@ def config_from_args(args: argparse.Namespace) -> Config:
         if v is not None:
             overrides[key] = list(v)
     return load_config(getattr(args, "config", None), overrides)
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse whose bad-argument message is one line on stderr with exit code 2, as for any bad input."""
+
+    def __init__(self, *args, role: str, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.role = role
+
+    def error(self, message: str):
+        self.exit(2, f"{self.role}: error: {message}\n")
+
+
+def role_main(role: str, add_args, handler, argv: list[str] | None, description: str) -> int:
+    """`python -m <role>`: parse the role's flags, run `handler(args)`; a UsageError or ConfigError is one
+    line `<role>: error: ...` and exit code 2 (the same flags and exit codes as `redbot-hil <role>`)."""
+    import sys
+
+    from bus.config import ConfigError
+    from redbot_hil.cli import UsageError
+
+    parser = OneLineParser(prog=f"python -m {role}", description=description, role=role)
+    add_args(parser)
+    args = parser.parse_args(argv)
+    try:
+        return handler(args)
+    except (UsageError, ConfigError) as e:
+        print(f"{role}: error: {e}", file=sys.stderr)
+        return 2

@@ -17,7 +17,7 @@ import sys
 import threading
 from pathlib import Path
 
-from bus.config import Config, ConfigError
+from bus.config import Config
 from bus.roleargs import add_common_args, config_from_args
 
 ROOTS = ("boom", "planar")  # plant.model.ROOTS, repeated so that checking arguments needs no MuJoCo import
@@ -152,22 +152,8 @@ def run_plant(args: argparse.Namespace) -> int:
     _exit_now(rc)
 
 
-class _OneLineParser(argparse.ArgumentParser):
-    """argparse, but a bad argument is one line on stderr (exit code 2), as for every other bad input."""
-
-    def error(self, message: str):
-        self.exit(2, f"plant: error: {message}\n")
-
-
 def main(argv: list[str] | None = None) -> int:
     """`python -m plant`."""
-    from redbot_hil.cli import UsageError
+    from bus.roleargs import role_main
 
-    parser = _OneLineParser(prog="python -m plant", description="Plant role of redbot-hil (see `redbot-hil plant`).")
-    add_plant_args(parser)
-    args = parser.parse_args(argv)
-    try:
-        return run_plant(args)
-    except (UsageError, ConfigError) as e:
-        print(f"plant: error: {e}", file=sys.stderr)
-        return 2
+    return role_main("plant", add_plant_args, run_plant, argv, "Plant role of redbot-hil (see `redbot-hil plant`).")

@@ -147,23 +147,8 @@ def leave(rc: int) -> None:
     os._exit(rc)
 
 
-class _OneLineParser(argparse.ArgumentParser):
-    """argparse, but a bad argument is one line on stderr (exit code 2), like every other bad input."""
-
-    def error(self, message: str):
-        self.exit(2, f"supervisor: error: {message}\n")
-
-
 def main(argv: list[str] | None = None) -> int:
     """`python -m supervisor` (same flags and exit codes as `redbot-hil supervisor`)."""
-    from bus.config import ConfigError
-    from redbot_hil.cli import UsageError
+    from bus.roleargs import role_main
 
-    parser = _OneLineParser(prog="python -m supervisor", description="Supervisor role of redbot-hil.")
-    add_supervisor_args(parser)
-    args = parser.parse_args(argv)
-    try:
-        return run_supervisor(args)
-    except (UsageError, ConfigError) as e:
-        print(f"supervisor: error: {e}", file=sys.stderr)
-        return 2
+    return role_main("supervisor", add_supervisor_args, run_supervisor, argv, "Supervisor role of redbot-hil.")
