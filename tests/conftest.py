@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import socket
+from pathlib import Path
 
 import pytest
 
@@ -12,3 +13,26 @@ def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def build_plant_fmu_once(tmp_path_factory, version: int) -> Path:
+    """RedBotPlant.fmu for one FMI version, built once per test session (shared base temp dir)."""
+    from fmu.plant.build import build_plant_fmu
+
+    d = tmp_path_factory.getbasetemp() / f"redbot_plant_fmi{version}"
+    fmu = d / "RedBotPlant.fmu"
+    if not fmu.is_file():
+        build_plant_fmu(d, version)
+    return fmu
+
+
+@pytest.fixture(scope="session")
+def plant_fmu_builder(tmp_path_factory):
+    """version -> path of RedBotPlant.fmu, each version built once per session."""
+    return lambda version: build_plant_fmu_once(tmp_path_factory, version)
+
+
+@pytest.fixture(scope="session", params=[2, 3], ids=["fmi2", "fmi3"])
+def plant_fmu(request, tmp_path_factory) -> tuple[int, Path]:
+    """(FMI version, path) of the plant FMU, for the FMU test modules."""
+    return request.param, build_plant_fmu_once(tmp_path_factory, request.param)

@@ -29,29 +29,16 @@ from plant.fmu_plant import ANKLE_SERVOS, FIVE_LINK_SERVOS, FmuError, FmuPlant, 
 from plant.mujoco_plant import MujocoPlant, servo_params_from_config
 from plant.servo import ServoParams
 
+
 TOL = 1e-9
 VR_PULSE0, VR_TORSO_HEIGHT, VR_INPUTS_REJECTED, VR_PHYSICS_DT, VR_ROOT = 10, 140, 144, 200, 201
 
 
-def _build_once(tmp_path_factory, version: int) -> Path:
-    """One build per FMI version per session, shared with test_fmu_plant_build.py (same base temp dir)."""
-    from fmu.plant.build import build_plant_fmu
-
-    d = tmp_path_factory.getbasetemp() / f"redbot_plant_fmi{version}"
-    fmu = d / "RedBotPlant.fmu"
-    if not fmu.is_file():
-        build_plant_fmu(d, version)
-    return fmu
-
-
-@pytest.fixture(scope="session", params=[2, 3], ids=["fmi2", "fmi3"])
-def plant_fmu(request, tmp_path_factory) -> tuple[int, Path]:
-    return request.param, _build_once(tmp_path_factory, request.param)
 
 
 @pytest.fixture(scope="session")
-def fmu2(tmp_path_factory) -> Path:
-    return _build_once(tmp_path_factory, 2)
+def fmu2(plant_fmu_builder) -> Path:
+    return plant_fmu_builder(2)
 
 
 def gait(k: int, n: int = 4) -> np.ndarray:
@@ -466,10 +453,10 @@ CLEAN_SCRIPT = textwrap.dedent("""
 """)
 
 
-def test_the_fmu_runs_in_a_clean_venv_without_mujoco(clean_venv, tmp_path_factory, tmp_path) -> None:
+def test_the_fmu_runs_in_a_clean_venv_without_mujoco(clean_venv, plant_fmu_builder, tmp_path) -> None:
     from fmpy import simulate_fmu
 
-    fmus = [str(_build_once(tmp_path_factory, v)) for v in (2, 3)]
+    fmus = [str(plant_fmu_builder(v)) for v in (2, 3)]
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "LD_LIBRARY_PATH", "VIRTUAL_ENV")}
     proc = subprocess.run([str(clean_venv), "-c", CLEAN_SCRIPT, *fmus], capture_output=True, text=True, timeout=120,
                           cwd=tmp_path, env=env)

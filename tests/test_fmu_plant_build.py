@@ -22,20 +22,6 @@ from plant.servo import ServoArray, ServoParams
 PLATFORM = {2: "linux64", 3: "x86_64-linux"}
 
 
-def _build_once(tmp_path_factory, version: int) -> Path:
-    """One build per FMI version per test session, shared by the FMU test modules (same base temp dir)."""
-    from fmu.plant.build import build_plant_fmu
-
-    d = tmp_path_factory.getbasetemp() / f"redbot_plant_fmi{version}"
-    fmu = d / "RedBotPlant.fmu"
-    if not fmu.is_file():
-        build_plant_fmu(d, version)
-    return fmu
-
-
-@pytest.fixture(scope="session", params=[2, 3], ids=["fmi2", "fmi3"])
-def plant_fmu(request, tmp_path_factory) -> tuple[int, Path]:
-    return request.param, _build_once(tmp_path_factory, request.param)
 
 
 def test_fmpy_validate_reports_no_problems_and_every_library_is_inside(plant_fmu) -> None:
