@@ -1,4 +1,5 @@
-/* SpikingCPG core: see cpg_core.h. Numerics are a port of controller/ifa.py (_net_steps, one network) and
+/* SpikingCPG core: see cpg_core.h. Numerics are a port of controller/ifa.py's compiled step for one network
+ * (_cross, _project, _events, _finish_start; the arrays' lane index dropped) and
  * controller/servo_out.py (LowPass, NetworkStepper) + controller/loop.py (ServoMapper): same formulas, same
  * loop and summation order, double precision, no fast-math, so spike times agree to rounding. */
 #include "cpg_core.h"
@@ -13,6 +14,7 @@
 #define CPG_PI 3.14159265358979323846
 static const double DEG_TO_RAD = CPG_PI / 180.0; /* math.radians */
 static const double RAD_TO_DEG = 180.0 / CPG_PI; /* numpy.degrees */
+static const double K_MIN = 1e-12; /* ifa.K_MIN: below this leak + adaptation the path is linear */
 
 struct Cpg {
     char name[128];
@@ -35,8 +37,11 @@ struct Cpg {
 
     /* network state */
     double v[CPG_N], g[CPG_N], t_last[CPG_N], s[CPG_N], eff[CPG_N];
-    double I[CPG_N], vend[CPG_N], rem[CPG_N];
-    unsigned char fired[CPG_N];
+    double I[CPG_N];                       /* this step's input (step average, raised by spikes in the step) */
+    double vend[CPG_N];                    /* end-of-step value of each neuron's held path */
+    double gadd[CPG_N], sadd[CPG_N];       /* the step's spikes' share of g and s at the step's end */
+    double delta[CPG_N];                   /* crossing time within the step of each candidate */
+    unsigned char fired[CPG_N], cand[CPG_N];
     double lp[CPG_NT]; /* one low-pass rate (Hz) per joint term */
 };
 
@@ -200,6 +205,7 @@ static void reset_network(Cpg *m) {
     for (int i = 0; i < CPG_N; i++) {
         m->v[i] = cpg_v0[i];
         m->g[i] = m->t_last[i] = m->s[i] = m->eff[i] = 0.0;
+        m->gadd[i] = m->sadd[i] = 0.0;
         m->real[CPG_VR_LAST0 + i] = -1.0;
         m->ints[CPG_VR_COUNT0 + i - CPG_VR_REAL_END] = 0;
     }
@@ -228,13 +234,36 @@ static void compute_outputs(Cpg *m) {
     }
 }
 
-/* One step of dt: controller/ifa.py _net_steps for one network, then the low-pass filters. */
+/* Crossing time within the step (clamped to [t0, dt]) of the held path that ends the step at ve > vth:
+ * controller/ifa.py _cross. */
+static double cross(double ve, double drive, double k, double vth, double dt, double t0) {
+    double x;
+    if (k > K_MIN) {
+        double v_inf = drive / k;
+        x = dt - log((vth - v_inf) / (ve - v_inf)) / k;
+    } else {
+        x = dt - (ve - vth) / drive;
+    }
+    if (!(x >= t0))
+        x = t0;
+    else if (x > dt)
+        x = dt;
+    return x;
+}
+
+/* One step of dt: controller/ifa.py's compiled per-network step (_project, _events, _finish_start for one
+ * network; the start-of-step part of _finish_start runs here at the start of the step, with the same t),
+ * then the low-pass filters. Over the step I is the step average of the presynaptic traces and g is held,
+ * so v follows a closed-form path; v is only touched through its end-of-step projection vend. */
 static void network_step(Cpg *m) {
     const double dt = m->dt, tau_s = m->tau_s;
     const double t = (double)m->n_steps * dt;
-    double *v = m->v, *g = m->g, *I = m->I, *vend = m->vend, *rem = m->rem;
-    unsigned char *fired = m->fired;
+    double *v = m->v, *g = m->g, *I = m->I, *vend = m->vend, *gadd = m->gadd, *sadd = m->sadd;
+    double *delta = m->delta;
+    unsigned char *fired = m->fired, *cand = m->cand;
+    int nc = 0;
 
+    /* start of the step (_finish_start's second half): step-average inputs, adaptation reset, E = exp(-k dt) */
     for (int i = 0; i < CPG_N; i++) {
         double acc = 0.0;
         for (int q = cpg_in_starts[i]; q < cpg_in_starts[i + 1]; q++) {
@@ -242,86 +271,99 @@ static void network_step(Cpg *m) {
             acc += m->w[e] * m->eff[cpg_pre[e]];
         }
         I[i] = acc;
-        fired[i] = 0;
-        rem[i] = 0.0;
         if (t - m->t_last[i] > m->t_reset) g[i] = 0.0;
+        fired[i] = 0;
+        cand[i] = 0;
     }
+    /* projection (_project) and the first crossings (head of _events) */
+    for (int i = 0; i < CPG_N; i++) {
+        double x = -(m->b[i] + g[i]) * dt;
+        double E = exp(x);
+        double k = m->b[i] + g[i];
+        double dr = m->a[i] + I[i] + g[i] * m->d[i];
+        double ve;
+        if (k > K_MIN) {
+            double v_inf = dr / k;
+            ve = v_inf + (v[i] - v_inf) * E;
+        } else {
+            ve = v[i] + dr * dt;
+        }
+        vend[i] = ve;
+        if (v[i] >= m->vth[i] || ve > m->vth[i]) {
+            delta[i] = v[i] >= m->vth[i] ? 0.0 : cross(ve, dr, k, m->vth[i], dt, 0.0);
+            cand[i] = 1;
+            nc += 1;
+        }
+    }
+    /* events (_events): neurons fire in the order they cross; a spike resets its neuron's path and raises
+     * its targets' inputs for the rest of the step, moving their projections and crossings */
     double t_loc = 0.0;
-    for (int it = 0; it < CPG_N + 1; it++) {
-        double R = dt - t_loc;
+    while (nc > 0) {
         double best = INFINITY;
         int j = -1;
-        for (int i = 0; i < CPG_N; i++) {
-            double k = m->b[i] + g[i];
-            double drive = m->a[i] + I[i] + g[i] * m->d[i];
-            double v_inf;
-            if (k > 1e-12) {
-                v_inf = drive / k;
-                vend[i] = v_inf + (v[i] - v_inf) * exp(-k * R);
-            } else {
-                v_inf = INFINITY;
-                vend[i] = v[i] + drive * R;
-            }
-            if (fired[i]) continue;
-            double delta;
-            if (v[i] >= m->vth[i]) {
-                delta = 0.0;
-            } else if (vend[i] > m->vth[i]) {
-                if (k > 1e-12)
-                    delta = log((v[i] - v_inf) / (m->vth[i] - v_inf)) / k;
-                else
-                    delta = (m->vth[i] - v[i]) / drive;
-                if (delta < 0.0)
-                    delta = 0.0;
-                else if (delta > R)
-                    delta = R;
-            } else {
-                continue;
-            }
-            if (delta < best) {
-                best = delta;
+        for (int i = 0; i < CPG_N; i++) /* earliest crossing; ties go to the lowest neuron index */
+            if (cand[i] && (j < 0 || delta[i] < best)) {
+                best = delta[i];
                 j = i;
             }
-        }
-        if (j < 0) { /* no (further) spike in this step: finish it */
-            for (int i = 0; i < CPG_N; i++) {
-                v[i] = vend[i];
-                g[i] = g[i] * (R == dt ? m->dec_g[i] : exp(-R / m->tau[i]));
-            }
-            break;
-        }
-        for (int i = 0; i < CPG_N; i++) { /* everybody to the crossing time */
-            double k = m->b[i] + g[i];
-            double drive = m->a[i] + I[i] + g[i] * m->d[i];
-            if (k > 1e-12) {
-                double v_inf = drive / k;
-                v[i] = v_inf + (v[i] - v_inf) * exp(-k * best);
-            } else {
-                v[i] = v[i] + drive * best;
-            }
-            g[i] = g[i] * exp(-best / m->tau[i]);
-        }
-        t_loc = t_loc + best;
+        cand[j] = 0;
+        nc -= 1;
+        if (best > t_loc) t_loc = best;
+        const double rem = dt - t_loc;
         fired[j] = 1;
-        rem[j] = dt - t_loc;
-        v[j] = m->c;
-        g[j] = g[j] + m->ginc[j];
         m->t_last[j] = t + t_loc;
         m->ints[CPG_VR_COUNT0 + j - CPG_VR_REAL_END] += 1;
         m->real[CPG_VR_LAST0 + j] = m->start_time_s + (t + t_loc);
-        if (rem[j] > 0.0) {
-            double h = tau_s / rem[j] * (1.0 - exp(-rem[j] / tau_s));
-            for (int q = cpg_out_starts[j]; q < cpg_out_starts[j + 1]; q++) {
-                int e = cpg_out_order[q];
-                I[cpg_post[e]] += m->w[e] * h;
+        double g_path = g[j] + m->ginc[j]; /* held for the rest of the step */
+        double kj = m->b[j] + g_path;
+        double dj = m->a[j] + I[j] + g_path * m->d[j];
+        if (kj > K_MIN) {
+            double v_inf = dj / kj;
+            vend[j] = v_inf + (m->c - v_inf) * exp(-kj * rem);
+        } else {
+            vend[j] = m->c + dj * rem;
+        }
+        gadd[j] = m->ginc[j] * exp(-rem / m->tau[j]);
+        if (cpg_out_starts[j + 1] == cpg_out_starts[j]) continue;
+        sadd[j] = exp(-rem / tau_s);
+        if (!(rem > 0.0)) continue;
+        double h = -tau_s / rem * expm1(-rem / tau_s); /* mean of the new synaptic kernel over the rest */
+        for (int q = cpg_out_starts[j]; q < cpg_out_starts[j + 1]; q++) {
+            int e = cpg_out_order[q];
+            int i = cpg_post[e];
+            double dI = m->w[e] * h;
+            I[i] += dI;
+            double gi = fired[i] ? g[i] + m->ginc[i] : g[i];
+            double ki = m->b[i] + gi;
+            if (ki > K_MIN)
+                vend[i] += -dI * expm1(-ki * rem) / ki;
+            else
+                vend[i] += dI * rem;
+            if (fired[i] || v[i] >= m->vth[i]) continue; /* fired, or due at t_loc = 0 whatever the input */
+            if (vend[i] > m->vth[i]) {
+                delta[i] = cross(vend[i], m->a[i] + I[i] + gi * m->d[i], ki, m->vth[i], dt, t_loc);
+                if (!cand[i]) {
+                    cand[i] = 1;
+                    nc += 1;
+                }
+            } else if (cand[i]) {
+                cand[i] = 0;
+                nc -= 1;
             }
         }
     }
+    /* end of the step (_finish_start's first half): v from its projection, g and s decayed plus the step's
+     * spikes (s only for neurons with targets, as in Python) */
     for (int i = 0; i < CPG_N; i++) {
-        double sn = m->s[i] * m->dec_s;
-        if (fired[i]) sn += exp(-rem[i] / tau_s);
-        m->s[i] = sn;
-        m->eff[i] = sn * m->f_avg;
+        v[i] = vend[i];
+        g[i] = g[i] * m->dec_g[i] + gadd[i];
+        gadd[i] = 0.0;
+        if (cpg_out_starts[i + 1] > cpg_out_starts[i]) {
+            double sn = m->s[i] * m->dec_s + sadd[i];
+            sadd[i] = 0.0;
+            m->s[i] = sn;
+            m->eff[i] = sn * m->f_avg;
+        }
     }
     m->n_steps += 1;
     /* servo_out.LowPass.step for every term: decay over dt, add this step's spike of its neuron */

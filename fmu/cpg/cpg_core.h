@@ -3,8 +3,8 @@
  *
  * The network's shape (neurons, edges, joints, value references, start values) comes from the header
  * cpg_model.h that fmu/cpg/build.py generates from a parameter file; the arithmetic is a line-by-line
- * port of controller/ifa.py's per-network step and controller/servo_out.py + controller/loop.py's
- * ServoMapper, so the FMU gives the same spikes and pulses as the Python controller. */
+ * port of controller/ifa.py's compiled per-network step (_cross, _project, _events, _finish_start, the
+ * integrator Stepper runs) and controller/servo_out.py + controller/loop.py's ServoMapper, so the FMU gives the same spikes and pulses as the Python controller. */
 #ifndef CPG_CORE_H
 #define CPG_CORE_H
 
