@@ -9,14 +9,18 @@ Neuron i (seed A, SEED-NOTES 1.2), with an exponential synapse as the coupling [
     if (time since neuron i last fired) > t_reset_i:  g_i <- 0      (seed A's modification)
 
 Integration [C]: fixed grid dt_s, event-driven inside each step. Over a step the input current of each
-neuron is the exact step average of its presynaptic traces and g is held, so v follows a closed-form
-exponential path towards v_inf = (a + I + g d) / (b + g). All neurons advance together to the earliest
-threshold crossing (solved in closed form, so spike times are sub-step exact for that path); that neuron
-fires, its targets' inputs rise at once for the rest of the step (by w times the mean of the new synaptic
-kernel over the remainder), and the search repeats until the step ends. So a spike acts within the step
-it happens in, as in continuous time. At most one spike per neuron per step. With this, 1 ms steps stay
-close to the 0.1 ms reference (tests/test_ifa.py, bench/bench_stages.py). All networks of a population
-share one topology (edge list) and are integrated in one call, so one GA generation is one simulation.
+neuron is the exact step average of its presynaptic traces, and each neuron's g is held at its value at
+the step's start (plus ginc from its own spike on), so v follows a closed-form exponential path towards
+v_inf = (a + I + g d) / (b + g). Each neuron's end-of-step value on that path tells whether it crosses
+threshold in the step; the crossings (solved in closed form, so spike times are sub-step exact) are taken
+in time order: the neuron fires, its path restarts from c, and its targets' inputs rise at once for the
+rest of the step (by w times the mean of the new synaptic kernel over the remainder), which moves their
+end-of-step values and crossings (superposition on their held paths). So a spike acts within the step it
+happens in, as in continuous time, and a neuron's path depends only on its own inputs. At most one spike
+per neuron per step. g itself decays exactly (its jump from a spike decayed over the rest of the step).
+With this, 1 ms steps stay close to the 0.1 ms reference (tests/test_ifa.py, bench/bench_stages.py). All
+networks of a population share one topology (edge list) and are integrated in one call, so one GA
+generation is one simulation.
 
 Signature and array layout (P networks, N neurons, E edges; float64 unless noted):
 
@@ -42,12 +46,13 @@ Initial state: v = v0, g = 0, s = 0, time of last spike = 0.
 
 `backend="numba"` (default, compiled, cached) and `backend="numpy"` (pure NumPy, vectorised over the
 population and neurons, loops over time) run the same arithmetic and give the same spikes.
-`Stepper` advances one network one tick at a time through the same compiled per-network step (for the
-real-time controller), so it gives the same spikes as simulate().
+`Stepper` advances one network one tick at a time through the same compiled step (for the real-time
+controller), so it gives the same spikes as simulate().
 """
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -188,211 +193,329 @@ def _csr(key: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     return np.cumsum(starts).astype(np.int64), order
 
 
-def _net_steps(p, n0, n_steps, v, g, t_last, s, eff, I, vend, fired, rem, a, b, ginc, d, vth, c, t_reset, tau,
-               dec_g, w, pre, post, in_starts, in_order, out_starts, out_order, dt, tau_s, dec_s, f_avg, times, counts,
-               pt):
-    """Advance network p by steps n0 .. n0 + n_steps - 1, event by event; spike times go to times[pt]/counts[pt].
+# Compiled path. Networks are processed in blocks of LANES: within a block every per-neuron array is laid out
+# (neuron, lane), so the dense phases of a step (projection, end of step, inputs) are short loops over the
+# lanes that LLVM vectorises, and a block's whole state (about 40 kB) stays in the L1/L2 cache while its
+# few crossing neurons are handled one by one (event phase). exp() of the held k, the one transcendental
+# every neuron needs every step, runs in NumPy's vectorised exp over the whole population between steps.
+# Rows of the packed state Z (blocks, 9, N, lanes) and parameters Q (blocks, 9, N, lanes):
+V, G, TLAST, S, EFF, IN, VEND, GADD, SADD = range(9)
+A, B, GINC, D, TAU, VTH, C, TRESET, DECG = range(9)
+K_MIN = 1e-12   # below this leak + adaptation the membrane path is integrated as linear
+LANES = 256     # networks per block (one block for a GA population)
+BITS = 62       # neurons per candidate-mask word (int64, sign bit unused)
+_DEBRUIJN = 0x03F79D71B4CB0A89
+_CTZ = np.zeros(64, dtype=np.int64)   # index of the lowest set bit, through a de Bruijn multiply
+for _b in range(64):
+    _CTZ[(((1 << _b) * _DEBRUIJN) & (2 ** 64 - 1)) >> 58] = _b
+_DEBRUIJN_I64 = _DEBRUIJN - 2 ** 64 if _DEBRUIJN >= 2 ** 63 else _DEBRUIJN
 
-    Within a step the input of each neuron is held at the step average of its presynaptic traces;
-    neurons advance together to the earliest threshold crossing (closed form), that neuron fires
-    (v <- c, g += ginc), its targets' inputs rise for the rest of the step by w times the mean of the new
-    synaptic kernel over that remainder, and the search repeats until the step ends. At most one spike
-    per neuron per step. Parameter arrays are (networks, neurons), w is (networks, edges), both read at
-    row p; state arrays (v, g, t_last, s, eff) are this network's, 1-D, updated in place.
 
-    Work saved without changing a single result bit: the end-of-step projection vend is computed only for
-    a neuron whose rigorous upper bound (v for a falling path, v + (v_inf - v) k R for a rising one, with a
-    margin far above rounding) can reach the threshold, or when the step ends; equal arguments of exp()
-    (neurons with g = 0 share k = b; neurons share tau) reuse the last value; g = 0 stays 0 unscaled."""
-    N = v.shape[0]
-    K = times.shape[2]
-    for stp in range(n0, n0 + n_steps):
-        t = stp * dt
-        for i in range(N):
-            acc = 0.0
-            for q in range(in_starts[i], in_starts[i + 1]):
-                e = in_order[q]
-                acc += w[p, e] * eff[pre[e]]
-            I[i] = acc
-            fired[i] = False
-            rem[i] = 0.0
-            if t - t_last[i] > t_reset[p, i]:
-                g[i] = 0.0
+def _cross(ve, drive, k, vth, dt, t0):
+    """Crossing time (within the step, clamped to [t0, dt]) of the path that ends the step at ve > vth."""
+    if k > K_MIN:
+        v_inf = drive / k
+        x = dt - math.log((vth - v_inf) / (ve - v_inf)) / k
+    else:
+        x = dt - (ve - vth) / drive
+    if not x >= t0:
+        x = t0
+    elif x > dt:
+        x = dt
+    return x
+
+
+def _project(z, q, ex, masks, dt):
+    """Dense, one block: each neuron's end-of-step value on its held path; bit i of masks[i // BITS, lane]
+    set if it may cross threshold in this step."""
+    N, L = z.shape[1], z.shape[2]
+    for i in range(N):
+        wd = i // BITS
+        bit = np.int64(1) << (i % BITS)
+        for p in range(L):
+            g = z[G, i, p]
+            k = q[B, i, p] + g
+            dr = q[A, i, p] + z[IN, i, p] + g * q[D, i, p]
+            vi = z[V, i, p]
+            v_inf = dr / k
+            ve = v_inf + (vi - v_inf) * ex[i, p]
+            if not k > K_MIN:
+                ve = vi + dr * dt
+            z[VEND, i, p] = ve
+            if (vi >= q[VTH, i, p]) or (ve > q[VTH, i, p]):
+                masks[wd, p] |= bit
+
+
+def _events(stp, z, q, masks, w, post, has_out, out_starts, out_order, dt, tau_s, counts, kmax, ev_p, ev_i, ev_t,
+            n_ev, p0, p_real, fired, cand, delta, done):
+    """Event phase, one block: in each network, neurons fire in the order they cross; a spike resets its
+    neuron and raises its targets' inputs for the rest of the step (moving their projections and
+    crossings), and leaves its share of g and s at the step's end in GADD and SADD."""
+    L = z.shape[2]
+    t = stp * dt
+    for p in range(L):
+        nc = 0
+        for wd in range(masks.shape[0]):
+            m = masks[wd, p]
+            masks[wd, p] = 0
+            while m != 0:
+                low = m & -m
+                i = wd * BITS + _CTZ[((low * _DEBRUIJN_I64) >> 58) & 63]
+                m ^= low
+                if z[V, i, p] >= q[VTH, i, p]:
+                    delta[i] = 0.0
+                else:
+                    g = z[G, i, p]
+                    delta[i] = _CROSS(z[VEND, i, p], q[A, i, p] + z[IN, i, p] + g * q[D, i, p], q[B, i, p] + g,
+                                      q[VTH, i, p], dt, 0.0)
+                cand[nc] = i
+                nc += 1
+        nf = 0
         t_loc = 0.0
-        for _ in range(N + 1):
-            R = dt - t_loc
+        while nc > 0:
             best = math.inf
-            j = -1
-            k_m = math.nan
-            e_m = 1.0
-            for i in range(N):
-                vend[i] = math.nan
-                if fired[i]:
-                    continue
-                vi = v[i]
-                k = b[p, i] + g[i]
-                drive = a[p, i] + I[i] + g[i] * d[p, i]
-                if vi >= vth[p, i]:
-                    delta = 0.0
-                else:
-                    if k > 1e-12:
-                        v_inf = drive / k
-                        margin = 1e-12 * (abs(vi) + abs(v_inf) + 1.0)
-                        ub = vi if v_inf <= vi else vi + (v_inf - vi) * (k * R)
-                        if ub < vth[p, i] - margin:
-                            continue
-                        if k != k_m:
-                            k_m = k
-                            e_m = math.exp(-k * R)
-                        ve = v_inf + (vi - v_inf) * e_m
-                    else:
-                        ve = vi + drive * R
-                    vend[i] = ve
-                    if ve > vth[p, i]:
-                        if k > 1e-12:
-                            delta = math.log((vi - v_inf) / (vth[p, i] - v_inf)) / k
-                        else:
-                            delta = (vth[p, i] - vi) / drive
-                        if delta < 0.0:
-                            delta = 0.0
-                        elif delta > R:
-                            delta = R
-                    else:
-                        continue
-                if delta < best:
-                    best = delta
-                    j = i
-            if j < 0:  # no (further) spike in this step: finish it
-                tau_m = math.nan
-                eg = 1.0
-                for i in range(N):
-                    ve = vend[i]
-                    if ve != ve:  # not computed above (or NaN state: recomputed, same value)
-                        k = b[p, i] + g[i]
-                        drive = a[p, i] + I[i] + g[i] * d[p, i]
-                        if k > 1e-12:
-                            v_inf = drive / k
-                            if k != k_m:
-                                k_m = k
-                                e_m = math.exp(-k * R)
-                            ve = v_inf + (v[i] - v_inf) * e_m
-                        else:
-                            ve = v[i] + drive * R
-                    v[i] = ve
-                    if g[i] != 0.0:
-                        if R == dt:
-                            g[i] = g[i] * dec_g[i]
-                        else:
-                            if tau[p, i] != tau_m:
-                                tau_m = tau[p, i]
-                                eg = math.exp(-R / tau_m)
-                            g[i] = g[i] * eg
-                break
-            k_m = math.nan
-            tau_m = math.nan
-            eg = 1.0
-            for i in range(N):  # everybody to the crossing time
-                k = b[p, i] + g[i]
-                drive = a[p, i] + I[i] + g[i] * d[p, i]
-                if k > 1e-12:
-                    v_inf = drive / k
-                    if best == 0.0:
-                        e_m = 1.0  # exp(-0) exactly; k_m stays nan
-                    elif k != k_m:
-                        k_m = k
-                        e_m = math.exp(-k * best)
-                    v[i] = v_inf + (v[i] - v_inf) * e_m
-                else:
-                    v[i] = v[i] + drive * best
-                if g[i] != 0.0 and best != 0.0:
-                    if tau[p, i] != tau_m:
-                        tau_m = tau[p, i]
-                        eg = math.exp(-best / tau_m)
-                    g[i] = g[i] * eg
-            t_loc = t_loc + best
+            jq = 0
+            for c_ in range(nc):   # earliest crossing; ties go to the lowest neuron index
+                i = cand[c_]
+                dl = delta[i]
+                if dl < best or (dl == best and i < cand[jq]):
+                    best = dl
+                    jq = c_
+            j = cand[jq]
+            nc -= 1
+            cand[jq] = cand[nc]
+            if best > t_loc:
+                t_loc = best
+            rem = dt - t_loc
             fired[j] = True
-            rem[j] = dt - t_loc
-            v[j] = c[p, j]
-            g[j] = g[j] + ginc[p, j]
-            t_last[j] = t + t_loc
-            n = counts[pt, j]
-            if n < K:
-                times[pt, j, n] = t + t_loc
-            counts[pt, j] = n + 1
-            if rem[j] > 0.0:
-                h = tau_s / rem[j] * (1.0 - math.exp(-rem[j] / tau_s))
-                for q in range(out_starts[j], out_starts[j + 1]):
-                    e = out_order[q]
-                    I[post[e]] += w[p, e] * h
-        for i in range(N):
-            sn = s[i] * dec_s
-            if fired[i]:
-                sn += math.exp(-rem[i] / tau_s)
-            s[i] = sn
-            eff[i] = sn * f_avg
+            done[nf] = j
+            nf += 1
+            z[TLAST, j, p] = t + t_loc
+            n = counts[j, p]
+            if n < kmax and p0 + p < p_real:
+                mm = n_ev[0]
+                ev_p[mm] = p0 + p
+                ev_i[mm] = j
+                ev_t[mm] = t + t_loc
+                n_ev[0] = mm + 1
+            counts[j, p] = n + 1
+            g_path = z[G, j, p] + q[GINC, j, p]      # held for the rest of the step
+            kj = q[B, j, p] + g_path
+            dj = q[A, j, p] + z[IN, j, p] + g_path * q[D, j, p]
+            if kj > K_MIN:
+                v_inf = dj / kj
+                z[VEND, j, p] = v_inf + (q[C, j, p] - v_inf) * math.exp(-kj * rem)
+            else:
+                z[VEND, j, p] = q[C, j, p] + dj * rem
+            z[GADD, j, p] = q[GINC, j, p] * math.exp(-rem / q[TAU, j, p])
+            if not has_out[j]:
+                continue
+            z[SADD, j, p] = math.exp(-rem / tau_s)
+            if not rem > 0.0:
+                continue
+            h = -tau_s / rem * math.expm1(-rem / tau_s)   # mean of the new synaptic kernel over the rest
+            for c_ in range(out_starts[j], out_starts[j + 1]):
+                e = out_order[c_]
+                i = post[e]
+                dI = w[e, p] * h
+                z[IN, i, p] += dI
+                gi = z[G, i, p] + q[GINC, i, p] if fired[i] else z[G, i, p]
+                ki = q[B, i, p] + gi
+                if ki > K_MIN:
+                    z[VEND, i, p] += -dI * math.expm1(-ki * rem) / ki
+                else:
+                    z[VEND, i, p] += dI * rem
+                if fired[i] or z[V, i, p] >= q[VTH, i, p]:   # fired, or due at t_loc = 0 whatever the input
+                    continue
+                qi = -1
+                for c2 in range(nc):
+                    if cand[c2] == i:
+                        qi = c2
+                if z[VEND, i, p] > q[VTH, i, p]:
+                    delta[i] = _CROSS(z[VEND, i, p], q[A, i, p] + z[IN, i, p] + gi * q[D, i, p], ki, q[VTH, i, p],
+                                      dt, t_loc)
+                    if qi < 0:
+                        cand[nc] = i
+                        nc += 1
+                elif qi >= 0:
+                    nc -= 1
+                    cand[qi] = cand[nc]
+        for c_ in range(nf):
+            fired[done[c_]] = False
 
 
-def _loop(a, b, ginc, d, tau, vth, c, t_reset, v0, w, pre, post, in_starts, in_order, out_starts, out_order,
-          n_steps, dt, tau_s, K, counts, starts):
-    """All networks, all steps (compiled by numba); fills counts and starts in place and returns the flat
-    store of spike times (network by network, neuron by neuron, at most K per neuron; see Spikes)."""
-    P, N = a.shape
+def _finish_start(stp, z, q, x, has_out, w, pre, post, in_starts, in_order, dt, dec_s, f_avg):
+    """Dense, one block: end step stp (v from its projection; g and s decayed plus the step's spikes, s only
+    for neurons with targets) and start step stp + 1 (adaptation reset after t_reset of silence, X = -k dt
+    for exp(), step-average inputs)."""
+    N, L = z.shape[1], z.shape[2]
+    t = (stp + 1) * dt
+    for i in range(N):
+        for p in range(L):
+            z[V, i, p] = z[VEND, i, p]
+            g = z[G, i, p] * q[DECG, i, p] + z[GADD, i, p]
+            z[GADD, i, p] = 0.0
+            if t - z[TLAST, i, p] > q[TRESET, i, p]:
+                g = 0.0
+            z[G, i, p] = g
+            x[i, p] = -(q[B, i, p] + g) * dt
+        if has_out[i]:
+            for p in range(L):
+                s = z[S, i, p] * dec_s + z[SADD, i, p]
+                z[SADD, i, p] = 0.0
+                z[S, i, p] = s
+                z[EFF, i, p] = s * f_avg
+    for i in range(N):
+        if in_starts[i + 1] > in_starts[i]:
+            for p in range(L):
+                z[IN, i, p] = 0.0
+            for c_ in range(in_starts[i], in_starts[i + 1]):   # the same summation order as per network
+                e = in_order[c_]
+                src = pre[e]
+                for p in range(L):
+                    z[IN, i, p] += w[e, p] * z[EFF, src, p]
+
+
+def _advance(stp, Z, Q, X, E, masks, has_out, w, pre, post, in_starts, in_order, out_starts, out_order, dt, tau_s,
+             counts, kmax, ev_p, ev_i, ev_t, n_ev, p_real, fired, cand, delta, done):
+    """Finish step stp of every network (E = exp(X) computed by the caller) and start step stp + 1."""
     dec_s = math.exp(-dt / tau_s)
     f_avg = tau_s / dt * (1.0 - dec_s)
-    v = np.empty(N)
-    g = np.empty(N)
-    t_last = np.empty(N)
-    s = np.empty(N)
-    eff = np.empty(N)
-    I = np.empty(N)
-    vend = np.empty(N)
-    fired = np.zeros(N, dtype=np.bool_)
-    rem = np.empty(N)
-    dec_g = np.empty(N)
-    times1 = np.empty((1, N, K))      # one network's spikes, copied to flat after it
-    counts1 = np.zeros((1, N), dtype=np.int64)
-    flat = np.empty(max(1024, P * N * 16))
+    L = Z.shape[3]
+    for blk in range(Z.shape[0]):
+        z, q = Z[blk], Q[blk]
+        _PROJECT(z, q, E[blk], masks[blk], dt)
+        _EVENTS(stp, z, q, masks[blk], w[blk], post, has_out, out_starts, out_order, dt, tau_s, counts[blk], kmax,
+                ev_p, ev_i, ev_t, n_ev, blk * L, p_real, fired, cand, delta, done)
+        _FINISH_START(stp, z, q, X[blk], has_out, w[blk], pre, post, in_starts, in_order, dt, dec_s, f_avg)
+
+
+def _compact(counts, kmax, ev_p, ev_i, ev_t, n, starts):
+    """The event log (time order) as the flat per-network, per-neuron store of Spikes; fills starts (P, N)."""
+    P, N = starts.shape
     used = 0
     for p in range(P):
         for i in range(N):
-            v[i] = v0[p, i]
-            g[i] = 0.0
-            t_last[i] = 0.0
-            s[i] = 0.0
-            eff[i] = 0.0
-            dec_g[i] = math.exp(-dt / tau[p, i])
-            counts1[0, i] = 0
-        _NET_STEPS(p, 0, n_steps, v, g, t_last, s, eff, I, vend, fired, rem, a, b, ginc, d, vth, c, t_reset, tau,
-                   dec_g, w, pre, post, in_starts, in_order, out_starts, out_order, dt, tau_s, dec_s, f_avg, times1,
-                   counts1, 0)
-        need = 0
-        for i in range(N):
-            need += min(counts1[0, i], K)
-        if used + need > flat.size:
-            grown = np.empty(max(2 * flat.size, used + need))
-            grown[:used] = flat[:used]
-            flat = grown
-        for i in range(N):
-            counts[p, i] = counts1[0, i]
             starts[p, i] = used
-            for q in range(min(counts1[0, i], K)):
-                flat[used] = times1[0, i, q]
-                used += 1
-    return flat[:used]
+            used += min(counts[p, i], kmax)
+    flat = np.empty(used)
+    pos = starts.copy()
+    for m in range(n):
+        p = ev_p[m]
+        i = ev_i[m]
+        flat[pos[p, i]] = ev_t[m]
+        pos[p, i] += 1
+    return flat
 
 
 if numba is not None:
-    _NET_STEPS = numba.njit(cache=True)(_net_steps)
-    _LOOP = numba.njit(cache=True)(_loop)
-else:  # pragma: no cover
-    _NET_STEPS = _net_steps
-    _LOOP = None
+    _jit = numba.njit(cache=True, error_model="numpy")   # numpy: x / 0 is inf or nan, as in the NumPy path
+    _CROSS, _PROJECT, _EVENTS, _FINISH_START, _ADVANCE, _COMPACT = (
+        _jit(f) for f in (_cross, _project, _events, _finish_start, _advance, _compact))
+else:  # pragma: no cover - exercised only on a broken install
+    _CROSS, _PROJECT, _EVENTS, _FINISH_START, _ADVANCE, _COMPACT = (
+        _cross, _project, _events, _finish_start, _advance, _compact)
+
+
+_POOL = threading.local()
+
+
+def _log_buffers(capacity: int, pooled: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Event-log arrays (network, neuron, time) of at least `capacity` entries. Pooled buffers are kept per
+    thread and handed to the next simulate() call in that thread, so a GA's generations reuse memory the
+    kernel has already touched instead of faulting in fresh pages every generation."""
+    if pooled:
+        buf = getattr(_POOL, "log", None)
+        if buf is not None and buf[2].size >= capacity:
+            return buf
+    buf = (np.empty(capacity, dtype=np.int32), np.empty(capacity, dtype=np.int32), np.empty(capacity))
+    if pooled:
+        _POOL.log = buf
+    return buf
+
+
+def _blocked(arr: np.ndarray, n_blocks: int, lanes: int) -> np.ndarray:
+    """(P, M) -> (blocks, M, lanes), padded with copies of network 0 (their results are never read)."""
+    P = arr.shape[0]
+    pad = np.concatenate([arr, np.repeat(arr[:1], n_blocks * lanes - P, axis=0)]) if n_blocks * lanes > P else arr
+    return np.ascontiguousarray(pad.reshape(n_blocks, lanes, -1).transpose(0, 2, 1))
+
+
+class _Kernel:
+    """State of P networks on the compiled path; advance(n) integrates n whole steps."""
+
+    def __init__(self, pop: Population, dt: float, kmax: int, log_capacity: int, pooled: bool = False) -> None:
+        P, N = pop.a.shape
+        self.P, self.N, self.dt, self.kmax, self._pooled = P, N, float(dt), int(kmax), pooled
+        L = min(LANES, P)
+        nb = -(-P // L)
+        self.Q = np.empty((nb, 9, N, L))
+        for row, arr in ((A, pop.a), (B, pop.b), (GINC, pop.ginc), (D, pop.d), (TAU, pop.tau), (VTH, pop.v_thresh),
+                         (C, pop.c), (TRESET, pop.t_reset), (DECG, np.exp(-self.dt / pop.tau))):
+            self.Q[:, row] = _blocked(arr, nb, L)
+        self.Z = np.zeros((nb, 9, N, L))
+        self.Z[:, V] = _blocked(pop.v0, nb, L)
+        self.X = -self.Q[:, B] * self.dt            # step 0: g = 0, no input yet
+        self.E = np.empty_like(self.X)
+        self.masks = np.zeros((nb, (N + BITS - 1) // BITS, L), dtype=np.int64)
+        self.w = _blocked(pop.w, nb, L)
+        self.pre, self.post, self.tau_s = pop.pre, pop.post, float(pop.tau_s)
+        self.has_out = np.bincount(pop.pre, minlength=N) > 0
+        self.in_starts, self.in_order = _csr(pop.post, N)
+        self.out_starts, self.out_order = _csr(pop.pre, N)
+        self.counts = np.zeros((nb, N, L), dtype=np.int64)
+        self.fired = np.zeros(N, dtype=np.bool_)
+        self.cand = np.empty(N, dtype=np.int64)
+        self.done = np.empty(N, dtype=np.int64)
+        self.delta = np.empty(N)
+        self.ev_p, self.ev_i, self.ev_t = _log_buffers(max(log_capacity, 2 * P * N), pooled)
+        self.n_ev = np.zeros(1, dtype=np.int64)
+        self.n_steps = 0
+
+    def advance(self, n_steps: int) -> None:
+        """n_steps whole steps of every network."""
+        room = self.P * self.N
+        x, e, n_ev, step = self.X, self.E, self.n_ev, _ADVANCE
+        args = self._args()
+        for stp in range(self.n_steps, self.n_steps + n_steps):
+            if n_ev[0] + room > self.ev_t.size:
+                self._grow()
+                args = self._args()
+            np.exp(x, out=e)
+            step(stp, *args)
+        self.n_steps += n_steps
+
+    def _args(self) -> tuple:
+        return (self.Z, self.Q, self.X, self.E, self.masks, self.has_out, self.w, self.pre, self.post, self.in_starts,
+                self.in_order, self.out_starts, self.out_order, self.dt, self.tau_s, self.counts, self.kmax,
+                self.ev_p, self.ev_i, self.ev_t, self.n_ev, self.P, self.fired, self.cand, self.delta, self.done)
+
+    def _grow(self) -> None:
+        n = int(self.n_ev[0])
+        grown = _log_buffers(2 * self.ev_t.size + self.P * self.N, self._pooled)
+        for old, new in zip((self.ev_p, self.ev_i, self.ev_t), grown):
+            new[:n] = old[:n]
+        self.ev_p, self.ev_i, self.ev_t = grown
+
+    def state(self, row: int) -> np.ndarray:
+        """One state row as (P, N) (a copy)."""
+        z = self.Z[:, row].transpose(0, 2, 1).reshape(-1, self.N)
+        return z[:self.P].copy()
+
+    def counts_pn(self) -> np.ndarray:
+        return self.counts.transpose(0, 2, 1).reshape(-1, self.N)[:self.P].copy()
+
+    def spikes(self) -> Spikes:
+        counts = self.counts_pn()
+        starts = np.zeros((self.P, self.N), dtype=np.int64)
+        flat = _COMPACT(counts, self.kmax, self.ev_p, self.ev_i, self.ev_t, int(self.n_ev[0]), starts)
+        return Spikes(counts=counts, duration_s=self.n_steps * self.dt, flat=flat, starts=starts, k=self.kmax)
 
 
 def _simulate_numpy(pop: Population, n_steps: int, dt: float, times: np.ndarray, counts: np.ndarray) -> None:
-    """Vectorised over networks and neurons; the same event-by-event arithmetic as _net_step."""
+    """Vectorised over networks and neurons; the same arithmetic as _project, _events and _finish_start."""
     P, N = pop.a.shape
-    K = times.shape[2]
+    kmax = times.shape[2]
     a, b, ginc, d, tau, vth, c, t_reset = pop.a, pop.b, pop.ginc, pop.d, pop.tau, pop.v_thresh, pop.c, pop.t_reset
     tau_s = pop.tau_s
     v = pop.v0.copy()
@@ -406,6 +529,14 @@ def _simulate_numpy(pop: Population, n_steps: int, dt: float, times: np.ndarray,
     in_order = np.argsort(pop.post, kind="stable")
     out_order = np.argsort(pop.pre, kind="stable")
     rows = np.arange(P)
+
+    def cross(ve, drive, k, thr, t0):
+        lin = dt - (ve - thr) / drive
+        v_inf = drive / k
+        x = np.where(k > K_MIN, dt - np.log((thr - v_inf) / (ve - v_inf)) / k, lin)
+        x = np.where(x >= t0, x, t0)
+        return np.minimum(x, dt)
+
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         for stp in range(n_steps):
             t = stp * dt
@@ -413,57 +544,59 @@ def _simulate_numpy(pop: Population, n_steps: int, dt: float, times: np.ndarray,
             for e in in_order:
                 I[:, pop.post[e]] += pop.w[:, e] * eff[:, pop.pre[e]]
             g = np.where(t - t_last > t_reset, 0.0, g)
+            k = b + g
+            E = np.exp(-k * dt)
+            drive = a + I + g * d
+            v_inf = drive / k
+            vend = np.where(k > K_MIN, v_inf + (v - v_inf) * E, v + drive * dt)
+            above = v >= vth
+            delta = np.where(above, 0.0, np.where(vend > vth, cross(vend, drive, k, vth, 0.0), np.inf))
             fired = np.zeros((P, N), dtype=bool)
+            g_held = g.copy()                      # g of each neuron's path: g, or g + ginc once it fired
             rem = np.zeros((P, N))
             t_loc = np.zeros(P)
-            active = np.ones(P, dtype=bool)
-            for _ in range(N + 1):
-                R = (dt - t_loc)[:, None]
-                k = b + g
-                drive = a + I + g * d
-                pos = k > 1e-12
-                v_inf = np.where(pos, drive / k, np.inf)
-                vend = np.where(pos, v_inf + (v - v_inf) * np.exp(-k * R), v + drive * R)
-                now = v >= vth
-                delta = np.where(pos, np.log((v - v_inf) / (vth - v_inf)) / k, (vth - v) / drive)
-                delta = np.where(now, 0.0, np.minimum(np.maximum(delta, 0.0), R))
-                cand = (~fired) & (now | (vend > vth)) & active[:, None]
-                delta = np.where(cand, delta, np.inf)
-                j = np.argmin(delta, axis=1)
+            for _ in range(N):
+                j = np.argmin(delta, axis=1)        # ties: the lowest index, as the compiled path
                 best = delta[rows, j]
-                has = np.isfinite(best)
-                fin = active & ~has
-                if fin.any():
-                    gd = np.where(R == dt, dec_g, np.exp(-R / tau))
-                    v = np.where(fin[:, None], vend, v)
-                    g = np.where(fin[:, None], g * gd, g)
-                active = active & has
-                if not active.any():
+                pa = np.nonzero(np.isfinite(best))[0]
+                if pa.size == 0:
                     break
-                bl = np.where(active, best, 0.0)[:, None]
-                v_adv = np.where(pos, v_inf + (v - v_inf) * np.exp(-k * bl), v + drive * bl)
-                v = np.where(active[:, None], v_adv, v)
-                g = np.where(active[:, None], g * np.exp(-bl / tau), g)
-                t_loc = np.where(active, t_loc + best, t_loc)
-                pa = np.nonzero(active)[0]
                 jj = j[pa]
+                t_loc[pa] = np.maximum(t_loc[pa], best[pa])
+                r = dt - t_loc[pa]
+                delta[pa, jj] = np.inf
                 fired[pa, jj] = True
-                rem[pa, jj] = dt - t_loc[pa]
-                v[pa, jj] = c[pa, jj]
-                g[pa, jj] = g[pa, jj] + ginc[pa, jj]
+                rem[pa, jj] = r
                 t_last[pa, jj] = t + t_loc[pa]
                 n = counts[pa, jj]
-                ok = n < K
+                ok = n < kmax
                 times[pa[ok], jj[ok], n[ok]] = t + t_loc[pa[ok]]
                 counts[pa, jj] = n + 1
-                new = np.zeros((P, N), dtype=bool)
-                new[pa, jj] = True
-                r_new = rem[rows, j]
-                h = np.where(r_new > 0.0, tau_s / r_new * (1.0 - np.exp(-r_new / tau_s)), 0.0)
+                g_path = g[pa, jj] + ginc[pa, jj]
+                kj = b[pa, jj] + g_path
+                dj = a[pa, jj] + I[pa, jj] + g_path * d[pa, jj]
+                k[pa, jj] = kj
+                g_held[pa, jj] = g_path
+                vij = dj / kj
+                vend[pa, jj] = np.where(kj > K_MIN, vij + (c[pa, jj] - vij) * np.exp(-kj * r), c[pa, jj] + dj * r)
+                h = np.where(r > 0.0, -tau_s / r * np.expm1(-r / tau_s), 0.0)
                 for e in out_order:
-                    m = new[:, pop.pre[e]] & (r_new > 0.0)
-                    if m.any():
-                        I[m, pop.post[e]] += pop.w[m, e] * h[m]
+                    m = (jj == pop.pre[e]) & (r > 0.0)
+                    if not m.any():
+                        continue
+                    pm, i = pa[m], pop.post[e]
+                    rm, dI = r[m], pop.w[pm, e] * h[m]
+                    I[pm, i] += dI
+                    ki = k[pm, i]
+                    vend[pm, i] += np.where(ki > K_MIN, -dI * np.expm1(-ki * rm) / ki, dI * rm)
+                    free = ~fired[pm, i] & ~above[pm, i]
+                    ve = vend[pm, i]
+                    tl = t_loc[pm]
+                    dr = a[pm, i] + I[pm, i] + g_held[pm, i] * d[pm, i]
+                    new = np.where(ve > vth[pm, i], cross(ve, dr, ki, vth[pm, i], tl), np.inf)
+                    delta[pm, i] = np.where(free, new, delta[pm, i])
+            v = vend
+            g = np.where(fired, g * dec_g + ginc * np.exp(-rem / tau), np.where(g != 0.0, g * dec_g, g))
             s = s * dec_s + np.where(fired, np.exp(-rem / tau_s), 0.0)
             eff = s * f_avg
 
@@ -476,19 +609,15 @@ def simulate(pop: Population, duration_s: float, dt_s: float = DEFAULTS.dt_s, ba
     if not (math.isfinite(dt_s) and 0 < dt_s <= 0.01):
         raise ValueError(f"dt_s must be in (0, 0.01] s, got {dt_s}")
     n_steps = int(round(duration_s / dt_s))
-    K = int(math.ceil(duration_s * max_rate_hz)) + 1
+    kmax = int(math.ceil(duration_s * max_rate_hz)) + 1
     P, N = pop.a.shape
-    counts = np.zeros((P, N), dtype=np.int64)
     if backend == "numba" and numba is not None:
-        in_starts, in_order = _csr(pop.post, N)
-        out_starts, out_order = _csr(pop.pre, N)
-        starts = np.zeros((P, N), dtype=np.int64)
-        flat = _LOOP(pop.a, pop.b, pop.ginc, pop.d, pop.tau, pop.v_thresh, pop.c, pop.t_reset, pop.v0, pop.w,
-                     pop.pre, pop.post, in_starts, in_order, out_starts, out_order, n_steps, dt_s, pop.tau_s, K,
-                     counts, starts)
-        return Spikes(counts=counts, duration_s=n_steps * dt_s, flat=flat, starts=starts, k=K)
+        kern = _Kernel(pop, dt_s, kmax, log_capacity=P * N * 16, pooled=True)
+        kern.advance(n_steps)
+        return kern.spikes()
     if backend in ("numpy", "numba"):
-        times = np.full((P, N, K), np.nan)
+        counts = np.zeros((P, N), dtype=np.int64)
+        times = np.full((P, N, kmax), np.nan)
         _simulate_numpy(pop, n_steps, dt_s, times, counts)
         return Spikes(times=times, counts=counts, duration_s=n_steps * dt_s)
     raise ValueError(f"backend must be 'numba' or 'numpy', got {backend!r}")
@@ -496,7 +625,7 @@ def simulate(pop: Population, duration_s: float, dt_s: float = DEFAULTS.dt_s, ba
 
 class Stepper:
     """One network advanced one tick at a time; the same spikes as simulate() for that network
-    (it runs the same compiled per-network step)."""
+    (it runs the same compiled step)."""
 
     def __init__(self, pop: Population, dt_s: float = DEFAULTS.dt_s) -> None:
         if pop.n_networks != 1:
@@ -505,37 +634,28 @@ class Stepper:
             raise ValueError(f"dt_s must be in (0, 0.01] s, got {dt_s}")
         self.pop = pop
         self.dt_s = float(dt_s)
-        n = pop.n_neurons
-        self._p = [getattr(pop, name) for name in ("a", "b", "ginc", "d", "v_thresh", "c", "t_reset", "tau")]
-        self._w = pop.w
-        self._in = _csr(pop.post, n)
-        self._out = _csr(pop.pre, n)
-        self.v = pop.v0[0].copy()
-        self.g = np.zeros(n)
-        self.t_last = np.zeros(n)
-        self.s = np.zeros(n)
-        self.eff = np.zeros(n)
-        self._scratch = (np.empty(n), np.empty(n), np.zeros(n, dtype=np.bool_), np.empty(n))
-        self._times = np.full((1, n, 1), np.nan)
-        self._counts = np.zeros((1, n), dtype=np.int64)
-        self._dec_g = np.exp(-self.dt_s / pop.tau[0])
-        self._dec_s = math.exp(-self.dt_s / pop.tau_s)
-        self._f_avg = pop.tau_s / self.dt_s * (1.0 - self._dec_s)
-        self.n_steps = 0
+        self._k = _Kernel(pop, self.dt_s, kmax=2 ** 62, log_capacity=4 * pop.n_neurons)
+
+    # state views (network 0), for inspection and tests
+    v = property(lambda self: self._k.Z[0, V, :, 0])
+    g = property(lambda self: self._k.Z[0, G, :, 0])
+    t_last = property(lambda self: self._k.Z[0, TLAST, :, 0])
+    s = property(lambda self: self._k.Z[0, S, :, 0])
+    eff = property(lambda self: self._k.Z[0, EFF, :, 0])
+
+    @property
+    def n_steps(self) -> int:
+        return self._k.n_steps
 
     @property
     def t_s(self) -> float:
         """Time at the start of the next step."""
-        return self.n_steps * self.dt_s
+        return self._k.n_steps * self.dt_s
 
     def step(self) -> list[tuple[int, float]]:
         """Advance one tick; return [(neuron index, spike time s), ...] for the spikes in this tick."""
-        I, vend, fired, rem = self._scratch
-        a, b, ginc, d, vth, c, t_reset, tau = self._p
-        self._counts[:] = 0
-        _NET_STEPS(0, self.n_steps, 1, self.v, self.g, self.t_last, self.s, self.eff, I, vend, fired, rem, a, b, ginc,
-                   d, vth, c, t_reset, tau, self._dec_g, self._w, self.pop.pre, self.pop.post, self._in[0], self._in[1],
-                   self._out[0], self._out[1], self.dt_s, self.pop.tau_s, self._dec_s, self._f_avg, self._times,
-                   self._counts, 0)
-        self.n_steps += 1
-        return [(int(i), float(self._times[0, i, 0])) for i in np.nonzero(self._counts[0])[0]]
+        k = self._k
+        k.n_ev[0] = 0
+        k.advance(1)
+        n = int(k.n_ev[0])
+        return [(int(i), float(t)) for i, t in zip(k.ev_i[:n], k.ev_t[:n])]
