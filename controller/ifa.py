@@ -247,14 +247,16 @@ def _project(z, q, ex, masks, dt):
 
 
 def _events(stp, z, q, masks, w, post, has_out, out_starts, out_order, dt, tau_s, counts, kmax, ev_p, ev_i, ev_t,
-            n_ev, p0, p_real, fired, cand, delta, done):
+            n_ev, p0, p_real, fired, cand, delta, done, leaf):
     """Event phase, one block: in each network, neurons fire in the order they cross; a spike resets its
     neuron and raises its targets' inputs for the rest of the step (moving their projections and
     crossings), and leaves its share of g and s at the step's end in GADD and SADD."""
     L = z.shape[2]
     t = stp * dt
+    n_leaf = 0
     for p in range(L):
         nc = 0
+        simple = True
         for wd in range(masks.shape[0]):
             m = masks[wd, p]
             masks[wd, p] = 0
@@ -262,14 +264,23 @@ def _events(stp, z, q, masks, w, post, has_out, out_starts, out_order, dt, tau_s
                 low = m & -m
                 i = wd * BITS + _CTZ[((low * _DEBRUIJN_I64) >> 58) & 63]
                 m ^= low
-                if z[V, i, p] >= q[VTH, i, p]:
-                    delta[i] = 0.0
-                else:
-                    g = z[G, i, p]
-                    delta[i] = _CROSS(z[VEND, i, p], q[A, i, p] + z[IN, i, p] + g * q[D, i, p], q[B, i, p] + g,
-                                      q[VTH, i, p], dt, 0.0)
                 cand[nc] = i
                 nc += 1
+                simple &= not has_out[i]
+        if simple:   # no crossing neuron has targets: no ordering needed, batched below
+            for c_ in range(nc):
+                leaf[n_leaf] = cand[c_]
+                leaf[n_leaf + leaf.size // 2] = p
+                n_leaf += 1
+            continue
+        for c_ in range(nc):
+            i = cand[c_]
+            if z[V, i, p] >= q[VTH, i, p]:
+                delta[i] = 0.0
+            else:
+                g = z[G, i, p]
+                delta[i] = _CROSS(z[VEND, i, p], q[A, i, p] + z[IN, i, p] + g * q[D, i, p], q[B, i, p] + g,
+                                  q[VTH, i, p], dt, 0.0)
         nf = 0
         t_loc = 0.0
         while nc > 0:
@@ -342,6 +353,38 @@ def _events(stp, z, q, masks, w, post, has_out, out_starts, out_order, dt, tau_s
                     cand[qi] = cand[nc]
         for c_ in range(nf):
             fired[done[c_]] = False
+    # the batched spikes of networks without ordering: independent iterations the CPU overlaps
+    zf, qf = z.reshape((z.shape[0], z.shape[1] * L)), q.reshape((q.shape[0], q.shape[1] * L))
+    cf = counts.reshape(counts.shape[0] * L)
+    half = leaf.size // 2
+    for c_ in range(n_leaf):
+        i = leaf[c_]
+        p = leaf[c_ + half]
+        m = i * L + p
+        if zf[V, m] >= qf[VTH, m]:
+            t_loc = 0.0
+        else:
+            g = zf[G, m]
+            t_loc = _CROSS(zf[VEND, m], qf[A, m] + zf[IN, m] + g * qf[D, m], qf[B, m] + g, qf[VTH, m], dt, 0.0)
+        rem = dt - t_loc
+        zf[TLAST, m] = t + t_loc
+        n = cf[m]
+        if n < kmax and p0 + p < p_real:
+            mm = n_ev[0]
+            ev_p[mm] = p0 + p
+            ev_i[mm] = i
+            ev_t[mm] = t + t_loc
+            n_ev[0] = mm + 1
+        cf[m] = n + 1
+        g_path = zf[G, m] + qf[GINC, m]
+        kj = qf[B, m] + g_path
+        dj = qf[A, m] + zf[IN, m] + g_path * qf[D, m]
+        if kj > K_MIN:
+            v_inf = dj / kj
+            zf[VEND, m] = v_inf + (qf[C, m] - v_inf) * math.exp(-kj * rem)
+        else:
+            zf[VEND, m] = qf[C, m] + dj * rem
+        zf[GADD, m] = qf[GINC, m] * math.exp(-rem / qf[TAU, m])
 
 
 def _finish_start(stp, z, q, x, has_out, w, pre, post, in_starts, in_order, dt, dec_s, f_avg):
@@ -350,21 +393,26 @@ def _finish_start(stp, z, q, x, has_out, w, pre, post, in_starts, in_order, dt, 
     for exp(), step-average inputs)."""
     N, L = z.shape[1], z.shape[2]
     t = (stp + 1) * dt
+    # short loops that each write one row, so LLVM's runtime alias checks stay few and the loops vectorise
     for i in range(N):
         for p in range(L):
             z[V, i, p] = z[VEND, i, p]
+        for p in range(L):
             g = z[G, i, p] * q[DECG, i, p] + z[GADD, i, p]
-            z[GADD, i, p] = 0.0
             if t - z[TLAST, i, p] > q[TRESET, i, p]:
                 g = 0.0
             z[G, i, p] = g
-            x[i, p] = -(q[B, i, p] + g) * dt
+        for p in range(L):
+            z[GADD, i, p] = 0.0
+        for p in range(L):
+            x[i, p] = -(q[B, i, p] + z[G, i, p]) * dt
         if has_out[i]:
             for p in range(L):
-                s = z[S, i, p] * dec_s + z[SADD, i, p]
+                z[S, i, p] = z[S, i, p] * dec_s + z[SADD, i, p]
+            for p in range(L):
                 z[SADD, i, p] = 0.0
-                z[S, i, p] = s
-                z[EFF, i, p] = s * f_avg
+            for p in range(L):
+                z[EFF, i, p] = z[S, i, p] * f_avg
     for i in range(N):
         if in_starts[i + 1] > in_starts[i]:
             for p in range(L):
@@ -377,7 +425,7 @@ def _finish_start(stp, z, q, x, has_out, w, pre, post, in_starts, in_order, dt, 
 
 
 def _advance(stp, Z, Q, X, E, masks, has_out, w, pre, post, in_starts, in_order, out_starts, out_order, dt, tau_s,
-             counts, kmax, ev_p, ev_i, ev_t, n_ev, p_real, fired, cand, delta, done):
+             counts, kmax, ev_p, ev_i, ev_t, n_ev, p_real, fired, cand, delta, done, leaf):
     """Finish step stp of every network (E = exp(X) computed by the caller) and start step stp + 1."""
     dec_s = math.exp(-dt / tau_s)
     f_avg = tau_s / dt * (1.0 - dec_s)
@@ -386,7 +434,7 @@ def _advance(stp, Z, Q, X, E, masks, has_out, w, pre, post, in_starts, in_order,
         z, q = Z[blk], Q[blk]
         _PROJECT(z, q, E[blk], masks[blk], dt)
         _EVENTS(stp, z, q, masks[blk], w[blk], post, has_out, out_starts, out_order, dt, tau_s, counts[blk], kmax,
-                ev_p, ev_i, ev_t, n_ev, blk * L, p_real, fired, cand, delta, done)
+                ev_p, ev_i, ev_t, n_ev, blk * L, p_real, fired, cand, delta, done, leaf)
         _FINISH_START(stp, z, q, X[blk], has_out, w[blk], pre, post, in_starts, in_order, dt, dec_s, f_avg)
 
 
@@ -468,6 +516,7 @@ class _Kernel:
         self.cand = np.empty(N, dtype=np.int64)
         self.done = np.empty(N, dtype=np.int64)
         self.delta = np.empty(N)
+        self.leaf = np.empty(2 * N * L, dtype=np.int64)   # neuron, then network, of each batched spike
         self.ev_p, self.ev_i, self.ev_t = _log_buffers(max(log_capacity, 2 * P * N), pooled)
         self.n_ev = np.zeros(1, dtype=np.int64)
         self.n_steps = 0
@@ -488,7 +537,8 @@ class _Kernel:
     def _args(self) -> tuple:
         return (self.Z, self.Q, self.X, self.E, self.masks, self.has_out, self.w, self.pre, self.post, self.in_starts,
                 self.in_order, self.out_starts, self.out_order, self.dt, self.tau_s, self.counts, self.kmax,
-                self.ev_p, self.ev_i, self.ev_t, self.n_ev, self.P, self.fired, self.cand, self.delta, self.done)
+                self.ev_p, self.ev_i, self.ev_t, self.n_ev, self.P, self.fired, self.cand, self.delta, self.done,
+                self.leaf)
 
     def _grow(self) -> None:
         n = int(self.n_ev[0])
