@@ -414,10 +414,12 @@ def _finish_start(stp, z, q, x, has_out, w, pre, post, in_starts, in_order, dt, 
             for p in range(L):
                 z[EFF, i, p] = z[S, i, p] * f_avg
     for i in range(N):
-        if in_starts[i + 1] > in_starts[i]:
+        if in_starts[i + 1] > in_starts[i]:   # summed in in_order, from the first edge (0.0 + x is x)
+            e = in_order[in_starts[i]]
+            src = pre[e]
             for p in range(L):
-                z[IN, i, p] = 0.0
-            for c_ in range(in_starts[i], in_starts[i + 1]):   # the same summation order as per network
+                z[IN, i, p] = w[e, p] * z[EFF, src, p]
+            for c_ in range(in_starts[i] + 1, in_starts[i + 1]):
                 e = in_order[c_]
                 src = pre[e]
                 for p in range(L):
