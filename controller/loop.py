@@ -13,6 +13,10 @@ the servo calibrations and a frame sink (`send(RawFrame)`):
     catch_up(n)                     step n ticks without I/O (deadlines lost in a stall; counted missed)
     record_lateness(lateness_ns)    one tick's lateness: missed-tick count, status maximum, and a
                                     TICK_TIMING frame every 4 ticks (sent at once)
+    stalls                          WHEN ticks were missed: [first deadline index, missed ticks, max
+                                    lateness us] per run of consecutive missed deadlines (deadline k
+                                    is due k periods after the loop's start), at most MAX_STALLS
+                                    runs (missed ticks beyond them counted in stalls_dropped)
     status_frame() -> frame         STATUS_CONTROLLER (state, missed ticks, max lateness since the
                                     previous status, ticks); the caller sends it at 10 Hz
     on_raw(raw) -> frame | None     one received frame: feedback groups are assembled (last_feedback,
@@ -51,6 +55,7 @@ STATUS_HZ = 10.0
 MISSED_MAX = 4095
 LATENESS_MAX_US = 65535
 LATE_WAKEUP_US = 1000       # a wake-up later than this counts late (whole us, as cyclictest's histogram bins)
+MAX_STALLS = 2000           # runs of missed ticks kept with their time (the report stays bounded)
 
 
 class AngleSource(Protocol):
@@ -150,6 +155,9 @@ class ControllerCore:
         self.loop_latency_ns: list[int] = []        # command send -> matching feedback arrival
         self.max_latency_samples = 200_000
         self.state = ProcessState.RUNNING
+        self.deadlines = 0                          # deadlines accounted so far (record_lateness + count_missed)
+        self.stalls: list[list[int]] = []          # [first deadline index, missed ticks, max lateness us]
+        self.stalls_dropped = 0                     # missed ticks beyond MAX_STALLS runs (no time kept)
 
     # -- output -------------------------------------------------------------------------------
     def _emit(self, raw: RawFrame) -> None:
@@ -194,6 +202,8 @@ class ControllerCore:
         """One tick's lateness (wake-up minus deadline); late by more than one period = missed."""
         if lateness_ns > self.period_ns:
             self.counters.missed_ticks += 1
+            self._note_missed(1, lateness_ns)
+        self.deadlines += 1
         if lateness_ns > self._lateness_max_ns:
             self._lateness_max_ns = lateness_ns
             if lateness_ns > self.lateness_max_ns_total:
@@ -205,7 +215,28 @@ class ControllerCore:
 
     def count_missed(self, n: int) -> None:
         """Deadlines skipped after a stall (never run): each is a missed tick."""
+        if n <= 0:
+            return
         self.counters.missed_ticks += n
+        self._note_missed(n, 0)
+        self.deadlines += n
+
+    def _note_missed(self, n: int, lateness_ns: int) -> None:
+        """n missed deadlines from self.deadlines on: extend the current run of misses or start one."""
+        us = int(lateness_ns // 1000)
+        last = self.stalls[-1] if self.stalls else None
+        if last is not None and last[0] + last[1] == self.deadlines:
+            last[1] += n
+            last[2] = max(last[2], us)
+        elif len(self.stalls) < MAX_STALLS:
+            self.stalls.append([self.deadlines, n, us])
+        else:
+            self.stalls_dropped += n
+
+    def stalls_report(self) -> list[list]:
+        """The runs of missed ticks as [start s after the loop's first deadline, missed ticks, max lateness us]."""
+        p = self.period_ns / 1e9
+        return [[round(k * p, 4), n, us] for k, n, us in self.stalls]
 
     def catch_up(self, n: int) -> None:
         """Step the source n ticks without sending (deadlines lost in a stall): the network stays on

@@ -272,3 +272,30 @@ def test_a_wakeup_is_late_above_1000_whole_us_as_cyclictest_bins_it():
     assert not wake.record(3_000_000, 5_000) and wake.caught_up == 1      # due before that wake-up
     assert wake.record(3_001_000, 4_000) and wake.caught_up == 1          # due at it: cyclictest samples it
     assert WakeupStats().report()["wakeup_lateness_us"]["p99"] is None   # no wake-ups: no figure (JSON-safe)
+
+
+def test_missed_ticks_are_kept_as_timed_runs_that_sum_to_the_count():
+    core, _ = make_core()
+    ms = 1_000_000
+    for late in [0, 0, 3 * ms, 2 * ms, int(1.1 * ms), 0, 0, 5 * ms, 0]:   # deadlines 0..8: misses at 2-4 and 7
+        core.record_lateness(late)
+    core.count_missed(4)                                                  # deadlines 9..12 skipped: a new run (8 was on time)
+    core.record_lateness(2 * ms)                                          # deadline 13: contiguous with the dropped run
+    assert core.stalls == [[2, 3, 3000], [7, 1, 5000], [9, 5, 2000]]
+    assert sum(n for _, n, _ in core.stalls) == core.counters.missed_ticks == 9
+    assert core.stalls_report() == [[0.002, 3, 3000], [0.007, 1, 5000], [0.009, 5, 2000]]   # s after the first deadline
+    core.count_missed(0)
+    assert core.deadlines == 14 and core.counters.missed_ticks == 9
+
+
+def test_the_timed_runs_are_bounded_and_the_rest_counted(monkeypatch):
+    import controller.loop as loop
+
+    monkeypatch.setattr(loop, "MAX_STALLS", 3)
+    core, _ = make_core()
+    for _ in range(6):                # six separate misses, an on-time tick between each
+        core.record_lateness(2_000_000)
+        core.record_lateness(0)
+    core.record_lateness(2_000_000)   # contiguous with nothing kept: counted, not timed
+    assert [s[0] for s in core.stalls] == [0, 2, 4]
+    assert core.stalls_dropped == 4 and core.counters.missed_ticks == 7
