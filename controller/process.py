@@ -40,7 +40,13 @@ included, as TICK_TIMING), and cyclictest's like-for-like measure (controller.lo
 `wakeup_lateness_us` {count, p50, p90, p99, p99.9, max} over wake-ups only, `wakeups_late_1ms`,
 `ticks_caught_up` (due before the previous wake-up, run without sleeping: the periods cyclictest
 skips; wake-ups + ticks_caught_up == ticks) and `deadlines_dropped` (never run, beyond
-MAX_CATCH_UP_S); None in lock step. Bad input: one line on stderr, exit code 2.
+MAX_CATCH_UP_S); None in lock step. When ticks were missed: `missed_stalls` [[start s after the first
+deadline, missed ticks, max lateness us], ...] (controller.loop ControllerCore.stalls; `tick0_ns` is that
+first deadline on bus.clock, so a bench can place them beside a request's time); `slow_work` [[s, tick,
+drain, poll, status us], ...] for the ticks whose own work took more than half a period (a miss with no
+slow tick before it was a late wake-up: preemption or the GIL, not our work); `gc` {collections per
+generation during the loop, slow: [[s, generation, us]] for passes > 200 us}. Bad input: one line on
+stderr, exit code 2.
 Clock: announced on a Zenoh transport (bus/hosts.py) so the supervisor knows which latencies compare;
 its own loop latency here is always valid. Exit: a Zenoh session still closing 3 s after the report
 does not hold the process (bus.cli._exit_if_sessions_hang).
@@ -71,6 +77,7 @@ LOCKSTEP_TIMEOUT_S = 1.0    # resend a command whose feedback has not come in th
 FIFO_PRIORITY = 50
 MAX_DRAIN = 256             # frames taken per tick at most (the rest wait for the next tick)
 LOOP_LOST_PERIODS = 10      # no feedback for this many command periods: the loop counts as lost
+MAX_SLOW = 500              # slow ticks kept in the report
 
 
 class Stop:
@@ -168,8 +175,11 @@ class ControllerProcess:
                                      start=False) if reconfig else None
         if self.reconf is not None:
             self.reconf.start(cancel=lambda: bool(self.stop))
-        if self.reconf is not None:
             self.core.on_gait_set = self.reconf.on_gait_set
+            from bus.ids import Function, make_id
+
+            # declare the answers' publisher now: its first send on a tick would declare it there
+            self.transport.wait_matched([make_id(Function.GAIT_SET, cfg.robot_id)], 0.0)
         self.lateness = LatencyHistogram()
         self.wakeups = WakeupStats()    # cyclictest's measure: one lateness per wake-up, catch-up ticks apart
         self.sched = {"requested": False, "taken": False}
@@ -179,6 +189,9 @@ class ControllerProcess:
         self._lost_at_ns = 0
         self.t_start_ns = 0
         self.t_end_ns = 0
+        self.tick0_ns = None        # first deadline (bus.clock ns) of the real-time loop
+        self.slow_work: list[list] = []   # ticks whose own work took > half a period: [t s, tick, drain, poll, status us]
+        self.gc_slow: list[list] = []     # collections > 200 us: [t s, generation, us]
 
     # -- the loops ------------------------------------------------------------------------------
     def _drain(self) -> None:
@@ -219,30 +232,41 @@ class ControllerProcess:
     def run_realtime(self) -> None:
         core, reconf = self.core, self.reconf
         dl = Deadlines(self.period_s, spin_s=self.spin_us * 1e-6)
+        self.tick0_ns = dl.start_ns
         stall_ns = STALL_PERIODS * dl.period_ns
         max_catch_up = int(MAX_CATCH_UP_S / self.period_s)
         status_every = status_every_ticks(self.tick_hz)
         next_status = status_every
         end_ns = None if self.seconds is None else dl.start_ns + int(self.seconds * NS_PER_S)
         hist, wait = self.lateness, self.wakeups.wait
+        slow_ns, slow = dl.period_ns // 2, self.slow_work
         while not self.stop:
             late = wait(dl)
             core.record_lateness(late)
             hist.add(late)
+            t1 = now_ns()
             core.tick()
             if late > stall_ns:
                 self._catch_up(dl, max_catch_up)
+            t2 = now_ns()
             self._drain()
+            t3 = now_ns()
             if reconf is not None:
                 reconf.poll()
+            t4 = t5 = now_ns()
+            stop = False
             if core.counters.ticks >= next_status:
                 next_status = core.counters.ticks + status_every
                 core.send_status()
-                t = now_ns()
-                self._watch_loop(t)
-                if end_ns is not None and t >= end_ns:
-                    break
-            elif end_ns is not None and core.counters.ticks % 64 == 0 and now_ns() >= end_ns:
+                t5 = now_ns()
+                self._watch_loop(t5)
+                stop = end_ns is not None and t5 >= end_ns
+            elif end_ns is not None and core.counters.ticks % 64 == 0:
+                stop = now_ns() >= end_ns
+            if t5 - t1 > slow_ns and len(slow) < MAX_SLOW:
+                slow.append([round((t1 - dl.start_ns) / NS_PER_S, 4), (t2 - t1) // 1000, (t3 - t2) // 1000,
+                             (t4 - t3) // 1000, (t5 - t4) // 1000])
+            if stop:
                 break
 
     def run_lockstep(self) -> None:
@@ -280,6 +304,8 @@ class ControllerProcess:
                   file=sys.stderr, flush=True)
         gc.collect()
         gc.freeze()
+        self._gc0 = [g["collections"] for g in gc.get_stats()]
+        gc.callbacks.append(self._gc_timer)
         print("READY controller", file=self.out, flush=True)
         self.t_start_ns = now_ns()
         self._cpu0 = time.process_time()
@@ -297,6 +323,14 @@ class ControllerProcess:
 
         _exit_if_sessions_hang(0)
         return 0
+
+    def _gc_timer(self, phase: str, info: dict) -> None:
+        """gc.callbacks hook: keep the collections that took > 200 us (time since the first deadline, generation, us)."""
+        if phase == "start":
+            self._gc_t = now_ns()
+        elif len(self.gc_slow) < MAX_SLOW and (d := now_ns() - getattr(self, "_gc_t", 0)) > 200_000:
+            t0 = self.tick0_ns or self.t_start_ns
+            self.gc_slow.append([round((self._gc_t - t0) / NS_PER_S, 4), info.get("generation"), d // 1000])
 
     def close(self) -> None:
         from bus.frames import ProcessState
@@ -324,6 +358,12 @@ class ControllerProcess:
             "tick_lateness_us": self.lateness.summary() if self.mode == "realtime" else None,
             **(self.wakeups.report() if self.mode == "realtime" else
                dict.fromkeys(("wakeup_lateness_us", "wakeups_late_1ms", "ticks_caught_up", "deadlines_dropped"))),
+            "tick0_ns": self.tick0_ns,
+            "missed_stalls": self.core.stalls_report() if self.mode == "realtime" else None,
+            "missed_stalls_dropped": self.core.stalls_dropped,
+            "slow_work": self.slow_work,
+            "gc": {"collections": [g["collections"] - g0 for g, g0 in zip(gc.get_stats(), getattr(self, "_gc0", (0, 0, 0)))],
+                   "slow": self.gc_slow},
             "loop_latency_us": loop, "loop_lost": self.loop_lost, "loop_resumed": self.loop_resumed,
             "last_feedback_seq": None if self.core.last_feedback is None else self.core.last_feedback.seq,
             "decoder": dict(self.core.decoder.counters), "assembler": dict(self.core.assembler.counters),
