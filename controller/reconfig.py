@@ -2,8 +2,19 @@
 
 Request: a GAIT_SET frame (`redbot-hil set`) outside what the network reaches (controller.stages.
 check_targets: 0.5..3.5 Hz, knee lag 1..175 deg) is answered REJECTED and counted. A good one goes to
-a worker process (multiprocessing spawn context, niced, started and warmed up before the controller
-says READY); the tick loop only polls a queue, so the evolution never delays a tick.
+a worker process (multiprocessing spawn context, SCHED_BATCH nice 19: `lower_priority`, started and
+warmed up before the controller says READY); the tick loop only polls a queue, so the evolution never
+delays a tick.
+
+Nothing heavy on a tick (measured in the controller on the bus, bench/bench_reconfig.py --verbose:
+before these were moved, a change cost 12-20 missed ticks at the request and 4-7 when the cross-fade
+began): controller.stages is imported in start() (the first check_request imported it on the tick:
+12-13 ms), the GAIT_SET answer publisher is declared by controller.process at start, the request
+queue's feeder thread is started then, and the worker's ready message carries a pickled stepper of
+the current network that start() unpickles and steps, because the first step of the first unpickled
+stepper in a process loads another numba specialisation (5.5 ms, on the tick the cross-fade began).
+A result is taken off the queue on one tick and unpickled and offered on the next; the params object
+is built from the worker's dict only when asked for (Reconfigurator.params).
 
 Evolution (`evolve_stepper`): the frequency and gait stages of StagedEvolution with the current
 network as the trial; if its frequency fit stops above FREQ_FITNESS_GOOD_S2 the stages' time-scaled
@@ -28,7 +39,9 @@ API:
     evolve_stepper(params, freq_hz, phase_deg, seed=0, pop_size=64) -> Evolved   (the worker's job)
     BlendedSource(stepper, period_s, blend_s=0.3)  .step() -> angles rad, .offer(stepper, period_s, tag)
     Reconfigurator(params, source, robot_id, answer)  .start(), .on_gait_set(frame), .poll(), .close(),
-                                                      .report(); answers ACCEPTED/REJECTED/SWAPPED/FAILED
+                                                      .report(); answers ACCEPTED/REJECTED/SWAPPED/FAILED;
+                                                      .worker_sched, .warmed (also in report())
+    lower_priority(policy="batch") -> {'policy', 'nice'}  the worker's scheduling (the calling process)
     request_gait(transport, robot_id, freq_hz, phase_deg, request_id, wait_s=0) -> (matched, answers)
 """
 from __future__ import annotations
@@ -252,24 +265,57 @@ class BlendedSource:
         return old
 
 
-def _worker_main(req_q, res_q, parent_pid: int) -> None:  # pragma: no cover - runs in the worker process
-    """Worker process: evolve each request; exits when told (None) or when the controller is gone."""
+def lower_priority(policy: str = "batch") -> dict:
+    """Put the calling process below the normal tasks; returns {'policy': taken, 'nice': n}.
+
+    "batch": SCHED_BATCH at nice 19 (weight 15 against 1024 for a nice-0 task, and it never preempts
+    one on wake-up, so the controller's Zenoh threads that hand the GIL to its SCHED_FIFO tick
+    thread are not kept waiting), yet it always progresses. "idle": SCHED_IDLE, which only gets CPU
+    nobody else wants: measured no fewer missed ticks than batch, but on a busy host the evolution
+    starved (bench_reconfig.py --concurrent: 2.1-2.8 s instead of 0.5-0.7 s, once no swap in 11 s).
+    A policy the OS refuses leaves SCHED_OTHER at nice 19."""
+    names = {"batch": "SCHED_BATCH", "idle": "SCHED_IDLE"}
+    taken = "other"
     try:
-        os.nice(10)   # the tick loop has priority over the evolution on a shared core
+        want = getattr(os, names[policy])
+        os.sched_setscheduler(0, want, os.sched_param(0))
+        taken = policy if os.sched_getscheduler(0) == want else "other"
+    except (OSError, AttributeError, KeyError):
+        pass
+    try:
+        os.nice(19 - os.nice(0))
     except OSError:
         pass
+    return {"policy": taken, "nice": os.nice(0)}
+
+
+def _worker_main(req_q, res_q, parent_pid: int, params_dict: dict | None = None) -> None:  # pragma: no cover - runs in the worker process
+    """Worker process: evolve each request; exits when told (None) or when the controller is gone.
+
+    Its ready message carries its scheduling (lower_priority) and a pickled stepper of the controller's
+    current network, built and stepped here as an evolved one is: the controller steps it once before
+    its tick loop, so the numba specialisation an unpickled stepper needs (measured 5.5 ms on the first
+    step of the first one) is loaded then, not on the tick the cross-fade starts."""
+    sched = lower_priority()
     from controller.params import params_from_dict
     from controller.stages import EvolutionError
 
+    warm = None
     try:  # load numba's cached kernels now, not at the first request
         from controller import ifa
         from controller.network import Network, load_topology
 
         net = Network(load_topology("redbot"))
         ifa.simulate(net.population(net.default_genes, 0.5)[0], 0.01)
+        if params_dict is not None:
+            from controller.servo_out import NetworkStepper
+
+            st = NetworkStepper(params_from_dict(params_dict, "<controller>"))
+            st.step()
+            warm = pickle.dumps(st)
     except Exception:
         pass
-    res_q.put(("ready", None, None))
+    res_q.put(("ready", None, {"sched": sched, "warm_stepper": warm}))
     while True:
         try:
             req = req_q.get(timeout=0.5)
@@ -281,6 +327,8 @@ def _worker_main(req_q, res_q, parent_pid: int) -> None:  # pragma: no cover - r
             return
         if req is None:
             return
+        if req == "ping":
+            continue
         tag, params_dict, freq_hz, phase_deg, seed = req
         try:
             res = evolve_stepper(params_from_dict(params_dict, "<controller>"), freq_hz, phase_deg, seed)
@@ -314,7 +362,8 @@ class Reconfigurator:
 
     def __init__(self, params, source: BlendedSource, robot_id: int, answer: Callable[[GaitSetFrame], None],
                  seed: int = 0, clock_ns: Callable[[], int] = now_ns, start: bool = True):
-        self.params = params
+        self._params = params
+        self._params_dict = params.to_dict()    # what a request sends; kept as the worker's dict after a swap
         self.source = source
         self.robot_id = robot_id
         self.answer = answer
@@ -326,18 +375,36 @@ class Reconfigurator:
         self._running = None      # request being evolved
         self._waiting = None      # next request
         self._swapping = None     # request whose network is offered / fading in
+        self._arrived = None      # (request, Evolved) taken from the queue, unpickled and offered on the next poll
         self.worker_ready = False
+        self.worker_sched: dict | None = None   # the worker's scheduling (lower_priority), from its ready message
+        self.warmed = False       # an unpickled stepper was stepped before the tick loop
         source.on_swapped = self._swapped
         if start:
             self.start()
 
+    @property
+    def params(self):
+        """The running network's params (built from the worker's dict on first use, not on a tick)."""
+        if self._params is None:
+            from controller.params import params_from_dict
+
+            self._params = params_from_dict(self._params_dict, "<evolved>")
+        return self._params
+
     def start(self, wait_ready_s: float = 60.0, cancel: Callable[[], bool] = lambda: False) -> bool:
         """Start the worker and wait until it has imported and warmed up (so its start-up CPU burst
-        is over before the tick loop runs); True when it said so in time."""
+        is over before the tick loop runs); True when it said so in time. Everything a request, a
+        result or the first step of a new network would otherwise do once on a tick is done here:
+        controller.stages imported (check_request: 12 ms measured), the request queue's feeder thread
+        started (0.3 ms) and the worker's pickled stepper unpickled and stepped (5.5 ms)."""
         if self._proc is not None:
             return self.worker_ready
+        import controller.stages  # noqa: F401  (check_request imports it)
+
         self._req_q, self._res_q = self._ctx.Queue(), self._ctx.Queue()
-        self._proc = self._ctx.Process(target=_worker_main, args=(self._req_q, self._res_q, os.getpid()),
+        self._proc = self._ctx.Process(target=_worker_main,
+                                       args=(self._req_q, self._res_q, os.getpid(), self._params_dict),
                                        name="redbot-reconfig", daemon=True)
         self._proc.start()
         end = now_ns() + int(wait_ready_s * 1e9)
@@ -346,8 +413,24 @@ class Reconfigurator:
                 msg = self._res_q.get(timeout=0.1)
             except queue.Empty:
                 continue
-            self.worker_ready = msg[0] == "ready"
+            if msg[0] == "ready":
+                self._on_ready(msg[2])
+        if self.worker_ready:
+            self._req_q.put("ping")   # starts the queue's feeder thread now, not on the first request's tick
         return self.worker_ready
+
+    def _on_ready(self, info) -> None:
+        self.worker_ready = True
+        info = info or {}
+        self.worker_sched = info.get("sched")
+        if info.get("warm_stepper"):
+            try:
+                st = pickle.loads(info["warm_stepper"])
+                st.step()
+                st.step()
+                self.warmed = True
+            except Exception:
+                self.warmed = False
 
     def _reply(self, req: GaitSetFrame, state: GaitSetState) -> None:
         f = GaitSetFrame(self.robot_id, min(max(req.freq_hz, 0.0), 65.535), min(max(req.phase_deg, 0.0), 360.0),
@@ -378,11 +461,19 @@ class Reconfigurator:
     def _dispatch(self, frame: GaitSetFrame) -> None:
         self._running = frame
         self.counters.accepted += 1
-        self._req_q.put((frame.request_id, self.params.to_dict(), frame.freq_hz, frame.phase_deg, self.seed))
+        self._req_q.put((frame.request_id, self._params_dict, frame.freq_hz, frame.phase_deg, self.seed))
         self._reply(frame, GaitSetState.ACCEPTED)
 
     def poll(self) -> None:
-        """Once per tick: take a finished evolution (non-blocking) and offer its network."""
+        """Once per tick, never blocking: take a finished evolution from the queue; on the next poll
+        unpickle its network and offer it (the work split over two ticks, measured 1.5-2.1 ms in one)."""
+        if self._arrived is not None:
+            req, payload = self._arrived
+            self._arrived = None
+            st = pickle.loads(payload.stepper_pickle)
+            self._swapping = (req, payload)
+            self.source.offer(st, payload.period_s, tag=req.request_id)
+            return
         if self._running is None or self._res_q is None:
             return
         try:
@@ -390,16 +481,12 @@ class Reconfigurator:
         except queue.Empty:
             return
         if status == "ready":
-            self.worker_ready = True
+            self._on_ready(payload)
             return
         req, self._running = self._running, None
         if status == "ok":
-            from controller.params import params_from_dict
-
-            st = pickle.loads(payload.stepper_pickle)
-            self.params = params_from_dict(payload.params_dict, "<evolved>")
-            self._swapping = (req, payload)
-            self.source.offer(st, payload.period_s, tag=req.request_id)
+            self._arrived = (req, payload)
+            self._params, self._params_dict = None, payload.params_dict   # a waiting request starts from it
         else:
             self.counters.failed += 1
             self.counters.events.append({"request_id": req.request_id, "error": payload})
@@ -447,6 +534,7 @@ class Reconfigurator:
         c = self.counters
         return {"requests": c.requests, "rejected": c.rejected, "accepted": c.accepted, "superseded": c.superseded,
                 "swapped": c.swapped, "failed": c.failed, "last_request_id": c.last_request_id,
+                "worker_sched": self.worker_sched, "warmed": self.warmed,
                 "last_swapped_id": c.last_swapped_id, "swaps": self.source.swaps, "events": c.events,
                 "frequency_hz": 1.0 / period_of(self.params)}
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import os
 import pickle
 
 import numpy as np
@@ -104,6 +105,7 @@ def test_offer_of_a_network_with_other_joints_is_refused(evolved_2hz):
         src.offer(st, 0.5)
 
 
+@pytest.mark.skipif(not hasattr(os, "SCHED_BATCH"), reason="needs os.SCHED_BATCH (Linux) for the worker's policy")
 def test_reconfigurator_worker_rejects_evolves_and_swaps():
     """A real spawn worker: a bad request is answered REJECTED and counted; a good one ACCEPTED, then SWAPPED."""
     answers = []
@@ -111,6 +113,9 @@ def test_reconfigurator_worker_rejects_evolves_and_swaps():
     rc = Reconfigurator(PARAMS, src, 1, answers.append, start=False)
     try:
         assert rc.start(wait_ready_s=120.0)
+        # the worker runs below every normal task, and an unpickled stepper was stepped before any tick
+        assert os.sched_getscheduler(rc.worker_pid) == os.SCHED_BATCH and os.getpriority(os.PRIO_PROCESS, rc.worker_pid) == 19
+        assert rc.worker_sched == {"policy": "batch", "nice": 19} and rc.warmed
         rc.on_gait_set(GaitSetFrame(1, 4.0, 45.0, 1, 0))
         rc.on_gait_set(GaitSetFrame(1, 1.0, 200.0, 2, 0))
         rc.on_gait_set(GaitSetFrame(1, 2.5, 45.0, 3, 0))
@@ -131,9 +136,33 @@ def test_reconfigurator_worker_rejects_evolves_and_swaps():
         assert abs(1.0 / period_of(rc.params) - 2.5) < 0.05
         rep = rc.report()
         assert rep["last_swapped_id"] == 3 and rep["swaps"][0]["tag"] == 3
+        assert rep["worker_sched"]["policy"] == "batch" and rep["warmed"]
     finally:
         pid = rc.worker_pid
         rc.close()
-    import os
     with pytest.raises(ProcessLookupError):
         os.kill(pid, 0)
+
+
+def test_a_result_is_offered_on_the_poll_after_it_arrives_and_the_next_request_starts_from_it(evolved_2hz):
+    """Queue read and unpickling fall on two ticks; a waiting request is evolved from the new network.
+    (Thread queues stand in for the worker's: what is tested is the controller side.)"""
+    import queue
+
+    answers = []
+    src = BlendedSource(NetworkStepper(PARAMS), period_of(PARAMS))
+    rc = Reconfigurator(PARAMS, src, 1, answers.append, start=False)
+    rc._req_q, rc._res_q = queue.Queue(), queue.Queue()
+    rc.on_gait_set(GaitSetFrame(1, 2.0, 45.0, 1, 0))
+    rc.on_gait_set(GaitSetFrame(1, 2.5, 45.0, 2, 0))           # waits for the first
+    assert rc._req_q.get_nowait()[0] == 1 and rc._req_q.empty()
+    rc.poll()
+    assert not src.busy                                          # nothing arrived yet
+    rc._res_q.put(("ok", 1, evolved_2hz))
+    rc.poll()                                                    # taken off the queue ...
+    assert not src.busy
+    tag, params_dict, freq_hz, _, _ = rc._req_q.get_nowait()     # ... and the waiting request sent, from the new network
+    assert (tag, freq_hz) == (2, 2.5) and params_dict == evolved_2hz.params_dict
+    rc.poll()                                                    # ... offered on the next poll
+    assert src.busy and src._offer[2] == 1
+    assert abs(1.0 / period_of(rc.params) - evolved_2hz.frequency_hz) < 1e-9
