@@ -59,6 +59,8 @@ import numpy as np
 
 try:  # numba is a declared dependency; the numpy path keeps working without it
     import numba
+
+    from controller.vecmath import exp4, expm1_4, log4, vexp
 except ImportError:  # pragma: no cover - exercised only on a broken install
     numba = None
 
@@ -201,6 +203,7 @@ def _csr(key: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
 # Rows of the packed state Z (blocks, 9, N, lanes) and parameters Q (blocks, 9, N, lanes):
 V, G, TLAST, S, EFF, IN, VEND, GADD, SADD = range(9)
 A, B, GINC, D, TAU, VTH, C, TRESET, DECG = range(9)
+S_R, S_T, S_K, S_VI, S_X1, S_X2 = 0, 4, 8, 12, 16, 20   # offsets of the 4-lane rows of the event scratch
 K_MIN = 1e-12   # below this leak + adaptation the membrane path is integrated as linear
 LANES = 256     # networks per block (one block for a GA population)
 BITS = 62       # neurons per candidate-mask word (int64, sign bit unused)
@@ -247,7 +250,7 @@ def _project(z, q, ex, masks, dt):
 
 
 def _events(stp, z, q, masks, w, post, has_out, out_starts, out_order, dt, tau_s, counts, kmax, ev_p, ev_i, ev_t,
-            n_ev, p0, p_real, fired, cand, delta, done, leaf):
+            n_ev, p0, p_real, fired, cand, delta, done, leaf, sc):
     """Event phase, one block: in each network, neurons fire in the order they cross; a spike resets its
     neuron and raises its targets' inputs for the rest of the step (moving their projections and
     crossings), and leaves its share of g and s at the step's end in GADD and SADD."""
@@ -269,8 +272,9 @@ def _events(stp, z, q, masks, w, post, has_out, out_starts, out_order, dt, tau_s
                 simple &= not has_out[i]
         if simple:   # no crossing neuron has targets: no ordering needed, batched below
             for c_ in range(nc):
-                leaf[n_leaf] = cand[c_]
-                leaf[n_leaf + leaf.size // 2] = p
+                leaf[n_leaf] = cand[c_] * L + p
+                leaf[n_leaf + leaf.size // 3] = cand[c_]
+                leaf[n_leaf + 2 * (leaf.size // 3)] = p
                 n_leaf += 1
             continue
         for c_ in range(nc):
@@ -313,78 +317,124 @@ def _events(stp, z, q, masks, w, post, has_out, out_starts, out_order, dt, tau_s
             g_path = z[G, j, p] + q[GINC, j, p]      # held for the rest of the step
             kj = q[B, j, p] + g_path
             dj = q[A, j, p] + z[IN, j, p] + g_path * q[D, j, p]
+            sc[S_X2] = -kj * rem          # the three exps of this spike, in one vector call
+            sc[S_X2 + 1] = -rem / q[TAU, j, p]
+            sc[S_X2 + 2] = -rem / tau_s
+            sc[S_X2 + 3] = 0.0
+            exp4(sc, sc, S_X2)
             if kj > K_MIN:
                 v_inf = dj / kj
-                z[VEND, j, p] = v_inf + (q[C, j, p] - v_inf) * math.exp(-kj * rem)
+                z[VEND, j, p] = v_inf + (q[C, j, p] - v_inf) * sc[S_X2]
             else:
                 z[VEND, j, p] = q[C, j, p] + dj * rem
-            z[GADD, j, p] = q[GINC, j, p] * math.exp(-rem / q[TAU, j, p])
+            z[GADD, j, p] = q[GINC, j, p] * sc[S_X2 + 1]
             if not has_out[j]:
                 continue
-            z[SADD, j, p] = math.exp(-rem / tau_s)
+            z[SADD, j, p] = sc[S_X2 + 2]
             if not rem > 0.0:
                 continue
             h = -tau_s / rem * math.expm1(-rem / tau_s)   # mean of the new synaptic kernel over the rest
-            for c_ in range(out_starts[j], out_starts[j + 1]):
-                e = out_order[c_]
-                i = post[e]
-                dI = w[e, p] * h
-                z[IN, i, p] += dI
-                gi = z[G, i, p] + q[GINC, i, p] if fired[i] else z[G, i, p]
-                ki = q[B, i, p] + gi
-                if ki > K_MIN:
-                    z[VEND, i, p] += -dI * math.expm1(-ki * rem) / ki
-                else:
-                    z[VEND, i, p] += dI * rem
-                if fired[i] or z[V, i, p] >= q[VTH, i, p]:   # fired, or due at t_loc = 0 whatever the input
-                    continue
-                qi = -1
-                for c2 in range(nc):
-                    if cand[c2] == i:
-                        qi = c2
-                if z[VEND, i, p] > q[VTH, i, p]:
-                    delta[i] = _CROSS(z[VEND, i, p], q[A, i, p] + z[IN, i, p] + gi * q[D, i, p], ki, q[VTH, i, p],
-                                      dt, t_loc)
-                    if qi < 0:
-                        cand[nc] = i
-                        nc += 1
-                elif qi >= 0:
-                    nc -= 1
-                    cand[qi] = cand[nc]
+            c_hi = out_starts[j + 1]
+            for c0 in range(out_starts[j], c_hi, 4):   # targets four at a time: their expm1 as one vector call
+                g4 = min(4, c_hi - c0)
+                for u in range(4):
+                    sc[S_X1 + u] = 0.0
+                for u in range(g4):
+                    i = post[out_order[c0 + u]]
+                    gi = z[G, i, p] + q[GINC, i, p] if fired[i] else z[G, i, p]
+                    sc[S_K + u] = q[B, i, p] + gi
+                    sc[S_X1 + u] = -sc[S_K + u] * rem
+                expm1_4(sc, sc, S_X1)
+                for u in range(g4):
+                    e = out_order[c0 + u]
+                    i = post[e]
+                    dI = w[e, p] * h
+                    z[IN, i, p] += dI
+                    ki = sc[S_K + u]
+                    if ki > K_MIN:
+                        z[VEND, i, p] += -dI * sc[S_X1 + u] / ki
+                    else:
+                        z[VEND, i, p] += dI * rem
+                    if fired[i] or z[V, i, p] >= q[VTH, i, p]:   # fired, or due at t_loc = 0 whatever the input
+                        continue
+                    qi = -1
+                    for c2 in range(nc):
+                        if cand[c2] == i:
+                            qi = c2
+                    if z[VEND, i, p] > q[VTH, i, p]:
+                        gi = z[G, i, p]
+                        delta[i] = _CROSS(z[VEND, i, p], q[A, i, p] + z[IN, i, p] + gi * q[D, i, p], ki, q[VTH, i, p],
+                                          dt, t_loc)
+                        if qi < 0:
+                            cand[nc] = i
+                            nc += 1
+                    elif qi >= 0:
+                        nc -= 1
+                        cand[qi] = cand[nc]
         for c_ in range(nf):
             fired[done[c_]] = False
-    # the batched spikes of networks without ordering: independent iterations the CPU overlaps
-    zf, qf = z.reshape((z.shape[0], z.shape[1] * L)), q.reshape((q.shape[0], q.shape[1] * L))
-    cf = counts.reshape(counts.shape[0] * L)
-    half = leaf.size // 2
-    for c_ in range(n_leaf):
-        i = leaf[c_]
-        p = leaf[c_ + half]
-        m = i * L + p
-        if zf[V, m] >= qf[VTH, m]:
-            t_loc = 0.0
-        else:
+    # the batched spikes of networks without ordering, four at a time: their log and exps run as vector calls
+    # (controller.vecmath) on the four lanes of the scratch sc (rows of 4 at the offsets below). Indexed
+    # through flat rows with an unsigned index: no negative-index wraparound code on these hot accesses.
+    M = z.shape[1] * L
+    zf, qf, cf = z.reshape((z.shape[0], M)), q.reshape((q.shape[0], M)), counts.reshape(M)
+    third = leaf.size // 3
+    for c0 in range(0, n_leaf, 4):
+        g4 = min(4, n_leaf - c0)
+        for u in range(4):
+            sc[S_R + u] = 1.0
+            sc[S_T + u] = 0.0
+            sc[S_K + u] = 1.0
+            sc[S_X1 + u] = 0.0
+            sc[S_X2 + u] = 0.0
+        for u in range(g4):
+            m = np.uint64(leaf[c0 + u])
             g = zf[G, m]
-            t_loc = _CROSS(zf[VEND, m], qf[A, m] + zf[IN, m] + g * qf[D, m], qf[B, m] + g, qf[VTH, m], dt, 0.0)
-        rem = dt - t_loc
-        zf[TLAST, m] = t + t_loc
-        n = cf[m]
-        if n < kmax and p0 + p < p_real:
-            mm = n_ev[0]
-            ev_p[mm] = p0 + p
-            ev_i[mm] = i
-            ev_t[mm] = t + t_loc
-            n_ev[0] = mm + 1
-        cf[m] = n + 1
-        g_path = zf[G, m] + qf[GINC, m]
-        kj = qf[B, m] + g_path
-        dj = qf[A, m] + zf[IN, m] + g_path * qf[D, m]
-        if kj > K_MIN:
-            v_inf = dj / kj
-            zf[VEND, m] = v_inf + (qf[C, m] - v_inf) * math.exp(-kj * rem)
-        else:
-            zf[VEND, m] = qf[C, m] + dj * rem
-        zf[GADD, m] = qf[GINC, m] * math.exp(-rem / qf[TAU, m])
+            k = qf[B, m] + g
+            if zf[V, m] < qf[VTH, m]:
+                drive = qf[A, m] + zf[IN, m] + g * qf[D, m]
+                if k > K_MIN:   # the log argument of _cross, taken below for all four at once
+                    v_inf = drive / k
+                    sc[S_R + u] = (qf[VTH, m] - v_inf) / (zf[VEND, m] - v_inf)
+                    sc[S_T + u] = math.nan
+                    sc[S_K + u] = k
+                else:
+                    sc[S_T + u] = _CROSS(zf[VEND, m], drive, k, qf[VTH, m], dt, 0.0)
+        log4(sc, sc, S_R)
+        for u in range(g4):
+            m = np.uint64(leaf[c0 + u])
+            t_loc = sc[S_T + u]
+            if t_loc != t_loc:
+                x = dt - sc[S_R + u] / sc[S_K + u]
+                t_loc = 0.0 if not x >= 0.0 else (dt if x > dt else x)
+            rem = dt - t_loc
+            zf[TLAST, m] = t + t_loc
+            n = cf[m]
+            p = leaf[c0 + u + 2 * third]
+            if n < kmax and p0 + p < p_real:
+                mm = n_ev[0]
+                ev_p[mm] = p0 + p
+                ev_i[mm] = leaf[c0 + u + third]
+                ev_t[mm] = t + t_loc
+                n_ev[0] = mm + 1
+            cf[m] = n + 1
+            g_path = zf[G, m] + qf[GINC, m]      # held for the rest of the step
+            kj = qf[B, m] + g_path
+            dj = qf[A, m] + zf[IN, m] + g_path * qf[D, m]
+            sc[S_K + u] = kj
+            sc[S_VI + u] = dj / kj if kj > K_MIN else dj
+            sc[S_T + u] = rem
+            sc[S_X1 + u] = -kj * rem
+            sc[S_X2 + u] = -rem / qf[TAU, m]
+        exp4(sc, sc, S_X1)
+        exp4(sc, sc, S_X2)
+        for u in range(g4):
+            m = np.uint64(leaf[c0 + u])
+            if sc[S_K + u] > K_MIN:
+                zf[VEND, m] = sc[S_VI + u] + (qf[C, m] - sc[S_VI + u]) * sc[S_X1 + u]
+            else:
+                zf[VEND, m] = qf[C, m] + sc[S_VI + u] * sc[S_T + u]
+            zf[GADD, m] = qf[GINC, m] * sc[S_X2 + u]
 
 
 def _finish_start(stp, z, q, x, has_out, w, pre, post, in_starts, in_order, dt, dec_s, f_avg):
@@ -426,45 +476,47 @@ def _finish_start(stp, z, q, x, has_out, w, pre, post, in_starts, in_order, dt, 
                     z[IN, i, p] += w[e, p] * z[EFF, src, p]
 
 
-def _advance(stp, Z, Q, X, E, masks, has_out, w, pre, post, in_starts, in_order, out_starts, out_order, dt, tau_s,
-             counts, kmax, ev_p, ev_i, ev_t, n_ev, p_real, fired, cand, delta, done, leaf):
-    """Finish step stp of every network (E = exp(X) computed by the caller) and start step stp + 1."""
+def _run(stp0, n_steps, Z, Q, X, E, masks, has_out, w, pre, post, in_starts, in_order, out_starts, out_order, dt,
+         tau_s, counts, kmax, ev_p, ev_i, ev_t, n_ev, p_real, fired, cand, delta, done, leaf, sc):
+    """Steps stp0 .. stp0 + n_steps - 1 of every network (X holds -k dt of step stp0's start)."""
     dec_s = math.exp(-dt / tau_s)
     f_avg = tau_s / dt * (1.0 - dec_s)
     L = Z.shape[3]
-    for blk in range(Z.shape[0]):
-        z, q = Z[blk], Q[blk]
-        _PROJECT(z, q, E[blk], masks[blk], dt)
-        _EVENTS(stp, z, q, masks[blk], w[blk], post, has_out, out_starts, out_order, dt, tau_s, counts[blk], kmax,
-                ev_p, ev_i, ev_t, n_ev, blk * L, p_real, fired, cand, delta, done, leaf)
-        _FINISH_START(stp, z, q, X[blk], has_out, w[blk], pre, post, in_starts, in_order, dt, dec_s, f_avg)
+    xf, ef = X.reshape(X.size), E.reshape(E.size)
+    for stp in range(stp0, stp0 + n_steps):
+        vexp(xf, ef)
+        for blk in range(Z.shape[0]):
+            z, q = Z[blk], Q[blk]
+            _PROJECT(z, q, E[blk], masks[blk], dt)
+            _EVENTS(stp, z, q, masks[blk], w[blk], post, has_out, out_starts, out_order, dt, tau_s, counts[blk],
+                    kmax, ev_p, ev_i, ev_t, n_ev, blk * L, p_real, fired, cand, delta, done, leaf, sc)
+            _FINISH_START(stp, z, q, X[blk], has_out, w[blk], pre, post, in_starts, in_order, dt, dec_s, f_avg)
 
 
-def _compact(counts, kmax, ev_p, ev_i, ev_t, n, starts):
-    """The event log (time order) as the flat per-network, per-neuron store of Spikes; fills starts (P, N)."""
+def _compact(counts, kmax, ev_p, ev_i, ev_t, n, starts, flat):
+    """The event log (time order) into `flat`, the per-network, per-neuron store of Spikes, whose offsets
+    (P, N) it writes to starts (flat has room for min(counts, kmax) of every neuron)."""
     P, N = starts.shape
     used = 0
     for p in range(P):
         for i in range(N):
             starts[p, i] = used
             used += min(counts[p, i], kmax)
-    flat = np.empty(used)
     pos = starts.copy()
     for m in range(n):
         p = ev_p[m]
         i = ev_i[m]
         flat[pos[p, i]] = ev_t[m]
         pos[p, i] += 1
-    return flat
 
 
 if numba is not None:
     _jit = numba.njit(cache=True, error_model="numpy")   # numpy: x / 0 is inf or nan, as in the NumPy path
-    _CROSS, _PROJECT, _EVENTS, _FINISH_START, _ADVANCE, _COMPACT = (
-        _jit(f) for f in (_cross, _project, _events, _finish_start, _advance, _compact))
+    _CROSS, _PROJECT, _EVENTS, _FINISH_START, _RUN, _COMPACT = (
+        _jit(f) for f in (_cross, _project, _events, _finish_start, _run, _compact))
 else:  # pragma: no cover - exercised only on a broken install
-    _CROSS, _PROJECT, _EVENTS, _FINISH_START, _ADVANCE, _COMPACT = (
-        _cross, _project, _events, _finish_start, _advance, _compact)
+    _CROSS, _PROJECT, _EVENTS, _FINISH_START, _RUN, _COMPACT = (
+        _cross, _project, _events, _finish_start, _run, _compact)
 
 
 _POOL = threading.local()
@@ -518,33 +570,32 @@ class _Kernel:
         self.cand = np.empty(N, dtype=np.int64)
         self.done = np.empty(N, dtype=np.int64)
         self.delta = np.empty(N)
-        self.leaf = np.empty(2 * N * L, dtype=np.int64)   # neuron, then network, of each batched spike
+        self.leaf = np.empty(3 * N * L, dtype=np.int64)   # flat index, neuron, network of each batched spike
+        self.sc = np.zeros(24)
         self.ev_p, self.ev_i, self.ev_t = _log_buffers(max(log_capacity, 2 * P * N), pooled)
         self.n_ev = np.zeros(1, dtype=np.int64)
         self.n_steps = 0
 
     def advance(self, n_steps: int) -> None:
-        """n_steps whole steps of every network."""
-        room = self.P * self.N
-        x, e, n_ev, step = self.X, self.E, self.n_ev, _ADVANCE
-        args = self._args()
-        for stp in range(self.n_steps, self.n_steps + n_steps):
-            if n_ev[0] + room > self.ev_t.size:
+        """n_steps whole steps of every network, in chunks the event log has room for."""
+        room = self.P * self.N     # at most one spike per neuron per step
+        done = 0
+        while done < n_steps:
+            free = (self.ev_t.size - int(self.n_ev[0])) // room
+            if free < min(64, n_steps - done):
                 self._grow()
-                args = self._args()
-            np.exp(x, out=e)
-            step(stp, *args)
-        self.n_steps += n_steps
-
-    def _args(self) -> tuple:
-        return (self.Z, self.Q, self.X, self.E, self.masks, self.has_out, self.w, self.pre, self.post, self.in_starts,
-                self.in_order, self.out_starts, self.out_order, self.dt, self.tau_s, self.counts, self.kmax,
-                self.ev_p, self.ev_i, self.ev_t, self.n_ev, self.P, self.fired, self.cand, self.delta, self.done,
-                self.leaf)
+                continue
+            chunk = min(free, n_steps - done)
+            _RUN(self.n_steps, chunk, self.Z, self.Q, self.X, self.E, self.masks, self.has_out, self.w, self.pre,
+                 self.post, self.in_starts, self.in_order, self.out_starts, self.out_order, self.dt, self.tau_s,
+                 self.counts, self.kmax, self.ev_p, self.ev_i, self.ev_t, self.n_ev, self.P, self.fired, self.cand,
+                 self.delta, self.done, self.leaf, self.sc)
+            self.n_steps += chunk
+            done += chunk
 
     def _grow(self) -> None:
         n = int(self.n_ev[0])
-        grown = _log_buffers(2 * self.ev_t.size + self.P * self.N, self._pooled)
+        grown = _log_buffers(2 * self.ev_t.size + 64 * self.P * self.N, self._pooled)
         for old, new in zip((self.ev_p, self.ev_i, self.ev_t), grown):
             new[:n] = old[:n]
         self.ev_p, self.ev_i, self.ev_t = grown
@@ -560,7 +611,8 @@ class _Kernel:
     def spikes(self) -> Spikes:
         counts = self.counts_pn()
         starts = np.zeros((self.P, self.N), dtype=np.int64)
-        flat = _COMPACT(counts, self.kmax, self.ev_p, self.ev_i, self.ev_t, int(self.n_ev[0]), starts)
+        flat = np.empty(int(np.minimum(counts, self.kmax).sum()))   # NumPy's allocator: huge pages if large
+        _COMPACT(counts, self.kmax, self.ev_p, self.ev_i, self.ev_t, int(self.n_ev[0]), starts, flat)
         return Spikes(counts=counts, duration_s=self.n_steps * self.dt, flat=flat, starts=starts, k=self.kmax)
 
 
