@@ -257,6 +257,8 @@ def _events(stp, z, q, masks, w, post, has_out, out_starts, out_order, dt, tau_s
     L = z.shape[2]
     t = stp * dt
     n_leaf = 0
+    M = z.shape[1] * L   # flat rows with an unsigned index: no negative-index wraparound code on hot accesses
+    zf, qf, cf = z.reshape((z.shape[0], M)), q.reshape((q.shape[0], M)), counts.reshape(M)
     for p in range(L):
         nc = 0
         simple = True
@@ -279,12 +281,13 @@ def _events(stp, z, q, masks, w, post, has_out, out_starts, out_order, dt, tau_s
             continue
         for c_ in range(nc):
             i = cand[c_]
-            if z[V, i, p] >= q[VTH, i, p]:
+            mi = np.uint64(i * L + p)
+            if zf[V, mi] >= qf[VTH, mi]:
                 delta[i] = 0.0
             else:
-                g = z[G, i, p]
-                delta[i] = _CROSS(z[VEND, i, p], q[A, i, p] + z[IN, i, p] + g * q[D, i, p], q[B, i, p] + g,
-                                  q[VTH, i, p], dt, 0.0)
+                g = zf[G, mi]
+                delta[i] = _CROSS(zf[VEND, mi], qf[A, mi] + zf[IN, mi] + g * qf[D, mi], qf[B, mi] + g,
+                                  qf[VTH, mi], dt, 0.0)
         nf = 0
         t_loc = 0.0
         while nc > 0:
@@ -297,6 +300,7 @@ def _events(stp, z, q, masks, w, post, has_out, out_starts, out_order, dt, tau_s
                     best = dl
                     jq = c_
             j = cand[jq]
+            mj = np.uint64(j * L + p)
             nc -= 1
             cand[jq] = cand[nc]
             if best > t_loc:
@@ -305,32 +309,32 @@ def _events(stp, z, q, masks, w, post, has_out, out_starts, out_order, dt, tau_s
             fired[j] = True
             done[nf] = j
             nf += 1
-            z[TLAST, j, p] = t + t_loc
-            n = counts[j, p]
+            zf[TLAST, mj] = t + t_loc
+            n = cf[mj]
             if n < kmax and p0 + p < p_real:
                 mm = n_ev[0]
                 ev_p[mm] = p0 + p
                 ev_i[mm] = j
                 ev_t[mm] = t + t_loc
                 n_ev[0] = mm + 1
-            counts[j, p] = n + 1
-            g_path = z[G, j, p] + q[GINC, j, p]      # held for the rest of the step
-            kj = q[B, j, p] + g_path
-            dj = q[A, j, p] + z[IN, j, p] + g_path * q[D, j, p]
+            cf[mj] = n + 1
+            g_path = zf[G, mj] + qf[GINC, mj]      # held for the rest of the step
+            kj = qf[B, mj] + g_path
+            dj = qf[A, mj] + zf[IN, mj] + g_path * qf[D, mj]
             sc[S_X2] = -kj * rem          # the three exps of this spike, in one vector call
-            sc[S_X2 + 1] = -rem / q[TAU, j, p]
+            sc[S_X2 + 1] = -rem / qf[TAU, mj]
             sc[S_X2 + 2] = -rem / tau_s
             sc[S_X2 + 3] = 0.0
             exp4(sc, sc, S_X2)
             if kj > K_MIN:
                 v_inf = dj / kj
-                z[VEND, j, p] = v_inf + (q[C, j, p] - v_inf) * sc[S_X2]
+                zf[VEND, mj] = v_inf + (qf[C, mj] - v_inf) * sc[S_X2]
             else:
-                z[VEND, j, p] = q[C, j, p] + dj * rem
-            z[GADD, j, p] = q[GINC, j, p] * sc[S_X2 + 1]
+                zf[VEND, mj] = qf[C, mj] + dj * rem
+            zf[GADD, mj] = qf[GINC, mj] * sc[S_X2 + 1]
             if not has_out[j]:
                 continue
-            z[SADD, j, p] = sc[S_X2 + 2]
+            zf[SADD, mj] = sc[S_X2 + 2]
             if not rem > 0.0:
                 continue
             h = -tau_s / rem * math.expm1(-rem / tau_s)   # mean of the new synaptic kernel over the rest
@@ -341,29 +345,31 @@ def _events(stp, z, q, masks, w, post, has_out, out_starts, out_order, dt, tau_s
                     sc[S_X1 + u] = 0.0
                 for u in range(g4):
                     i = post[out_order[c0 + u]]
-                    gi = z[G, i, p] + q[GINC, i, p] if fired[i] else z[G, i, p]
-                    sc[S_K + u] = q[B, i, p] + gi
+                    mi = np.uint64(i * L + p)
+                    gi = zf[G, mi] + qf[GINC, mi] if fired[i] else zf[G, mi]
+                    sc[S_K + u] = qf[B, mi] + gi
                     sc[S_X1 + u] = -sc[S_K + u] * rem
                 expm1_4(sc, sc, S_X1)
                 for u in range(g4):
                     e = out_order[c0 + u]
                     i = post[e]
+                    mi = np.uint64(i * L + p)
                     dI = w[e, p] * h
-                    z[IN, i, p] += dI
+                    zf[IN, mi] += dI
                     ki = sc[S_K + u]
                     if ki > K_MIN:
-                        z[VEND, i, p] += -dI * sc[S_X1 + u] / ki
+                        zf[VEND, mi] += -dI * sc[S_X1 + u] / ki
                     else:
-                        z[VEND, i, p] += dI * rem
-                    if fired[i] or z[V, i, p] >= q[VTH, i, p]:   # fired, or due at t_loc = 0 whatever the input
+                        zf[VEND, mi] += dI * rem
+                    if fired[i] or zf[V, mi] >= qf[VTH, mi]:   # fired, or due at t_loc = 0 whatever the input
                         continue
                     qi = -1
                     for c2 in range(nc):
                         if cand[c2] == i:
                             qi = c2
-                    if z[VEND, i, p] > q[VTH, i, p]:
-                        gi = z[G, i, p]
-                        delta[i] = _CROSS(z[VEND, i, p], q[A, i, p] + z[IN, i, p] + gi * q[D, i, p], ki, q[VTH, i, p],
+                    if zf[VEND, mi] > qf[VTH, mi]:
+                        gi = zf[G, mi]
+                        delta[i] = _CROSS(zf[VEND, mi], qf[A, mi] + zf[IN, mi] + gi * qf[D, mi], ki, qf[VTH, mi],
                                           dt, t_loc)
                         if qi < 0:
                             cand[nc] = i
@@ -374,10 +380,7 @@ def _events(stp, z, q, masks, w, post, has_out, out_starts, out_order, dt, tau_s
         for c_ in range(nf):
             fired[done[c_]] = False
     # the batched spikes of networks without ordering, four at a time: their log and exps run as vector calls
-    # (controller.vecmath) on the four lanes of the scratch sc (rows of 4 at the offsets below). Indexed
-    # through flat rows with an unsigned index: no negative-index wraparound code on these hot accesses.
-    M = z.shape[1] * L
-    zf, qf, cf = z.reshape((z.shape[0], M)), q.reshape((q.shape[0], M)), counts.reshape(M)
+    # (controller.vecmath) on the four lanes of the scratch sc (rows of 4 at the offsets below)
     third = leaf.size // 3
     for c0 in range(0, n_leaf, 4):
         g4 = min(4, n_leaf - c0)
