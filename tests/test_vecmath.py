@@ -39,10 +39,13 @@ def _ulps(a, b):
 
 
 RNG = np.random.default_rng(0)
-CASES = {
-    0: (math.exp, np.concatenate([-RNG.uniform(0, 700, 400), RNG.uniform(-1e-3, 1e-3, 400), [0.0, -1e-300, 1.0, 2.5]])),
-    1: (math.log, np.concatenate([RNG.uniform(1.0, 3.0, 400), 10 ** RNG.uniform(-300, 300, 400), [1.0, 2.0, 0.5, 1e-3]])),
-    2: (math.expm1, np.concatenate([-RNG.uniform(0, 5, 400), RNG.uniform(-1e-8, 1e-8, 400), [0.0, -1e-3, 1e-3, -30.0]])),
+CASES = {   # sizes are multiples of 4 (the helpers above take whole vectors)
+    0: (math.exp, np.concatenate([-RNG.uniform(0, 700, 400), RNG.uniform(-1e-3, 1e-3, 400),
+                                  [0.0, -1e-300, 1.0, 2.5]])),
+    1: (math.log, np.concatenate([RNG.uniform(1.0, 3.0, 400), 10 ** RNG.uniform(-300, 300, 400),
+                                  [1.0, 2.0, 0.5, 1e-3]])),
+    2: (math.expm1, np.concatenate([-RNG.uniform(0, 5, 400), RNG.uniform(-1e-8, 1e-8, 400),
+                                    [0.0, -1e-3, 1e-3, -30.0]])),
 }
 
 
