@@ -2,9 +2,9 @@
 
 Request: a GAIT_SET frame (`redbot-hil set`) outside what the network reaches (controller.stages.
 check_targets: 0.5..3.5 Hz, knee lag 1..175 deg) is answered REJECTED and counted. A good one goes to
-a worker process (multiprocessing spawn context, SCHED_BATCH nice 19: `lower_priority`, started and
-warmed up before the controller says READY); the tick loop only polls a queue, so the evolution never
-delays a tick.
+a worker process (multiprocessing spawn context, SCHED_IDLE, raised to SCHED_BATCH nice 19 when an
+evolution takes longer than ESCALATE_S: `lower_priority`; started and warmed up before the controller
+says READY); the tick loop only polls a queue, so the evolution never delays a tick.
 
 Nothing heavy on a tick (measured in the controller on the bus, bench/bench_reconfig.py --verbose:
 before these were moved, a change cost 12-20 missed ticks at the request and 4-7 when the cross-fade
@@ -41,7 +41,7 @@ API:
     Reconfigurator(params, source, robot_id, answer)  .start(), .on_gait_set(frame), .poll(), .close(),
                                                       .report(); answers ACCEPTED/REJECTED/SWAPPED/FAILED;
                                                       .worker_sched, .warmed (also in report())
-    lower_priority(policy="batch") -> {'policy', 'nice'}  the worker's scheduling (the calling process)
+    lower_priority(policy="idle", pid=0) -> {'policy', 'nice'}  a process's scheduling (the worker's)
     request_gait(transport, robot_id, freq_hz, phase_deg, request_id, wait_s=0) -> (matched, answers)
 """
 from __future__ import annotations
@@ -62,6 +62,7 @@ from bus.frames import GaitSetFrame, GaitSetState, stamp_us_from_ns
 BLEND_S = 0.3               # cross-fade length (measured: tests/test_reconfig.py)
 FREQ_FITNESS_GOOD_S2 = 1e-6  # frequency fitness (period error^2) below which the current-network trial is kept
 POP_SIZE = 64               # GA population of the live evolution (measured, module docstring)
+ESCALATE_S = 1.0            # an evolution still running after this long: the worker goes SCHED_IDLE -> SCHED_BATCH
 WARMUP_PERIODS = 2          # start-up transient of a fresh network, as controller.stages discards
 
 
@@ -265,28 +266,40 @@ class BlendedSource:
         return old
 
 
-def lower_priority(policy: str = "batch") -> dict:
-    """Put the calling process below the normal tasks; returns {'policy': taken, 'nice': n}.
+def lower_priority(policy: str = "idle", pid: int = 0) -> dict:
+    """Put a process (0: the caller) below the normal tasks; returns {'policy': taken, 'nice': n}.
 
-    "batch": SCHED_BATCH at nice 19 (weight 15 against 1024 for a nice-0 task, and it never preempts
-    one on wake-up, so the controller's Zenoh threads that hand the GIL to its SCHED_FIFO tick
-    thread are not kept waiting), yet it always progresses. "idle": SCHED_IDLE, which only gets CPU
-    nobody else wants: measured no fewer missed ticks than batch, but on a busy host the evolution
-    starved (bench_reconfig.py --concurrent: 2.1-2.8 s instead of 0.5-0.7 s, once no swap in 11 s).
-    A policy the OS refuses leaves SCHED_OTHER at nice 19."""
+    "idle": SCHED_IDLE, which only runs when no normal task wants the CPU, and any normal task that
+    wakes preempts it at once (this kernel's EEVDF scheduler special-cases idle tasks; a nice-19
+    task can keep a waking one waiting for its slice): the controller's SCHED_OTHER threads (Zenoh,
+    and the Python threads its SCHED_FIFO tick thread may wait on for the GIL) are never held up by
+    the GA. It can starve on a busy host, so the Reconfigurator raises a worker that has run
+    ESCALATE_S without an answer to "batch": SCHED_BATCH at nice 19 (weight 15 against 1024 for a
+    nice-0 task), which always progresses. A policy the OS refuses leaves SCHED_OTHER at nice 19."""
     names = {"batch": "SCHED_BATCH", "idle": "SCHED_IDLE"}
-    taken = "other"
-    try:
-        want = getattr(os, names[policy])
-        os.sched_setscheduler(0, want, os.sched_param(0))
-        taken = policy if os.sched_getscheduler(0) == want else "other"
-    except (OSError, AttributeError, KeyError):
-        pass
-    try:
-        os.nice(19 - os.nice(0))
+    try:   # Linux keeps policy and nice per thread: every thread of the process (the queue feeder too)
+        tids = [int(t) for t in os.listdir(f"/proc/{pid or os.getpid()}/task")]
     except OSError:
-        pass
-    return {"policy": taken, "nice": os.nice(0)}
+        tids = [pid]
+    want = getattr(os, names.get(policy, ""), None)
+    taken = policy if want is not None else "other"
+    for tid in tids:
+        try:
+            if want is not None:
+                os.sched_setscheduler(tid, want, os.sched_param(0))
+        except OSError:
+            taken = "other"
+        try:
+            os.setpriority(os.PRIO_PROCESS, tid, 19)
+        except OSError:
+            pass
+    try:
+        if want is not None and os.sched_getscheduler(pid) != want:
+            taken = "other"
+        nice = os.getpriority(os.PRIO_PROCESS, pid)
+    except OSError:
+        nice = None
+    return {"policy": taken, "nice": nice}
 
 
 def _worker_main(req_q, res_q, parent_pid: int, params_dict: dict | None = None) -> None:  # pragma: no cover - runs in the worker process
@@ -347,6 +360,7 @@ class ReconfigCounters:
     superseded: int = 0
     swapped: int = 0
     failed: int = 0
+    escalated: int = 0            # evolutions that ran ESCALATE_S and were raised from SCHED_IDLE to SCHED_BATCH
     last_request_id: int | None = None
     last_swapped_id: int | None = None
     events: list[dict] = field(default_factory=list)
@@ -379,6 +393,8 @@ class Reconfigurator:
         self.worker_ready = False
         self.worker_sched: dict | None = None   # the worker's scheduling (lower_priority), from its ready message
         self.warmed = False       # an unpickled stepper was stepped before the tick loop
+        self._escalated = False   # the worker was raised to SCHED_BATCH for the running evolution
+        self._dispatched_ns = 0
         source.on_swapped = self._swapped
         if start:
             self.start()
@@ -459,7 +475,11 @@ class Reconfigurator:
             self._waiting = frame
 
     def _dispatch(self, frame: GaitSetFrame) -> None:
+        if self._escalated and self._proc is not None:   # back below every normal task for the next evolution
+            self.worker_sched = lower_priority("idle", self._proc.pid)
+            self._escalated = False
         self._running = frame
+        self._dispatched_ns = self.clock_ns()
         self.counters.accepted += 1
         self._req_q.put((frame.request_id, self._params_dict, frame.freq_hz, frame.phase_deg, self.seed))
         self._reply(frame, GaitSetState.ACCEPTED)
@@ -479,6 +499,8 @@ class Reconfigurator:
         try:
             status, tag, payload = self._res_q.get_nowait()
         except queue.Empty:
+            if not self._escalated and self.clock_ns() - self._dispatched_ns > ESCALATE_S * 1e9:
+                self._escalate()
             return
         if status == "ready":
             self._on_ready(payload)
@@ -494,6 +516,13 @@ class Reconfigurator:
         if self._waiting is not None:
             nxt, self._waiting = self._waiting, None
             self._dispatch(nxt)
+
+    def _escalate(self) -> None:
+        """The evolution is starved (SCHED_IDLE on a busy host): let it progress at SCHED_BATCH nice 19."""
+        self._escalated = True
+        self.counters.escalated += 1
+        if self._proc is not None:
+            self.worker_sched = lower_priority("batch", self._proc.pid)
 
     def _swapped(self, tag) -> None:
         if self._swapping is None:
@@ -533,7 +562,7 @@ class Reconfigurator:
     def report(self) -> dict:
         c = self.counters
         return {"requests": c.requests, "rejected": c.rejected, "accepted": c.accepted, "superseded": c.superseded,
-                "swapped": c.swapped, "failed": c.failed, "last_request_id": c.last_request_id,
+                "swapped": c.swapped, "failed": c.failed, "escalated": c.escalated, "last_request_id": c.last_request_id,
                 "worker_sched": self.worker_sched, "warmed": self.warmed,
                 "last_swapped_id": c.last_swapped_id, "swaps": self.source.swaps, "events": c.events,
                 "frequency_hz": 1.0 / period_of(self.params)}

@@ -105,23 +105,37 @@ def test_offer_of_a_network_with_other_joints_is_refused(evolved_2hz):
         src.offer(st, 0.5)
 
 
-@pytest.mark.skipif(not hasattr(os, "SCHED_BATCH"), reason="needs os.SCHED_BATCH (Linux) for the worker's policy")
+@pytest.mark.skipif(not hasattr(os, "SCHED_IDLE"), reason="needs os.SCHED_IDLE / SCHED_BATCH (Linux) for the worker's policy")
 def test_reconfigurator_worker_rejects_evolves_and_swaps():
-    """A real spawn worker: a bad request is answered REJECTED and counted; a good one ACCEPTED, then SWAPPED."""
+    """A real spawn worker: a bad request is answered REJECTED and counted; a good one ACCEPTED, then SWAPPED.
+    The worker runs SCHED_IDLE, is raised to SCHED_BATCH once an evolution has run ESCALATE_S, and is idle
+    again for the next one (the controller's clock is shifted to get past ESCALATE_S without waiting)."""
+    from bus.clock import now_ns
+    from controller.reconfig import ESCALATE_S
+
+    shift_ns = [0]
     answers = []
     src = BlendedSource(NetworkStepper(PARAMS), period_of(PARAMS))
-    rc = Reconfigurator(PARAMS, src, 1, answers.append, start=False)
+    rc = Reconfigurator(PARAMS, src, 1, answers.append, start=False, clock_ns=lambda: now_ns() + shift_ns[0])
     try:
         assert rc.start(wait_ready_s=120.0)
-        # the worker runs below every normal task, and an unpickled stepper was stepped before any tick
-        assert os.sched_getscheduler(rc.worker_pid) == os.SCHED_BATCH and os.getpriority(os.PRIO_PROCESS, rc.worker_pid) == 19
-        assert rc.worker_sched == {"policy": "batch", "nice": 19} and rc.warmed
+        pid = rc.worker_pid
+        # below every normal task, and an unpickled stepper was stepped before any tick
+        assert os.sched_getscheduler(pid) == os.SCHED_IDLE and os.getpriority(os.PRIO_PROCESS, pid) == 19
+        assert rc.worker_sched == {"policy": "idle", "nice": 19} and rc.warmed
         rc.on_gait_set(GaitSetFrame(1, 4.0, 45.0, 1, 0))
         rc.on_gait_set(GaitSetFrame(1, 1.0, 200.0, 2, 0))
         rc.on_gait_set(GaitSetFrame(1, 2.5, 45.0, 3, 0))
         assert [(a.request_id, a.state) for a in answers] == [
             (1, GaitSetState.REJECTED), (2, GaitSetState.REJECTED), (3, GaitSetState.ACCEPTED)]
         assert rc.counters.rejected == 2 and rc.counters.accepted == 1
+        rc.poll()                                   # just dispatched (the evolution takes > 0.4 s): still idle
+        assert os.sched_getscheduler(pid) == os.SCHED_IDLE and rc.counters.escalated == 0
+        shift_ns[0] = int(2 * ESCALATE_S * 1e9)
+        rc.poll()                                   # "ran" 2 * ESCALATE_S: raised, every thread
+        assert rc.counters.escalated == 1 and rc.worker_sched == {"policy": "batch", "nice": 19}
+        tasks = os.listdir(f"/proc/{pid}/task")
+        assert all(os.sched_getscheduler(int(t)) == os.SCHED_BATCH for t in tasks)
         for _ in range(200_000):   # tick until the swap is done (the worker takes a few seconds)
             src.step()
             rc.poll()
@@ -131,12 +145,15 @@ def test_reconfigurator_worker_rejects_evolves_and_swaps():
                 import time
                 time.sleep(0.05)   # let the worker run on a busy machine
         assert rc.counters.swapped == 1, rc.counters.events
+        assert rc.counters.escalated == 1
         assert answers[-1].state == GaitSetState.SWAPPED and answers[-1].request_id == 3
         assert answers[-1].freq_hz == pytest.approx(2.5)
         assert abs(1.0 / period_of(rc.params) - 2.5) < 0.05
         rep = rc.report()
         assert rep["last_swapped_id"] == 3 and rep["swaps"][0]["tag"] == 3
-        assert rep["worker_sched"]["policy"] == "batch" and rep["warmed"]
+        assert rep["escalated"] == 1 and rep["warmed"]
+        rc.on_gait_set(GaitSetFrame(1, 2.0, 45.0, 4, 0))   # the next evolution starts idle again
+        assert os.sched_getscheduler(pid) == os.SCHED_IDLE and rc.worker_sched["policy"] == "idle"
     finally:
         pid = rc.worker_pid
         rc.close()
