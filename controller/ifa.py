@@ -45,7 +45,8 @@ Signature and array layout (P networks, N neurons, E edges; float64 unless noted
 Initial state: v = v0, g = 0, s = 0, time of last spike = 0.
 
 `backend="numba"` (default, compiled, cached) and `backend="numpy"` (pure NumPy, vectorised over the
-population and neurons, loops over time) run the same arithmetic and give the same spikes.
+population and neurons, loops over time) run the same arithmetic and give the same spikes (their exp and
+log implementations differ in the last bits only).
 `Stepper` advances one network one tick at a time through the same compiled step (for the real-time
 controller), so it gives the same spikes as simulate().
 """
@@ -195,11 +196,13 @@ def _csr(key: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     return np.cumsum(starts).astype(np.int64), order
 
 
-# Compiled path. Networks are processed in blocks of LANES: within a block every per-neuron array is laid out
-# (neuron, lane), so the dense phases of a step (projection, end of step, inputs) are short loops over the
-# lanes that LLVM vectorises, and a block's whole state (about 40 kB) stays in the L1/L2 cache while its
-# few crossing neurons are handled one by one (event phase). exp() of the held k, the one transcendental
-# every neuron needs every step, runs in NumPy's vectorised exp over the whole population between steps.
+# Compiled path. Networks are processed in blocks of up to LANES (one block for a GA population); within a
+# block every per-neuron array is laid out (neuron, network), so the dense phases of a step (projection, end
+# of step, inputs) are loops over the networks that LLVM vectorises. Only neurons that may cross threshold
+# are visited one by one (event phase): in a network where none of them has targets they need no ordering
+# and go four at a time, elsewhere they fire in time order. The transcendentals (exp of every neuron's held
+# k each step, and the log and exps of each spike) are vector calls into glibc's libmvec
+# (controller.vecmath). A call to _run integrates a chunk of steps, as many as the event log has room for.
 # Rows of the packed state Z (blocks, 9, N, lanes) and parameters Q (blocks, 9, N, lanes):
 V, G, TLAST, S, EFF, IN, VEND, GADD, SADD = range(9)
 A, B, GINC, D, TAU, VTH, C, TRESET, DECG = range(9)
