@@ -252,8 +252,8 @@ def _project(z, q, ex, masks, dt):
                 masks[wd, p] |= bit
 
 
-def _events(stp, z, q, masks, w, post, has_out, out_starts, out_order, dt, tau_s, counts, kmax, ev_p, ev_i, ev_t,
-            n_ev, p0, p_real, fired, cand, delta, done, leaf, sc):
+def _events(stp, z, q, masks, w, post, has_out, out_mask, out_starts, out_order, dt, tau_s, counts, kmax, ev_p, ev_i,
+            ev_t, n_ev, p0, p_real, fired, cand, delta, done, leaf, sc):
     """Event phase, one block: in each network, neurons fire in the order they cross; a spike resets its
     neuron and raises its targets' inputs for the rest of the step (moving their projections and
     crossings), and leaves its share of g and s at the step's end in GADD and SADD."""
@@ -262,9 +262,26 @@ def _events(stp, z, q, masks, w, post, has_out, out_starts, out_order, dt, tau_s
     n_leaf = 0
     M = z.shape[1] * L   # flat rows with an unsigned index: no negative-index wraparound code on hot accesses
     zf, qf, cf = z.reshape((z.shape[0], M)), q.reshape((q.shape[0], M)), counts.reshape(M)
+    third = leaf.size // 3
     for p in range(L):
-        nc = 0
         simple = True
+        for wd in range(masks.shape[0]):
+            if masks[wd, p] & out_mask[wd]:
+                simple = False
+        if simple:   # no crossing neuron has targets: no ordering needed, batched below
+            for wd in range(masks.shape[0]):
+                m = masks[wd, p]
+                masks[wd, p] = 0
+                while m != 0:
+                    low = m & -m
+                    i = wd * BITS + _CTZ[((low * _DEBRUIJN_I64) >> 58) & 63]
+                    m ^= low
+                    leaf[n_leaf] = i * L + p
+                    leaf[n_leaf + third] = i
+                    leaf[n_leaf + 2 * third] = p
+                    n_leaf += 1
+            continue
+        nc = 0
         for wd in range(masks.shape[0]):
             m = masks[wd, p]
             masks[wd, p] = 0
@@ -274,14 +291,6 @@ def _events(stp, z, q, masks, w, post, has_out, out_starts, out_order, dt, tau_s
                 m ^= low
                 cand[nc] = i
                 nc += 1
-                simple &= not has_out[i]
-        if simple:   # no crossing neuron has targets: no ordering needed, batched below
-            for c_ in range(nc):
-                leaf[n_leaf] = cand[c_] * L + p
-                leaf[n_leaf + leaf.size // 3] = cand[c_]
-                leaf[n_leaf + 2 * (leaf.size // 3)] = p
-                n_leaf += 1
-            continue
         for c_ in range(nc):
             i = cand[c_]
             mi = np.uint64(i * L + p)
@@ -384,7 +393,6 @@ def _events(stp, z, q, masks, w, post, has_out, out_starts, out_order, dt, tau_s
             fired[done[c_]] = False
     # the batched spikes of networks without ordering, four at a time: their log and exps run as vector calls
     # (controller.vecmath) on the four lanes of the scratch sc (rows of 4 at the offsets below)
-    third = leaf.size // 3
     for c0 in range(0, n_leaf, 4):
         g4 = min(4, n_leaf - c0)
         for u in range(4):
@@ -482,8 +490,8 @@ def _finish_start(stp, z, q, x, has_out, w, pre, post, in_starts, in_order, dt, 
                     z[IN, i, p] += w[e, p] * z[EFF, src, p]
 
 
-def _run(stp0, n_steps, Z, Q, X, E, masks, has_out, w, pre, post, in_starts, in_order, out_starts, out_order, dt,
-         tau_s, counts, kmax, ev_p, ev_i, ev_t, n_ev, p_real, fired, cand, delta, done, leaf, sc):
+def _run(stp0, n_steps, Z, Q, X, E, masks, has_out, out_mask, w, pre, post, in_starts, in_order, out_starts, out_order,
+         dt, tau_s, counts, kmax, ev_p, ev_i, ev_t, n_ev, p_real, fired, cand, delta, done, leaf, sc):
     """Steps stp0 .. stp0 + n_steps - 1 of every network (X holds -k dt of step stp0's start)."""
     dec_s = math.exp(-dt / tau_s)
     f_avg = tau_s / dt * (1.0 - dec_s)
@@ -494,8 +502,8 @@ def _run(stp0, n_steps, Z, Q, X, E, masks, has_out, w, pre, post, in_starts, in_
         for blk in range(Z.shape[0]):
             z, q = Z[blk], Q[blk]
             _PROJECT(z, q, E[blk], masks[blk], dt)
-            _EVENTS(stp, z, q, masks[blk], w[blk], post, has_out, out_starts, out_order, dt, tau_s, counts[blk],
-                    kmax, ev_p, ev_i, ev_t, n_ev, blk * L, p_real, fired, cand, delta, done, leaf, sc)
+            _EVENTS(stp, z, q, masks[blk], w[blk], post, has_out, out_mask, out_starts, out_order, dt, tau_s,
+                    counts[blk], kmax, ev_p, ev_i, ev_t, n_ev, blk * L, p_real, fired, cand, delta, done, leaf, sc)
             _FINISH_START(stp, z, q, X[blk], has_out, w[blk], pre, post, in_starts, in_order, dt, dec_s, f_avg)
 
 
@@ -569,6 +577,9 @@ class _Kernel:
         self.w = _blocked(pop.w, nb, L)
         self.pre, self.post, self.tau_s = pop.pre, pop.post, float(pop.tau_s)
         self.has_out = np.bincount(pop.pre, minlength=N) > 0
+        self.out_mask = np.zeros(self.masks.shape[1], dtype=np.int64)   # mask bits of the neurons with targets
+        for i in np.nonzero(self.has_out)[0]:
+            self.out_mask[i // BITS] |= 1 << int(i % BITS)
         self.in_starts, self.in_order = _csr(pop.post, N)
         self.out_starts, self.out_order = _csr(pop.pre, N)
         self.counts = np.zeros((nb, N, L), dtype=np.int64)
@@ -592,10 +603,10 @@ class _Kernel:
                 self._grow()
                 continue
             chunk = min(free, n_steps - done)
-            _RUN(self.n_steps, chunk, self.Z, self.Q, self.X, self.E, self.masks, self.has_out, self.w, self.pre,
-                 self.post, self.in_starts, self.in_order, self.out_starts, self.out_order, self.dt, self.tau_s,
-                 self.counts, self.kmax, self.ev_p, self.ev_i, self.ev_t, self.n_ev, self.P, self.fired, self.cand,
-                 self.delta, self.done, self.leaf, self.sc)
+            _RUN(self.n_steps, chunk, self.Z, self.Q, self.X, self.E, self.masks, self.has_out, self.out_mask, self.w,
+                 self.pre, self.post, self.in_starts, self.in_order, self.out_starts, self.out_order, self.dt,
+                 self.tau_s, self.counts, self.kmax, self.ev_p, self.ev_i, self.ev_t, self.n_ev, self.P, self.fired,
+                 self.cand, self.delta, self.done, self.leaf, self.sc)
             self.n_steps += chunk
             done += chunk
 
