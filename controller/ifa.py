@@ -554,7 +554,9 @@ def _blocked(arr: np.ndarray, n_blocks: int, lanes: int) -> np.ndarray:
     """(P, M) -> (blocks, M, lanes), padded with copies of network 0 (their results are never read)."""
     P = arr.shape[0]
     pad = np.concatenate([arr, np.repeat(arr[:1], n_blocks * lanes - P, axis=0)]) if n_blocks * lanes > P else arr
-    return np.ascontiguousarray(pad.reshape(n_blocks, lanes, -1).transpose(0, 2, 1))
+    # always a fresh writeable copy: a read-only view (P = 1) would be a different numba type than the same
+    # kernel after pickling, i.e. a second compiled specialisation to load on the first step after a swap
+    return np.array(pad.reshape(n_blocks, lanes, -1).transpose(0, 2, 1), order="C", copy=True)
 
 
 class _Kernel:

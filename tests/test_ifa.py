@@ -144,3 +144,28 @@ def test_1_ms_steps_match_the_0p1_ms_reference_on_a_half_centre_with_a_knee():
     assert p1 == pytest.approx(p2, rel=0.01)        # period within 1 %
     assert d1 == pytest.approx(d2, abs=1e-3)        # knee onset delay within 1 ms
     assert n1 == pytest.approx(n2, rel=0.02)        # spike counts within 2 %
+
+
+def test_a_pickled_stepper_goes_on_with_the_same_spikes_and_the_same_compiled_code():
+    # the controller swaps in steppers evolved (and pickled) in a worker process: the copy must continue
+    # exactly, and without a second compiled specialisation (loading one took 5 ms on a live tick)
+    import pickle
+
+    import numba
+
+    pop = half_centre(P=1)
+    assert not pop.w.flags.writeable   # as from a parameter file: Population broadcasts to a read-only view
+    a = ifa.Stepper(pop)
+    for _ in range(700):
+        a.step()
+    b = pickle.loads(pickle.dumps(a))
+    n_compiled = len(ifa._RUN.signatures)
+    got_a, got_b = [], []
+    for _ in range(1500):
+        got_a += a.step()
+        got_b += b.step()
+    assert got_a == got_b and len(got_a) > 20
+    assert len(ifa._RUN.signatures) == n_compiled
+    for name, arr in vars(a._k).items():   # the same argument types, so the same compiled kernel
+        if isinstance(arr, np.ndarray):
+            assert numba.typeof(arr) == numba.typeof(getattr(b._k, name)), name
