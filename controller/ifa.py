@@ -265,32 +265,26 @@ def _events(stp, z, q, masks, w, post, has_out, out_mask, out_starts, out_order,
     third = leaf.size // 3
     for p in range(L):
         simple = True
-        for wd in range(masks.shape[0]):
-            if masks[wd, p] & out_mask[wd]:
-                simple = False
-        if simple:   # no crossing neuron has targets: no ordering needed, batched below
-            for wd in range(masks.shape[0]):
-                m = masks[wd, p]
-                masks[wd, p] = 0
-                while m != 0:
-                    low = m & -m
-                    i = wd * BITS + _CTZ[((low * _DEBRUIJN_I64) >> 58) & 63]
-                    m ^= low
-                    leaf[n_leaf] = i * L + p
-                    leaf[n_leaf + third] = i
-                    leaf[n_leaf + 2 * third] = p
-                    n_leaf += 1
-            continue
         nc = 0
         for wd in range(masks.shape[0]):
             m = masks[wd, p]
             masks[wd, p] = 0
+            if m & out_mask[wd]:
+                simple = False
             while m != 0:
                 low = m & -m
                 i = wd * BITS + _CTZ[((low * _DEBRUIJN_I64) >> 58) & 63]
                 m ^= low
                 cand[nc] = i
                 nc += 1
+        if simple:   # no crossing neuron has targets: no ordering needed, batched below
+            for c_ in range(nc):
+                i = cand[c_]
+                leaf[n_leaf] = i * L + p
+                leaf[n_leaf + third] = i
+                leaf[n_leaf + 2 * third] = p
+                n_leaf += 1
+            continue
         for c_ in range(nc):
             i = cand[c_]
             mi = np.uint64(i * L + p)

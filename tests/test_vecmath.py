@@ -9,28 +9,23 @@ from controller import vecmath as vm
 
 
 @numba.njit
-def _apply4(f_id, x):
+def _apply4(f_id, x, scalar=False):
+    """Function f_id (0 exp, 1 log, 2 expm1) four lanes at a time, by vecmath's call or its scalar fallback."""
     y = np.empty_like(x)
     for i in range(0, x.size, 4):
-        if f_id == 0:
+        if scalar:
+            if f_id == 0:
+                vm._exp4_scalar(x, y, i)
+            elif f_id == 1:
+                vm._log4_scalar(x, y, i)
+            else:
+                vm._expm1_4_scalar(x, y, i)
+        elif f_id == 0:
             vm.exp4(x, y, i)
         elif f_id == 1:
             vm.log4(x, y, i)
         else:
             vm.expm1_4(x, y, i)
-    return y
-
-
-@numba.njit
-def _apply4_scalar(f_id, x):
-    y = np.empty_like(x)
-    for i in range(0, x.size, 4):
-        if f_id == 0:
-            vm._exp4_scalar(x, y, i)
-        elif f_id == 1:
-            vm._log4_scalar(x, y, i)
-        else:
-            vm._expm1_4_scalar(x, y, i)
     return y
 
 
@@ -54,7 +49,7 @@ def test_vector_calls_match_libm_within_4_ulp(f_id):
     ref_fn, x = CASES[f_id]
     ref = np.array([ref_fn(v) for v in x])
     assert _ulps(_apply4(f_id, x), ref) <= 4
-    assert _ulps(_apply4_scalar(f_id, x), ref) == 0   # the fallback is libm itself
+    assert _ulps(_apply4(f_id, x, True), ref) == 0   # the fallback is libm itself
 
 
 def test_vexp_covers_every_element_and_the_special_values():
