@@ -315,8 +315,8 @@ def _events(stp, z, q, masks, w, post, has_out, out_mask, out_starts, out_order,
             fired[j] = True
             done[nf] = j
             nf += 1
-            zf[TLAST, mj] = t + t_loc
-            n = cf[mj]
+            zf[TLAST, mj] = t + t_loc   # record and reset: written out here and in the batch below (a call
+            n = cf[mj]                  # with array arguments costs reference counting on every spike)
             if n < kmax and p0 + p < p_real:
                 mm = n_ev[0]
                 ev_p[mm] = p0 + p
