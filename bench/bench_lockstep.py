@@ -23,7 +23,6 @@ import json
 import math
 import select
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -39,6 +38,7 @@ from bus.config import load_config  # noqa: E402
 from bus.frames import FeedbackAssembler, FeedbackFrame  # noqa: E402
 from bus.ids import Function, make_id  # noqa: E402
 from bus.transport import open_transport  # noqa: E402
+from redbot_hil.run import free_ports  # noqa: E402
 
 ROBOT = 1
 TARGET_STEPS_PER_S = 5000.0
@@ -50,11 +50,6 @@ def gait_pulses(k: int, command_period_s: float) -> list[float]:
     hip, knee = 150 * math.sin(ph), 300 + 250 * math.sin(ph - 1.2)
     return [1500 + hip, 1500 - hip, 1500 + knee, 1500 + 250 - 250 * math.sin(ph - 1.2)]
 
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def spawn(args: list[str]) -> subprocess.Popen:
@@ -82,7 +77,7 @@ def stop_plant(plant: subprocess.Popen) -> tuple[dict, float]:
 
 
 def run_replay(n_commands: int, command_period_s: float) -> tuple[dict, float, int]:
-    port = free_port()
+    port = free_ports(1)[0]
     plant = spawn(["-m", "plant", "--mode", "lockstep", "--listen", f"tcp/127.0.0.1:{port}"])
     try:
         wait_ready(plant, "plant")
@@ -118,7 +113,7 @@ def run_replay(n_commands: int, command_period_s: float) -> tuple[dict, float, i
 
 
 def run_controller(seconds: float) -> tuple[dict, float, dict]:
-    pp, pc = free_port(), free_port()
+    pp, pc = free_ports(2)
     plant = spawn(["-m", "plant", "--mode", "lockstep", "--listen", f"tcp/127.0.0.1:{pp}", "--connect", f"tcp/127.0.0.1:{pc}"])
     ctrl = None
     try:

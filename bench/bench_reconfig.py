@@ -35,7 +35,6 @@ import argparse
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -53,19 +52,10 @@ from bus.codec import Decoder  # noqa: E402
 from bus.frames import FeedbackFrame, GaitSetFrame, ServoCommandFrame, latency_ns  # noqa: E402
 from bus.zenoh_transport import ZenohTransport  # noqa: E402
 from controller.reconfig import request_gait  # noqa: E402
+from redbot_hil.run import free_ports  # noqa: E402
 
 PY = sys.executable
 VERBOSE = False
-
-
-def free_ports(n):
-    socks = [socket.socket() for _ in range(n)]
-    for s in socks:
-        s.bind(("127.0.0.1", 0))
-    out = [s.getsockname()[1] for s in socks]
-    for s in socks:
-        s.close()
-    return out
 
 
 def ep(p):

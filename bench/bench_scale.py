@@ -21,7 +21,6 @@ import argparse
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -31,13 +30,11 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from redbot_hil.run import free_ports  # noqa: E402
+
 PY = sys.executable
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _die_with_parent() -> None:
@@ -99,7 +96,7 @@ def run_n(n: int, seconds: float, spin_us: int | None, budget_s: float) -> dict:
     import tempfile
 
     tmp = Path(tempfile.mkdtemp(prefix="bench_scale_"))
-    port = free_port()
+    port = free_ports(1)[0]
     ep = f"tcp/127.0.0.1:{port}"
     deadline = time.monotonic() + budget_s
     procs: list[Proc] = []

@@ -24,20 +24,11 @@ from bus.frames import (
     CommandAssembler, ControllerStatusFrame, ProcessState, ServoCommandFrame, TickTimingFrame, seq_diff,
 )
 from bus.zenoh_transport import ZenohTransport
+from redbot_hil.run import free_ports
 
 PY = sys.executable
 ROOT = Path(__file__).resolve().parents[1]
 CFG = load_config()
-
-
-def ports(n):
-    socks = [socket.socket() for _ in range(n)]
-    for s in socks:
-        s.bind(("127.0.0.1", 0))
-    out = [s.getsockname()[1] for s in socks]
-    for s in socks:
-        s.close()
-    return out
 
 
 def ep(port):
@@ -127,7 +118,7 @@ def listen_frames(tr, seconds):
 
 
 def test_realtime_commands_status_and_timing_on_the_bus_then_sigterm_exits_0(procs):
-    pc, pl = ports(2)
+    pc, pl = free_ports(2)
     tr = ZenohTransport(1, listen=[ep(pl)], subscribe=None)
     try:
         c = start_controller(pc, [pl], "--no-reconfig")
@@ -175,7 +166,7 @@ def test_bad_params_file_is_one_line_and_exit_2(tmp_path, content, what):
     path = tmp_path / "params.json"
     if content is not None:
         path.write_text(content)
-    r = subprocess.run([PY, "-m", "controller", "--params", str(path), "--listen", ep(ports(1)[0])],
+    r = subprocess.run([PY, "-m", "controller", "--params", str(path), "--listen", ep(free_ports(1)[0])],
                        capture_output=True, text=True, cwd=ROOT, timeout=60)
     assert r.returncode == 2 and r.stdout == ""
     lines = r.stderr.strip().splitlines()
@@ -195,7 +186,7 @@ def test_port_in_use_is_one_line_and_exit_2():
 
 
 def test_lockstep_waits_for_feedback_and_resends_after_timeout(procs):
-    pc, pp = ports(2)
+    pc, pp = free_ports(2)
     # the first command is lost on the way (both its group frames): the controller must wait, then resend it
     plant = start_plant(pp, pc, drop_first=2)
     procs.append(plant)
@@ -215,7 +206,7 @@ def test_lockstep_waits_for_feedback_and_resends_after_timeout(procs):
 
 
 def test_controller_keeps_ticking_when_the_plant_is_killed_and_resumes_when_it_returns(procs):
-    pc, pp = ports(2)
+    pc, pp = free_ports(2)
     c = start_controller(pc, [pp], "--no-reconfig")
     procs.append(c)
     plant = start_plant(pp, pc)
@@ -238,7 +229,7 @@ def test_controller_keeps_ticking_when_the_plant_is_killed_and_resumes_when_it_r
 
 
 def test_gait_set_from_the_cli_is_rejected_or_swapped_and_reported(procs):
-    pc, ps = ports(2)
+    pc, ps = free_ports(2)
     c = start_controller(pc, [], "-o", "controller.tick_hz=1000")
     procs.append(c)
     base = [PY, "-m", "redbot_hil", "set", "--phase", "45", "--listen", ep(ps), "--connect", ep(pc), "--json"]
