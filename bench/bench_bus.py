@@ -3,7 +3,7 @@
 Method (identical for every row): ping-pong between two OS processes started the same way (this
 script re-run as the echo process), one frame in flight, the same 10-byte payload (2-byte LE
 identifier + 8 data bytes, bus.raw.to_wire; the UDP datagrams carry exactly those bytes), each
-receive with a timeout on both sides. The pinger stamps bus.clock.now_ns into the data bytes; the
+receive with a timeout on both sides. The pinger stamps common.clock.now_ns into the data bytes; the
 echo process stamps its own now_ns right after its receive call returns and sends that back.
 One-way latency = echo stamp - ping stamp (one CLOCK_MONOTONIC for both processes); RTT/2 is
 printed beside it. Throughput: the sender pushes a burst as fast as it can, the receiver counts
@@ -12,7 +12,7 @@ in the main thread, no project code) and python-can's `virtual` bus in one proce
 send + recv + decode, no socket, no process switch).
 
 Also measures the Zenoh QoS / receive-path variants the transport chose between (see
-bus/zenoh_transport.py). `--cpus 0` pins both processes of every row (UDP included) to CPU 0,
+bus/transports/zenoh.py). `--cpus 0` pins both processes of every row (UDP included) to CPU 0,
 `--cpus 0/1` the pinger to 0 and the echo to 1: on this 2-core shared host where the threads
 run decides more than any Zenoh setting (docs/transports.md). Prints figures and the ratio to
 UDP (target p50 <= 1.3x); asserts nothing.
@@ -36,7 +36,7 @@ import time
 
 import numpy as np
 
-from bus.clock import now_ns
+from common.clock import now_ns
 from bus.ids import Function, make_id
 from bus.raw import RawFrame
 
@@ -61,7 +61,7 @@ def free_port(kind: int = socket.SOCK_STREAM) -> int:
 # ------------------------------------------------------------------ Zenoh (project transport)
 def _zenoh(endpoint: str, listen: bool, subscribe, variant: dict):
     import zenoh
-    from bus.zenoh_transport import ZenohTransport
+    from bus.transports.zenoh import ZenohTransport
 
     kw = dict(express=variant["express"], receive_path=variant["path"], low_latency=variant.get("ll", False),
               congestion_control=getattr(zenoh.CongestionControl, variant["cc"]),
@@ -159,7 +159,7 @@ def zenoh_throughput(n: int, variant: dict) -> dict:
 # ------------------------------------------------------------------ zenoh-python floor (no project code)
 def _raw_session(endpoint: str, listen: bool):
     import zenoh
-    from bus.zenoh_transport import session_config
+    from bus.transports.zenoh import session_config
 
     s = zenoh.open(session_config(listen=[endpoint] if listen else [], connect=[] if listen else [endpoint]))
     return zenoh, s
@@ -348,7 +348,7 @@ def udp_throughput(n: int) -> dict:
 # ------------------------------------------------------------------ python-can virtual floor
 def virtual_floor(n: int) -> dict:
     from bus import codec
-    from bus.can_transport import CanTransport
+    from bus.transports.can import CanTransport
 
     a = CanTransport(ROBOT, channel="bench", interface="virtual", subscribe=())
     b = CanTransport(ROBOT, channel="bench", interface="virtual", subscribe=("servo/cmd",))

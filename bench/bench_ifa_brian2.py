@@ -1,4 +1,4 @@
-"""Benchmark: one GA generation of RedBot IFA networks in brian2 against controller.ifa.simulate().
+"""Benchmark: one GA generation of RedBot IFA networks in brian2 against controller.spiking.ifa.simulate().
 
 Why: issue 2 asks the population simulation to be >= 2x faster than brian2 on the same networks. This
 script builds one population the way the GA does (trial solution + (P-1) copies with every gene scaled by
@@ -6,7 +6,7 @@ U(0, 5)), simulates it with our simulator and with brian2 (same neurons, synapse
 prints how well the spikes agree for a few networks, then the wall times and the ratio brian2 / ours.
 It prints figures and never asserts on time.
 
-brian2 model (SEED-NOTES 1.2 with controller.ifa's choices):
+brian2 model (SEED-NOTES 1.2 with controller.spiking.ifa's choices):
 
     dv/dt = I_syn + a - b v + g_eff (d - v)       exponential Euler, like ours
     dg/dt = -g / tau ;  g_eff = g * [t - t_last <= t_reset]   (seed A's adaptation reset)
@@ -34,9 +34,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.ifa import DEFAULTS, Population, Spikes, simulate
-from controller.network import Network, load_topology
-from controller.stages import StagedEvolution, window
+from controller.spiking.ifa import DEFAULTS, Population, Spikes, simulate
+from controller.spiking.network import Network, load_topology
+from controller.spiking.stages import StagedEvolution, window
 
 
 # --------------------------------------------------------------------------------------------- brian2 import
@@ -85,7 +85,7 @@ def staged_trial(network: Network, freq_hz: float, phase_deg: float) -> np.ndarr
 
 def ga_generation(network: Network, trial: np.ndarray, n_networks: int, t_reset_s: float,
                   rng: np.random.Generator) -> Population:
-    """The GA's initial population (controller.ga): row 0 = the trial genes, rows 1.. = every gene of the
+    """The GA's initial population (controller.spiking.ga): row 0 = the trial genes, rows 1.. = every gene of the
     trial times U(0, 5), drawn per gene; mapped to an ifa.Population of the whole network."""
     genes = np.vstack([trial, trial * rng.uniform(0.0, 5.0, size=(n_networks - 1, trial.size))])
     pop, _ = network.population(genes, t_reset_s)

@@ -7,7 +7,7 @@ Senders (--sender):
               worker): the real closed loop, network integration included;
   replay      a minimal sender in this script: a fixed hip/knee pulse sequence, command k, wait for the feedback
               answering k; the loop cost of bus + plant alone;
-  auto        (default) both when controller/process.py exists, else replay.
+  auto        (default) both when controller/runtime/process.py exists, else replay.
 
 The plant is `python -m plant --mode lockstep`; its exit line gives the physics steps per wall second from the
 first command's arrival to its last answer (loop_steps_per_s). The baseline replays the same pulse sequence
@@ -34,7 +34,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from bus.codec import Decoder, encode_command  # noqa: E402
-from bus.config import load_config  # noqa: E402
+from common.config import load_config  # noqa: E402
 from bus.frames import FeedbackAssembler, FeedbackFrame  # noqa: E402
 from bus.ids import Function, make_id  # noqa: E402
 from bus.transport import open_transport  # noqa: E402
@@ -164,7 +164,7 @@ def main() -> int:
     senders = {"auto": ["replay", "controller"] if have_controller else ["replay"],
                "controller": ["controller"], "replay": ["replay"]}[args.sender]
     if args.sender == "auto" and not have_controller:
-        print("controller/process.py not found: replay sender only")
+        print("controller/runtime/process.py not found: replay sender only")
     print(f"lock step, {args.seconds:g} s of plant time per run ({n} commands of {round(period_s / cfg.plant.physics_dt_s)}"
           f" physics steps at {cfg.plant.physics_dt_s * 1e3:g} ms), Zenoh peer on loopback, {len(senders)} sender(s)")
     base = baseline(n, period_s)

@@ -6,7 +6,7 @@ end) and prints:
 
     per tick (TICK_TIMING: every tick, the ticks run late without sleeping after a stall included)
         tick lateness p50/p99/p99.9/max, ticks woken > 1 ms late, periods never woken for
-    per wake-up (the controller's exit report, controller.loop.WakeupStats: cyclictest's own measure,
+    per wake-up (the controller's exit report, controller.runtime.core.WakeupStats: cyclictest's own measure,
     one lateness per wake-up, the deadlines already past at a wake-up counted apart as caught up)
         wake-up lateness p50/p99/p99.9/max, wake-ups later than 1 ms, periods caught up (+ dropped)
     beside cyclictest's figures from the same window (1 ms interval) and their ratios; a verdict line

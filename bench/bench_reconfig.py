@@ -8,7 +8,7 @@ Makes the parameter files with `redbot-hil evolve` (1.0 Hz and 2.0 Hz, phase 45 
 --keep DIR reused when present), then runs the controller (1.0 Hz params) and H8's MuJoCo plant process
 (`python -m plant`, boom root) as separate processes over Zenoh on loopback, in N pairs of two runs with
 the same duration, interleaved (with, without, with, ...): one with a GAIT_SET request to 2.0 Hz at
-`--request-at` s (sent through controller.reconfig.request_gait, the function behind `redbot-hil set`, from
+`--request-at` s (sent through controller.runtime.reconfig.request_gait, the function behind `redbot-hil set`, from
 this process, which also listens to every frame), one without. --concurrent runs each pair's two runs at
 the same time instead (two controller + plant sets, each on its own ports): both then see the same host
 noise, at the price of twice the load. If the plant process is not available the commanded angles are
@@ -47,11 +47,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bus.clock import now_ns  # noqa: E402
+from common.clock import now_ns  # noqa: E402
 from bus.codec import Decoder  # noqa: E402
 from bus.frames import FeedbackFrame, GaitSetFrame, ServoCommandFrame, latency_ns  # noqa: E402
-from bus.zenoh_transport import ZenohTransport  # noqa: E402
-from controller.reconfig import request_gait  # noqa: E402
+from bus.transports.zenoh import ZenohTransport  # noqa: E402
+from controller.runtime.reconfig import request_gait  # noqa: E402
 from redbot_hil.run import free_ports  # noqa: E402
 
 PY = sys.executable
@@ -78,7 +78,7 @@ def plant_available():
 
 
 class Listener(threading.Thread):
-    """Every frame of robot 1, with its arrival time (bus.clock)."""
+    """Every frame of robot 1, with its arrival time (common.clock)."""
 
     def __init__(self, port):
         super().__init__(daemon=True)
@@ -176,7 +176,7 @@ def run_once(params, seconds, request_at_s, target_hz, with_plant, ctl_extra=())
 def hip_series(frames, with_plant):
     """(t_s, left hip angle deg) from feedback (plant) or commands (angle from pulse, default calibration).
 
-    t is the sender's time (its stamp_us on the shared bus.clock, unwrapped by the arrival time)."""
+    t is the sender's time (its stamp_us on the shared common.clock, unwrapped by the arrival time)."""
     t, a = [], []
     for f in frames:
         if with_plant and isinstance(f, FeedbackFrame) and f.group == 0:
@@ -225,7 +225,7 @@ def summarise(label, frames, t0, with_plant):
 
 
 def stall_times(rep):
-    """(absolute start s on bus.clock, missed ticks) of each run of missed ticks in a controller report."""
+    """(absolute start s on common.clock, missed ticks) of each run of missed ticks in a controller report."""
     t0 = rep["tick0_ns"] / 1e9
     return [(t0 + t, n) for t, n, _ in rep.get("missed_stalls") or []]
 
@@ -235,7 +235,7 @@ def missed_in(stalls, lo_s, hi_s):
 
 
 def swap_times(rep, t_req_s):
-    """(request, swap-done) times on bus.clock from the controller's own report (tick index = time since tick0)."""
+    """(request, swap-done) times on common.clock from the controller's own report (tick index = time since tick0)."""
     rc = rep.get("reconfig") or {}
     period = 1.0 / rep["tick_hz"]
     t0 = rep["tick0_ns"] / 1e9

@@ -19,9 +19,9 @@ import time
 
 import numpy as np
 
-from controller import ifa
-from controller.network import Network, load_topology
-from controller.stages import SWEEP_FREQS_HZ, StagedEvolution, window
+from controller.spiking import ifa
+from controller.spiking.network import Network, load_topology
+from controller.spiking.stages import SWEEP_FREQS_HZ, StagedEvolution, window
 
 
 def best_of(fn, repeats=3):

@@ -46,7 +46,7 @@ class Gait:
 
 @dataclass(frozen=True)
 class ProfileGait:
-    """A measured one-cycle profile (controller.gaitdata.GaitProfile, e.g. the bundled human curve) played open loop,
+    """A measured one-cycle profile (controller.spiking.gaitdata.GaitProfile, e.g. the bundled human curve) played open loop,
     left and right half a cycle apart."""
 
     percent: tuple[float, ...] = field(repr=False)
@@ -57,7 +57,7 @@ class ProfileGait:
 
     @classmethod
     def human(cls, freq_hz: float = 1.5) -> "ProfileGait":
-        from controller.gaitdata import human_profile
+        from controller.spiking.gaitdata import human_profile
         p = human_profile()
         return cls(tuple(map(float, p.percent)), tuple(map(float, p.hip_deg)), tuple(map(float, p.knee_deg)), freq_hz)
 

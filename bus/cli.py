@@ -1,6 +1,6 @@
 """Bus subcommands for `redbot-hil`: bridge, record, replay, dump (handlers thin; logic in the modules).
 
-Every subcommand takes the shared role flags of bus/roleargs.py (--transport, --robot-id,
+Every subcommand takes the shared role flags of common/roleargs.py (--transport, --robot-id,
 --listen/--connect, --zenoh-mode, --channel, --interface, --config, -o key=value). SIGTERM and
 SIGINT end a tool cleanly: the loop stops, files are flushed, sessions closed, exit code 0.
 `python -m bus.cli <subcommand> ...` works as well as `redbot-hil <subcommand> ...`.
@@ -14,8 +14,8 @@ import signal
 import sys
 import threading
 
-from bus.config import Config
-from bus.roleargs import add_common_args, config_from_args
+from common.config import Config
+from common.roleargs import add_common_args, config_from_args
 
 STUCK_DUMP_S = 5.0  # a tool still running this long after SIGTERM/SIGINT prints its threads' stacks
 
@@ -92,7 +92,7 @@ def _exit_now(rc: int) -> None:
 def _exit_if_sessions_hang(rc: int, timeout_s: float = 3.0) -> None:
     """Everything is flushed by now; if a Zenoh session is still closing (a peer that does not
     answer), do not let the interpreter wait for it: leave with the tool's exit code."""
-    zt = sys.modules.get("bus.zenoh_transport")
+    zt = sys.modules.get("bus.transports.zenoh")
     if zt is not None and not zt.wait_all_closed(timeout_s):
         _err(f"redbot-hil: a Zenoh session did not finish closing in {timeout_s:g} s; exiting anyway")
         sys.stdout.flush()
@@ -138,7 +138,7 @@ def run_bridge(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------------- record
 @_bus_errors_are_one_line
 def run_record(args: argparse.Namespace) -> int:
-    from bus.clock import NS_PER_S, now_ns
+    from common.clock import NS_PER_S, now_ns
     from bus.recording import Recorder, RecordingError
 
     cfg = config_from_args(args)

@@ -10,7 +10,7 @@ API (everything a transport, tool, controller or plant calls):
         .rejected -> int, .last_error
     encode_command(robot_id, pulses_us, enabled, seq, stamp_us=None, limits=None) -> list[RawFrame]
         one frame per group of 2 servos; pulses rounded to 1 us, seq/stamp_us reduced to their
-        wire width, stamp_us=None reads bus.clock; every problem is a FrameError
+        wire width, stamp_us=None reads common.clock; every problem is a FrameError
     encode_feedback(robot_id, angles_rad, contact_left, contact_right, seq, stamp_us=None) -> list[RawFrame]
     (join received group frames with bus.frames.CommandAssembler / FeedbackAssembler)
     limits_from_servos(servos) -> tuple[(min_us, max_us), ...]   from config.servos (ServoCalibration)

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from typing import TextIO
 
 from bus import codec
-from bus.clock import NS_PER_S, now_ns
+from common.clock import NS_PER_S, now_ns
 from bus.raw import RawFrame
 from bus.transport import Transport
 

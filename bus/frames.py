@@ -18,7 +18,7 @@ join them into `Command` / `Feedback` (or None), with `.counters` and `.flush()`
 for the controller's TICK_TIMING frames (4 ticks x 14-bit saturating us + 8-bit batch seq).
 
 Wrap-around: `seq` is 14 bits (wraps every 16384 frames: 16.4 s at 1 kHz), `stamp_us` is the
-sender's bus.clock time in microseconds modulo 2**24 (wraps every 16.78 s). `seq_diff` and
+sender's common.clock time in microseconds modulo 2**24 (wraps every 16.78 s). `seq_diff` and
 `latency_ns` interpret differences modulo the wrap as signed, so they are right while the true
 difference is below half the wrap (8192 frames, 8.39 s). Nothing here reads a clock except
 `stamp_us_now`.
@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import Sequence, Union
 
-from .clock import NS_PER_US, now_ns
+from common.clock import NS_PER_US, now_ns
 from .ids import Function
 
 SEQ_BITS = 14
@@ -134,7 +134,7 @@ class FeedbackFrame:
     contact_left: bool
     contact_right: bool
     seq: int                        # seq of the command this answers
-    stamp_us: int                   # plant's bus.clock time
+    stamp_us: int                   # plant's common.clock time
     rx_ns: int = field(default=0, compare=False)
 
 
@@ -221,7 +221,7 @@ class GaitSetFrame:
     freq_hz: float                  # 0..65.535, 0.001 Hz
     phase_deg: float                # 0..360, 0.1 deg
     request_id: int                 # 0..255, chosen by the requester; answers carry it
-    stamp_us: int                   # sender's bus.clock time
+    stamp_us: int                   # sender's common.clock time
     state: int = GaitSetState.REQUEST  # GaitSetState
     rx_ns: int = field(default=0, compare=False)
 
@@ -260,7 +260,7 @@ def unwrap(last_full: int, raw: int, bits: int) -> int:
 
 
 def stamp_us_from_ns(t_ns: int) -> int:
-    """bus.clock nanoseconds -> the 24-bit microsecond sender stamp."""
+    """common.clock nanoseconds -> the 24-bit microsecond sender stamp."""
     return (t_ns // NS_PER_US) % STAMP_MOD
 
 
@@ -269,7 +269,7 @@ def stamp_us_now() -> int:
 
 
 def latency_ns(stamp_us: int, rx_ns: int) -> int:
-    """One-way latency from a sender stamp and an arrival time on the same host's bus.clock.
+    """One-way latency from a sender stamp and an arrival time on the same host's common.clock.
 
     (rx_ns - stamp_us * 1000) modulo the 16.78 s wrap, as a signed number: right while the true
     latency is below half the wrap (8.39 s). The sender truncates to whole microseconds, so the
@@ -330,7 +330,7 @@ def command_frames(robot_id: int, pulses_us: Sequence[float], enabled: Sequence[
     """The group frames of one command vector (servo order = config order).
 
     pulses are rounded to whole microseconds; seq and stamp_us are reduced to their wire width
-    (pass a running counter and bus.clock microseconds; stamp_us=None reads the clock). An odd
+    (pass a running counter and common.clock microseconds; stamp_us=None reads the clock). An odd
     servo count leaves the last slot disabled with pulse 0. Non-finite pulses, a servo count
     outside 1..6 or a wrong number of enable flags raise ValueError.
     """

@@ -9,7 +9,7 @@
                                                roles gone since): .clocks() -> {role: [ClockId]}
     latency_validity(own, peers) -> dict       which latency figures the supervisor may report
 
-Why: every role stamps frames with its CLOCK_MONOTONIC (bus.clock). Two stamps are comparable
+Why: every role stamps frames with its CLOCK_MONOTONIC (common.clock). Two stamps are comparable
 only when both processes read the same clock, which Linux gives to processes with the same boot
 id (/proc/sys/kernel/random/boot_id) and the same time namespace (/proc/self/ns/time: a time
 namespace may offset CLOCK_MONOTONIC). Containers and network namespaces on one host share both;

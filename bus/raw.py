@@ -15,7 +15,7 @@ MAX_DLC = 8
 class RawFrame:
     can_id: int
     data: bytes
-    timestamp_ns: int = 0  # receiver's arrival time (bus.clock.now_ns); 0 when not yet received
+    timestamp_ns: int = 0  # receiver's arrival time (common.clock.now_ns); 0 when not yet received
 
 
 def to_wire(frame: RawFrame) -> bytes:

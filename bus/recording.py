@@ -2,14 +2,14 @@
 
 The file format follows the extension through python-can's writers and readers (`.log` =
 candump -L, `.blf` = Vector BLF, also `.asc`, `.csv`, `.trc`). Timestamps in the file are the
-frames' own (bus.clock, CLOCK_MONOTONIC seconds; BLF keeps them relative to its first frame).
+frames' own (common.clock, CLOCK_MONOTONIC seconds; BLF keeps them relative to its first frame).
 
 `Recorder` is what any role feeds frames to (`open_transport(..., record_to=Recorder(path))`
 records every frame sent and received): `write()` never blocks the caller; a writer thread
 drains a bounded queue. Nothing is lost silently: frames that found the queue full are counted
 in `dropped`, frames the writer failed to write in `failed`.
 
-`replay()` sends a log's frames with their original spacing (absolute deadlines on bus.clock,
+`replay()` sends a log's frames with their original spacing (absolute deadlines on common.clock,
 so errors do not accumulate) or back to back (`fast=True`).
 """
 from __future__ import annotations
@@ -24,7 +24,7 @@ from typing import Iterable
 
 import can
 
-from bus.clock import NS_PER_S, now_ns
+from common.clock import NS_PER_S, now_ns
 from bus.raw import MAX_DLC, MAX_STD_ID, RawFrame
 from bus.transport import Transport
 

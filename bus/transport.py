@@ -3,7 +3,7 @@
 Shaped like python-can's `BusABC`: `send(frame)`, `recv(timeout_s) -> RawFrame | None`, `close()`
 (idempotent, returns within 1 s), a context manager. Subclasses implement `_send`, `_recv`,
 `_close`; this base counts, records (optional `record_to` recorder) and stamps arrival times with
-`bus.clock.now_ns`, so the two implementations cannot differ in those rules.
+`common.clock.now_ns`, so the two implementations cannot differ in those rules.
 
 What a receiver gets is chosen by *topic* (`bus.ids.TOPIC`: "servo/cmd", "servo/state",
 "status", plus OTHER_TOPIC for identifiers of unknown function) and robot id: Zenoh turns that
@@ -21,12 +21,12 @@ from abc import ABC, abstractmethod
 from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Iterable, Protocol
 
-from bus.clock import now_ns
+from common.clock import now_ns
 from bus.ids import MAX_ROBOT_ID, TOPIC, Function, split_id
 from bus.raw import MAX_DLC, MAX_STD_ID, RawFrame
 
 if TYPE_CHECKING:
-    from bus.config import Config
+    from common.config import Config
 
 OTHER_TOPIC = "other"  # identifiers whose function code bus.ids does not know
 ALL_TOPICS: tuple[str, ...] = tuple(dict.fromkeys(TOPIC.values())) + (OTHER_TOPIC,)
@@ -134,7 +134,7 @@ class Transport(ABC):
             self.recorder.write(RawFrame(frame.can_id, frame.data, frame.timestamp_ns or now_ns()), is_rx=False)
 
     def recv(self, timeout_s: float | None = None) -> RawFrame | None:
-        """Next frame (timestamp_ns = arrival, bus.clock.now_ns), or None after `timeout_s`
+        """Next frame (timestamp_ns = arrival, common.clock.now_ns), or None after `timeout_s`
         (None: wait until a frame arrives or the transport is closed). Never raises for bad
         frames on the wire: they are counted in `counters.wire_errors` and skipped."""
         if self._closed:
@@ -200,7 +200,7 @@ def open_transport(
     topics = check_topics(topics)  # type: ignore[arg-type]
     kind = cfg.transport.kind
     if kind == "zenoh":
-        from bus.zenoh_transport import ZenohTransport
+        from bus.transports.zenoh import ZenohTransport
 
         z = cfg.transport.zenoh
         return ZenohTransport(
@@ -210,7 +210,7 @@ def open_transport(
             queue_size=queue_size, record_to=record_to,
         )
     if kind == "can":
-        from bus.can_transport import CanTransport
+        from bus.transports.can import CanTransport
 
         c = cfg.transport.can
         return CanTransport(

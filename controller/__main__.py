@@ -6,7 +6,7 @@ package's CLI module is broken or missing.
 import argparse
 import sys
 
-from bus.config import ConfigError
+from common.config import ConfigError
 from controller import cli
 from redbot_hil.cli import UsageError
 

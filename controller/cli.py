@@ -42,7 +42,7 @@ class _Progress:
         if self.enabled:
             from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-            from controller.stages import STAGE_LIMITS
+            from controller.spiking.stages import STAGE_LIMITS
 
             self._limits = STAGE_LIMITS
             self._bar = Progress(TextColumn("{task.description:<14}"), BarColumn(), TextColumn("gen {task.completed:>2.0f}"),
@@ -67,10 +67,10 @@ class _Progress:
 def run_evolve(args: argparse.Namespace) -> int:
     from redbot_hil.cli import UsageError
 
-    from controller.gaitdata import GaitDataError, load_profile
-    from controller.network import TopologyError
-    from controller.params import save_params
-    from controller.stages import EvolutionError, check_targets, evolve
+    from controller.spiking.gaitdata import GaitDataError, load_profile
+    from controller.spiking.network import TopologyError
+    from controller.spiking.params import save_params
+    from controller.spiking.stages import EvolutionError, check_targets, evolve
 
     try:
         check_targets(args.freq, args.phase)
@@ -107,7 +107,7 @@ def run_evolve(args: argparse.Namespace) -> int:
     out = res.to_json()
     out["params_file"] = str(args.out)
     if args.plot:
-        from controller import plots
+        from controller.spiking import plots
 
         out["plots"] = plots.write_all(Path(args.plot), res, profile, seed=args.seed, topology=args.topology,
                                        phase_deg=args.phase, progress=show, period_term=args.period_term)
@@ -129,14 +129,14 @@ def run_evolve(args: argparse.Namespace) -> int:
 
 
 def _register_controller(sub: argparse._SubParsersAction) -> None:
-    from bus.roleargs import add_common_args
+    from common.roleargs import add_common_args
 
     p = sub.add_parser("controller", help="run the controller process (network -> servo commands on the bus)",
                        description="Tick loop on absolute deadlines (realtime) or command by command (lockstep); "
                                    "prints READY controller, then one JSON report line at exit.")
     add_common_args(p)
     p.add_argument("--params", metavar="FILE",
-                   help="evolved parameter file (default: controller.params, else the bundled 1.5 Hz human gait)")
+                   help="evolved parameter file (default: controller.spiking.params, else the bundled 1.5 Hz human gait)")
     p.add_argument("--seconds", type=float, metavar="S",
                    help="stop after S s (wall time in realtime, plant time in lockstep); default: until SIGTERM")
     p.add_argument("--record", metavar="FILE", help="record every frame sent and received (.log, .blf, ...)")
@@ -151,7 +151,7 @@ def _register_controller(sub: argparse._SubParsersAction) -> None:
 
 
 def _register_set(sub: argparse._SubParsersAction) -> None:
-    from bus.roleargs import add_common_args
+    from common.roleargs import add_common_args
 
     p = sub.add_parser("set", help="ask a running controller for a new gait (sends a GAIT_SET frame)",
                        description="Sends GAIT_SET on redbot/<id>/gait/set; the controller re-evolves and swaps "
@@ -169,10 +169,10 @@ def _register_set(sub: argparse._SubParsersAction) -> None:
 def run_controller(args: argparse.Namespace) -> int:
     from redbot_hil.cli import UsageError
 
-    from bus.roleargs import config_from_args
+    from common.roleargs import config_from_args
     from bus.transport import TransportError
-    from controller.params import ParamsError, load_params
-    from controller.process import SPIN_US_DEFAULT, ControllerProcess, resolve_params_path
+    from controller.spiking.params import ParamsError, load_params
+    from controller.runtime.process import SPIN_US_DEFAULT, ControllerProcess, resolve_params_path
 
     if getattr(args, "cpg", None) is not None:
         args.overrides = [*args.overrides, f'controller.cpg="{args.cpg}"']
@@ -204,8 +204,8 @@ def _matsuoka_source(cfg, args: argparse.Namespace) -> dict:
     """--cpg matsuoka: train seed B's CMACs now (timed, on stderr) -> ControllerProcess source/servo_map/servos."""
     from redbot_hil.cli import UsageError
 
-    from controller.matsuoka_source import servo_map, six_servos, train_source
-    from controller.seedb import SeedBError
+    from controller.matsuoka.source import servo_map, six_servos, train_source
+    from controller.matsuoka.seedb import SeedBError
 
     if args.params is not None:
         raise UsageError(f"--params {args.params}: an IFA parameter file; --cpg matsuoka trains its own CMACs")
@@ -226,9 +226,9 @@ def run_set(args: argparse.Namespace) -> int:
     from redbot_hil.cli import UsageError
 
     from bus.codec import FrameError
-    from bus.roleargs import config_from_args
+    from common.roleargs import config_from_args
     from bus.transport import TransportError, open_transport
-    from controller.reconfig import request_gait
+    from controller.runtime.reconfig import request_gait
 
     cfg = config_from_args(args)
     rid = random.randrange(256) if args.request_id is None else args.request_id

@@ -60,7 +60,7 @@ def check_fmu(path: Path) -> dict:
 
 
 def run_build(args: argparse.Namespace) -> int:
-    from bus.config import load_config
+    from common.config import load_config
     from fmu.build import BuildError
     from fmu.plant.build import build_plant_fmu
 

@@ -1,6 +1,6 @@
 """`redbot-hil plant` / `python -m plant`: run the plant role (plant/process.py) behind the bus.
 
-Flags: the shared role flags (bus/roleargs.py) plus `--plant mujoco|fmu:PATH`, `--root boom|planar`, `--ankles`,
+Flags: the shared role flags (common/roleargs.py) plus `--plant mujoco|fmu:PATH`, `--root boom|planar`, `--ankles`,
 `--seconds S` (wall seconds in real time, plant seconds in lock step), `--trajectory FILE.npz`, `--record FILE`.
 Prints `READY plant` once the transport is open and the plant built; SIGTERM/SIGINT stop it (exit 0) after one
 summary line on stderr (`plant: stopped {json}`). Bad input: one line on stderr, exit code 2. Arguments are
@@ -17,8 +17,8 @@ import sys
 import threading
 from pathlib import Path
 
-from bus.config import Config
-from bus.roleargs import add_common_args, config_from_args
+from common.config import Config
+from common.roleargs import add_common_args, config_from_args
 
 ROOTS = ("boom", "planar")  # plant.model.ROOTS, repeated so that checking arguments needs no MuJoCo import
 FMU_MISSING = ("--plant fmu:PATH: the FMU plant is not yet available (issue 5 adds plant/fmu_plant.py); "
@@ -154,6 +154,6 @@ def run_plant(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """`python -m plant`."""
-    from bus.roleargs import role_main
+    from common.roleargs import role_main
 
     return role_main("plant", add_plant_args, run_plant, argv, "Plant role of redbot-hil (see `redbot-hil plant`).")

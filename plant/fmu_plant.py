@@ -24,7 +24,7 @@ from typing import Sequence
 
 import numpy as np
 
-from bus.config import Config, ServoCalibration
+from common.config import Config, ServoCalibration
 from plant.base import Plant, PlantState, steps_for
 from plant.servo import STATUS_NAMES, ServoParams
 

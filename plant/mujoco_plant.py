@@ -11,7 +11,7 @@ from typing import Sequence
 import mujoco
 import numpy as np
 
-from bus.config import Config, ServoCalibration
+from common.config import Config, ServoCalibration
 from plant.base import Plant, PlantState, steps_for
 from plant.model import FOOT_GEOMS, MODEL_PATH, Root, Variant, load_model
 from plant.servo import LIMP, ServoArray, ServoParams

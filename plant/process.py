@@ -1,7 +1,7 @@
 """The plant process loop (docs: /work/notes/LOOP.md): command frames in; physics; feedback, BODY_STATE, STATUS_PLANT out.
 
     PlantProcess(config, plant, transport, trajectory=None)
-        .run_realtime(stop, seconds=None)   physics every plant.physics_dt_s on bus.clock.Deadlines (wall clock);
+        .run_realtime(stop, seconds=None)   physics every plant.physics_dt_s on common.clock.Deadlines (wall clock);
                                             a command is applied at its arrival (in the step whose wall-clock
                                             slot it arrived in, also when catching up after a stall), and after
                                             that step its feedback (answering its seq) and BODY_STATE go out
@@ -32,9 +32,9 @@ from typing import Sequence
 
 import numpy as np
 
-from bus.clock import NS_PER_S, Deadlines, now_ns
+from common.clock import NS_PER_S, Deadlines, now_ns
 from bus.codec import Decoder, encode, encode_feedback
-from bus.config import Config, ServoCalibration
+from common.config import Config, ServoCalibration
 from bus.frames import (
     SEQ_MOD, BodyStateFrame, Command, CommandAssembler, EStopFrame, PlantStatusFrame, ProcessState,
     ServoCommandFrame, WatchdogState,

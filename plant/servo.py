@@ -7,7 +7,7 @@ Pure and stateful, written so that it ports line by line to C (fixed-size arrays
                                        speed limit; returns (set-point [rad], powered mask)
 
 What is modelled, and why (sources in docs/plant.md):
-- calibration: angle_deg = (pulse_us - centre_us) / (sign * us_per_deg), the inverse of bus.config.ServoCalibration;
+- calibration: angle_deg = (pulse_us - centre_us) / (sign * us_per_deg), the inverse of common.config.ServoCalibration;
 - a pulse that is not finite or lies outside [min_us, max_us] is rejected and counted, never applied;
 - transport delay, then the PWM frame: a pulse takes effect at the first frame boundary k / pwm_hz at or after
   arrival + delay (the pulse generator latches new widths only at a frame start); the latest pulse wins;
@@ -28,7 +28,7 @@ from typing import Literal, Sequence
 
 import numpy as np
 
-from bus.config import ServoCalibration
+from common.config import ServoCalibration
 
 ACTIVE, LIMP, HOLD = 0, 1, 2
 STATUS_NAMES = ("active", "limp", "hold")

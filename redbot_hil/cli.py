@@ -10,18 +10,18 @@ import argparse
 import importlib
 import sys
 
-from bus.config import ConfigError
+from common.config import ConfigError
 
 # Modules that add subcommands; each exposes register(subparsers).
 SUBCOMMAND_MODULES = (
     "controller.cli",
-    "controller.seedb_cli",
+    "controller.matsuoka.cli",
     "bus.cli",
     "plant.cli",
     "supervisor.cli",
     "redbot_hil.run_cli",
     "fmu.cli",
-    "bus.router_cli",
+    "deploy.cli",
 )
 
 

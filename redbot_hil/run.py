@@ -12,7 +12,7 @@
     run(opts) -> dict                        the whole thing: start, run S seconds, stop, report
 
 Topology (Zenoh): each role listens on its own free port tcp/127.0.0.1:P_role and connects to the
-other two (peer mode, multicast scouting off: bus/config.py defaults). Start order supervisor ->
+other two (peer mode, multicast scouting off: common/config.py defaults). Start order supervisor ->
 plant -> controller, each after the previous one's READY, so the supervisor sees the loop from its
 first command. Stop order plant -> controller -> supervisor: the plant goes first so that
 stopping the controller does not trip its watchdog; the supervisor last, so it saw everything.
@@ -37,8 +37,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from bus.clock import NS_PER_S, now_ns
-from bus.config import Config, load_config, parse_override
+from common.clock import NS_PER_S, now_ns
+from common.config import Config, load_config, parse_override
 
 ROLES = ("supervisor", "plant", "controller")
 TRANSPORTS = ("zenoh", "can")
@@ -126,7 +126,7 @@ class Plan:
             if o.params:
                 argv += ["--params", o.params]
             argv += ["--cpg", cfg.controller.cpg]
-            if o.root:   # the seed B servo map's hip offset depends on the root (controller/matsuoka_source.py)
+            if o.root:   # the seed B servo map's hip offset depends on the root (controller/matsuoka/source.py)
                 argv += ["-o", f'plant.root="{o.root}"']
             if cfg.mode == "lockstep":
                 argv += ["--seconds", repr(float(o.seconds))]
@@ -211,7 +211,7 @@ def prepare(opts: RunOptions) -> Plan:
     if opts.params is not None:
         if not Path(opts.params).is_file():
             raise _usage(f"--params {opts.params!r}: file does not exist")
-        from controller.params import ParamsError, load_params
+        from controller.spiking.params import ParamsError, load_params
 
         try:
             load_params(opts.params)
@@ -374,7 +374,7 @@ class Loop:
         self.close()
 
     def start(self, role: str, timeout_s: float | None = None) -> int:
-        """Start one role (again, after a kill) and wait for READY; returns the READY arrival on bus.clock."""
+        """Start one role (again, after a kill) and wait for READY; returns the READY arrival on common.clock."""
         old = self.procs.get(role)
         if old is not None and old.alive():
             raise RuntimeError(f"{role} is already running (pid {old.pid})")
@@ -482,7 +482,7 @@ def run(opts: RunOptions, plan: Plan | None = None, progress=None) -> dict:
                   "plant": opts.plant or plan.config.plant.kind, "root": plan.config.plant.root,
                   "cpg": plan.config.controller.cpg}
     if opts.video and plan.trajectory_path is not None:
-        from supervisor.video import render_gif
+        from plant.video import render_gif
 
         rep["video"] = render_gif(plan.config, plan.trajectory_path, opts.video, backend=plan.gl)
     plan.cleanup()   # kept when a role failed: its stderr log is there

@@ -1,6 +1,6 @@
 """`redbot-hil supervisor` / `python -m supervisor`: the supervisor role (supervisor/process.py).
 
-Flags: the shared role flags (bus/roleargs.py) plus `--seconds S`, `--report FILE` (JSON, default
+Flags: the shared role flags (common/roleargs.py) plus `--seconds S`, `--report FILE` (JSON, default
 config supervisor.report), `--plot DIR` (PNGs), `--baseline` (cyclictest in the same window, also
 config supervisor.baseline), `--baseline-priority N` (0 = SCHED_OTHER; default SCHED_FIFO 50 when
 permitted), `--json` (the report as one JSON line on stdout at exit), `--record FILE`.
@@ -35,7 +35,7 @@ STUCK_DUMP_S = 5.0  # still running this long after SIGTERM: dump the threads' s
 
 
 def add_supervisor_args(p: argparse.ArgumentParser) -> None:
-    from bus.roleargs import add_common_args
+    from common.roleargs import add_common_args
 
     add_common_args(p)
     g = p.add_argument_group("supervisor")
@@ -89,7 +89,7 @@ def run_supervisor(args: argparse.Namespace) -> int:
 
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, on_signal)
-    from bus.roleargs import config_from_args
+    from common.roleargs import config_from_args
 
     config = config_from_args(args)
     check_args(args)
@@ -137,7 +137,7 @@ def run_supervisor(args: argparse.Namespace) -> int:
 def leave(rc: int) -> None:
     """The report is out: wait at most EXIT_WAIT_S for Zenoh sessions still closing, then exit now
     (os._exit), without the interpreter finalization that can hang on Zenoh's threads."""
-    zt = sys.modules.get("bus.zenoh_transport")
+    zt = sys.modules.get("bus.transports.zenoh")
     if zt is not None and not zt.wait_all_closed(EXIT_WAIT_S):
         print(f"supervisor: a Zenoh session did not finish closing in {EXIT_WAIT_S:g} s; exiting anyway",
               file=sys.stderr)
@@ -149,6 +149,6 @@ def leave(rc: int) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """`python -m supervisor` (same flags and exit codes as `redbot-hil supervisor`)."""
-    from bus.roleargs import role_main
+    from common.roleargs import role_main
 
     return role_main("supervisor", add_supervisor_args, run_supervisor, argv, "Supervisor role of redbot-hil.")

@@ -1,7 +1,7 @@
 """Closed-loop metrics from decoded frames and their arrival times (pure: no sockets, no clock reads).
 
     LoopMetrics(tick_hz=1000, command_hz=50, fall_height_m=0.08)
-        .feed(frame)            one decoded frame (bus.frames.*) whose rx_ns is its arrival (bus.clock ns)
+        .feed(frame)            one decoded frame (bus.frames.*) whose rx_ns is its arrival (common.clock ns)
         .rejected(kind)         one frame the decoder refused (counted, by kind)
         .report() -> dict       the figures below, JSON-ready (NaN -> None)
         .tick_series()          (arrival_ns, lateness_us) arrays of every tick, for plots
@@ -14,7 +14,7 @@ What is measured (docs/supervisor.md):
 - command inter-arrival jitter: |arrival gap - d * command period| between SERVO_CMD_0 frames whose
   seq differ by d >= 1. A late command (deadline miss) arrives more than one command period after
   it was due (due = previous arrival + d * period).
-- one-way latency: sender stamp (24-bit us of bus.clock) -> arrival, commands and feedback. The
+- one-way latency: sender stamp (24-bit us of common.clock) -> arrival, commands and feedback. The
   stamp and the arrival come from the same CLOCK_MONOTONIC only when sender and supervisor share a host.
 - loop latency: the command's stamp -> arrival of the FEEDBACK_0 frame answering its seq (also when
   the feedback reaches the supervisor before the command does: they travel on different links).
@@ -32,12 +32,12 @@ from collections import OrderedDict
 
 import numpy as np
 
-from bus.clock import NS_PER_S, NS_PER_US
+from common.clock import NS_PER_S, NS_PER_US
 from bus.frames import (
     SEQ_BITS, TIMING_LATENESS_MAX_US, TIMING_SEQ_BITS, TIMING_TICKS, BodyStateFrame, ControllerStatusFrame,
     FeedbackFrame, GaitSetFrame, PlantStatusFrame, ServoCommandFrame, TickTimingFrame, WatchdogState, latency_ns,
 )
-from supervisor.stats import Recorder
+from common.stats import Recorder
 
 REORDER_WINDOW = 64          # a seq this far behind the last one is late/duplicate, further: the sender restarted
 OUTAGE_PERIODS = 10          # an arrival gap longer than this many stream periods is reported as an outage
@@ -197,7 +197,7 @@ class LoopMetrics:
         self.rejected_by_kind[kind] = self.rejected_by_kind.get(kind, 0) + 1
 
     def feed(self, f) -> None:
-        """One decoded frame; f.rx_ns is its arrival on bus.clock."""
+        """One decoded frame; f.rx_ns is its arrival on common.clock."""
         rx = f.rx_ns
         self.frames_received += 1
         if not self.first_rx_ns:
@@ -423,7 +423,7 @@ class LoopMetrics:
             "command_latency_us": _summary(self.command_latency),
             "feedback_latency_us": _summary(self.feedback_latency),
             "loop_latency_us": _summary(self.loop_latency),
-            "latency_clock": "sender stamps and arrivals on bus.clock (CLOCK_MONOTONIC): "
+            "latency_clock": "sender stamps and arrivals on common.clock (CLOCK_MONOTONIC): "
                              "one-way and loop latency are valid only when every role runs on this host",
             "frames_received": self.frames_received,
             "frames_lost": lost,

@@ -16,7 +16,7 @@ Stop: after stop is set, the frames already queued are taken for at most DRAIN_M
 DRAIN_MAX_FRAMES, so a stream that keeps coming (faster than this loop on a loaded host) cannot keep
 the supervisor from ending after SIGTERM.
 
-Arrival times are the transport's (`RawFrame.timestamp_ns`, bus.clock.now_ns in the receive
+Arrival times are the transport's (`RawFrame.timestamp_ns`, common.clock.now_ns in the receive
 callback), so a slow loop here does not inflate the latencies. The baseline (cyclictest) starts
 with the first TICK_TIMING frame, so it covers the controller's ticking window, not start-up. The supervisor decodes without
 servo limits: a frame with an out-of-range pulse is still seen (the plant is the one that refuses it).
@@ -26,7 +26,7 @@ from __future__ import annotations
 import threading
 import time
 
-from bus.clock import NS_PER_S, now_ns
+from common.clock import NS_PER_S, now_ns
 from bus.codec import Decoder, encode
 from bus.frames import ProcessState, SupervisorStatusFrame, TickTimingFrame
 from bus.transport import Transport, TransportError

@@ -12,10 +12,10 @@ import time
 import pytest
 
 from bus.bridge import Bridge
-from bus.can_transport import CanTransport
+from bus.transports.can import CanTransport
 from bus.ids import Function, make_id
 from bus.raw import RawFrame
-from bus.zenoh_transport import ZenohTransport
+from bus.transports.zenoh import ZenohTransport
 
 _names = itertools.count()
 CMD = make_id(Function.SERVO_CMD_0, 1)

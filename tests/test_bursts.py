@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller.bursts import detect_bursts
+from controller.spiking.bursts import detect_bursts
 
 
 def train(onsets, n=10, isi=0.01):

@@ -12,8 +12,8 @@ import time
 import can
 import pytest
 
-from bus.can_transport import CanInterfaceError, CanTransport, can_filters
-from bus.config import load_config
+from bus.transports.can import CanInterfaceError, CanTransport, can_filters
+from common.config import load_config
 from bus.ids import Function, make_id
 from bus.raw import RawFrame
 from bus.transport import TransportClosed, open_transport

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import pytest
 
-from bus.clock import Deadlines, now_ns
+from common.clock import Deadlines, now_ns
 from bus.raw import RawFrame, from_wire, to_wire
 from bus.ids import Function, key_expr, make_id, split_id
 

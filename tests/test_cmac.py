@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from controller.cmac import Cmac, CmacConfig, normalised_inputs, predict_parallel, rmse, train_parallel
+from controller.matsuoka.cmac import Cmac, CmacConfig, normalised_inputs, predict_parallel, rmse, train_parallel
 
 N = 301
 PERIOD_S = 2.0

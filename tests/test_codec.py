@@ -10,7 +10,7 @@ from bus.codec import (
     Decoder, ForeignRobotError, FrameError, FrameLengthError, NonFiniteError, PulseLimitError, SignalRangeError,
     UnknownIdError, decode, encode, encode_command, encode_feedback, limits_from_servos,
 )
-from bus.config import load_config
+from common.config import load_config
 from bus.frames import (
     SEQ_MOD, STAMP_MOD, BodyStateFrame, BridgeStatusFrame, CommandAssembler, ControllerStatusFrame, EStopFrame,
     EStopReason, FeedbackAssembler, FeedbackFrame, PlantStatusFrame, ProcessState, ServoCommandFrame,

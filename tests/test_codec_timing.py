@@ -15,7 +15,7 @@ from bus.frames import (
 from bus.ids import TOPIC, Function, make_id
 from bus.raw import RawFrame
 from bus.transport import ALL_TOPICS, ROLE_TOPICS, functions_of, topic_of
-from bus.zenoh_transport import frame_key
+from bus.transports.zenoh import frame_key
 
 DB = cantools.database.load_string(codec.dbc_text(1), database_format="dbc")
 lat = st.integers(0, TIMING_LATENESS_MAX_US)

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import pytest
 
-from bus.config import ConfigError, load_config, parse_override
+from common.config import ConfigError, load_config, parse_override
 
 
 def test_defaults_are_embedded_loopback_peer_and_mujoco():

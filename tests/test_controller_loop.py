@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 
 from bus.codec import decode, encode, encode_feedback
-from bus.config import ServoCalibration, load_config
+from common.config import ServoCalibration, load_config
 from bus.frames import (
     SEQ_MOD, CommandAssembler, ControllerStatusFrame, GaitSetFrame, GaitSetState, ServoCommandFrame,
     TickTimingFrame,
 )
-from controller.loop import ControllerCore, ServoMapper, status_every_ticks, ticks_per_command
-from controller.params import ServoMap, bundled_params_path, load_params
-from controller.servo_out import NetworkStepper
+from controller.runtime.core import ControllerCore, ServoMapper, status_every_ticks, ticks_per_command
+from controller.spiking.params import ServoMap, bundled_params_path, load_params
+from controller.spiking.stepper import NetworkStepper
 
 CFG = load_config()
 PARAMS = load_params(bundled_params_path())
@@ -217,7 +217,7 @@ def test_catch_up_keeps_the_network_on_wall_time_without_sending():
 
 
 class FakeTime:
-    """Stands in for bus.clock's clock and `time` module: each clock read advances 1 us (so the spin
+    """Stands in for common.clock's clock and `time` module: each clock read advances 1 us (so the spin
     ends); sleep(s) advances s plus the next scripted overshoot (a preemption during the sleep)."""
 
     def __init__(self, t_ns=1_000_000_000):
@@ -233,13 +233,13 @@ class FakeTime:
 
 
 def test_wakeups_are_told_from_catch_up_ticks_with_a_fake_clock(monkeypatch):
-    import bus.clock
-    from bus.clock import Deadlines
-    from controller.loop import WakeupStats
+    import common.clock
+    from common.clock import Deadlines
+    from controller.runtime.core import WakeupStats
 
     ft = FakeTime()
-    monkeypatch.setattr(bus.clock, "now_ns", ft.now_ns)
-    monkeypatch.setattr(bus.clock, "time", ft)
+    monkeypatch.setattr(common.clock, "now_ns", ft.now_ns)
+    monkeypatch.setattr(common.clock, "time", ft)
     dl = Deadlines(1e-3, spin_s=200e-6)
     wake = WakeupStats()
     late = [wake.wait(dl) for _ in range(5)]                # on time: sleep, spin, wake at the deadline
@@ -259,12 +259,12 @@ def test_wakeups_are_told_from_catch_up_ticks_with_a_fake_clock(monkeypatch):
     assert r["wakeup_lateness_us"]["p50"] <= 5                # the on-time wake-ups
     s = r["wakeup_lateness_us"]
     assert 0 <= s["p50"] <= s["p90"] <= s["p99"] <= s["p99.9"] <= s["max"]
-    wake.add_caught_up(40, dropped=7)                       # a long stall (controller.process._catch_up)
+    wake.add_caught_up(40, dropped=7)                       # a long stall (controller.runtime.process._catch_up)
     assert wake.report()["ticks_caught_up"] == 44 and wake.report()["deadlines_dropped"] == 7
 
 
 def test_a_wakeup_is_late_above_1000_whole_us_as_cyclictest_bins_it():
-    from controller.loop import WakeupStats
+    from controller.runtime.core import WakeupStats
 
     wake = WakeupStats()
     assert wake.record(0, 1_000_999) and wake.late == 0                  # bin 1000 us: not later than 1 ms
@@ -289,7 +289,7 @@ def test_missed_ticks_are_kept_as_timed_runs_that_sum_to_the_count():
 
 
 def test_the_timed_runs_are_bounded_and_the_rest_counted(monkeypatch):
-    import controller.loop as loop
+    import controller.runtime.core as loop
 
     monkeypatch.setattr(loop, "MAX_STALLS", 3)
     core, _ = make_core()

@@ -17,13 +17,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bus.clock import now_ns
+from common.clock import now_ns
 from bus.codec import Decoder, encode_feedback
-from bus.config import load_config
+from common.config import load_config
 from bus.frames import (
     CommandAssembler, ControllerStatusFrame, ProcessState, ServoCommandFrame, TickTimingFrame, seq_diff,
 )
-from bus.zenoh_transport import ZenohTransport
+from bus.transports.zenoh import ZenohTransport
 from redbot_hil.run import free_ports
 
 PY = sys.executable

@@ -9,11 +9,11 @@ import sys
 import numpy as np
 import pytest
 
-from bus.config import ConfigError, ServoCalibration, load_config
-from controller import seedb as sb
-from controller.gaitplan import JOINTS
-from controller.loop import ServoMapper
-from controller.matsuoka_source import (
+from common.config import ConfigError, ServoCalibration, load_config
+from controller.matsuoka import seedb as sb
+from controller.matsuoka.gaitplan import JOINTS
+from controller.runtime.core import ServoMapper
+from controller.matsuoka.source import (
     BOOM_PITCH_DEG, JOINT_RANGE_DEG, ROBOT_SERVOS, MatsuokaSource, servo_map, six_servos, train_source,
 )
 

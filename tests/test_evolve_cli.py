@@ -7,8 +7,8 @@ import sys
 
 import pytest
 
-from controller.gaitdata import GaitDataError, human_profile, load_gait_csv, parse_gait_csv
-from controller.params import load_params
+from controller.spiking.gaitdata import GaitDataError, human_profile, load_gait_csv, parse_gait_csv
+from controller.spiking.params import load_params
 from redbot_hil.cli import main
 
 
@@ -114,7 +114,7 @@ def test_console_script_runs_as_a_separate_process(tmp_path):
 
 
 def test_a_network_that_cannot_oscillate_is_reported_with_exit_1(tmp_path, capsys):
-    from controller.network import load_topology
+    from controller.spiking.network import load_topology
 
     d = load_topology("redbot").to_dict()
     # a tonic "jammer" neuron (not evolved) inhibits both hip neurons so hard that neither can ever fire

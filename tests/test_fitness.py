@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller import fitness as fit
+from controller.spiking import fitness as fit
 
 
 def bursts(onsets, width, isi=0.005):

@@ -2,7 +2,7 @@
 
 The FMU is built from the bundled parameter file with the system gcc; its spike counters and last-spike times
 (one output each per neuron) give every spike when read after each internal step, which are compared with
-controller.servo_out.NetworkStepper (the controller's own stepper) step by step; pulses are compared with the
+controller.spiking.stepper.NetworkStepper (the controller's own stepper) step by step; pulses are compared with the
 controller's ServoMapper (the command it sends) and with servo_pulses_us (unrounded).
 """
 from __future__ import annotations
@@ -20,10 +20,10 @@ from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, 
     fmi2CallbackFreeMemoryTYPE
 from fmpy.fmi3 import FMU3Slave
 
-from bus.config import ServoCalibration
-from controller.loop import ServoMapper
-from controller.params import bundled_params_path, load_params, save_params
-from controller.servo_out import NetworkStepper, servo_pulses_us
+from common.config import ServoCalibration
+from controller.runtime.core import ServoMapper
+from controller.spiking.params import bundled_params_path, load_params, save_params
+from controller.spiking.stepper import NetworkStepper, servo_pulses_us
 from fmu.build import validate
 from fmu.cpg.build import build_cpg_fmu
 
@@ -400,8 +400,8 @@ def test_build_takes_calibrations_and_ignores_undriven_servos(tmp_path):
 
 def test_another_topology_compiles_and_matches(tmp_path):
     """The network's shape comes from the parameter file: Lewis's 12-neuron topology, default genes."""
-    from controller.network import Network, load_topology
-    from controller.params import NetworkParams, default_servo_map
+    from controller.spiking.network import Network, load_topology
+    from controller.spiking.params import NetworkParams, default_servo_map
 
     topo = load_topology("lewis12")
     params = NetworkParams(topology=topo, genes=Network(topo).default_genes, t_reset_s=0.5, topology_ref="lewis12",

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bus.config import ServoCalibration, load_config
+from common.config import ServoCalibration, load_config
 from plant.fmu_plant import ANKLE_SERVOS, FIVE_LINK_SERVOS, FmuError, FmuPlant, servo_params_for
 from plant.mujoco_plant import MujocoPlant, servo_params_from_config
 from plant.servo import ServoParams

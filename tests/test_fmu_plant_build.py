@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bus.config import ServoCalibration, load_config
+from common.config import ServoCalibration, load_config
 from fmu.build import BuildError, Variable, build_fmu, compile_shared, model_description_xml, unresolved_libraries, validate
 from fmu.plant.build import HERE, plant_variables, servo_slots, vr_table
 from plant import model

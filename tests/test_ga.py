@@ -1,11 +1,11 @@
-"""Tests for controller.ga: the adaptive-mutation breeder GA (SEED-NOTES 3.3)."""
+"""Tests for controller.spiking.ga: the adaptive-mutation breeder GA (SEED-NOTES 3.3)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from controller.ga import BreederGA, GAResult, GenerationReport
+from controller.spiking.ga import BreederGA, GAResult, GenerationReport
 
 
 def sphere(pop: np.ndarray) -> np.ndarray:

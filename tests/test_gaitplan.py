@@ -4,7 +4,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from controller.gaitplan import (GaitParams, InfeasiblePlan, cycle_times, foot_plan, foot_points, foot_state,
+from controller.matsuoka.gaitplan import (GaitParams, InfeasiblePlan, cycle_times, foot_plan, foot_points, foot_state,
                                  forward_legs, hip_plan, plan_gait)
 
 P = GaitParams()

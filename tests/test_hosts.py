@@ -12,11 +12,11 @@ import pytest
 import zenoh
 
 from bus import hosts
-from bus.zenoh_transport import session_config
+from bus.transports.zenoh import session_config
 
 ANNOUNCER = r"""
 import sys, time, zenoh
-from bus.zenoh_transport import session_config
+from bus.transports.zenoh import session_config
 from bus import hosts
 s = zenoh.open(session_config("peer", connect=[sys.argv[1]]))
 tok = hosts.announce(s, 1, sys.argv[2])

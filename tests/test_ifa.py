@@ -4,8 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller import ifa
-from controller.ifa import DEFAULTS as D
+from controller.spiking import ifa
+from controller.spiking.ifa import DEFAULTS as D
 
 
 def single(**kw) -> ifa.Population:

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from bus.codec import Decoder, encode_command
-from bus.config import load_config
+from common.config import load_config
 from bus.frames import FeedbackAssembler, FeedbackFrame, PlantStatusFrame
 from bus.ids import Function, make_id
 from bus.recording import read_log

@@ -1,5 +1,5 @@
 """Process faults in the closed loop (real processes over real Zenoh): kill -9 the plant and restart it,
-kill -9 the controller. The figures asserted are the acceptance criteria: the loop's resume on bus.clock
+kill -9 the controller. The figures asserted are the acceptance criteria: the loop's resume on common.clock
 (CLOCK_MONOTONIC, shared by this test and every role on the host), the safe state in plant time (the
 plant's trajectory dump, cross-checked with the STATUS_PLANT frame the supervisor got; the wall-clock
 figure is printed, it also holds the plant's lag behind the wall clock). Other waits are generous sleeps."""
@@ -45,7 +45,7 @@ def test_plant_killed_and_restarted_the_loop_resumes_within_1_s(loop):
     loop.kill("plant")                                  # kill -9
     assert gone(killed_pid)
     time.sleep(1.5)
-    ready_ns = loop.start("plant")                      # the restart's READY on bus.clock
+    ready_ns = loop.start("plant")                      # the restart's READY on common.clock
     time.sleep(3.0)
     loop.close()
     r = loop.report()

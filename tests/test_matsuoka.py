@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from controller import matsuoka as mk
-from controller.stability import find_limit_cycle, section_crossings
+from controller.matsuoka import oscillator as mk
+from controller.matsuoka.stability import find_limit_cycle, section_crossings
 
 
 def test_default_period_is_the_gait_cycle():

@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from bus.config import ServoCalibration, load_config
+from common.config import ServoCalibration, load_config
 from plant.base import PlantState, steps_for
 from plant.model import Variant, load_model
 from plant.mujoco_plant import MujocoPlant

@@ -4,7 +4,7 @@ Three namespaces joined by veth pairs (router <-> controller, router <-> plant) 
 addresses that exist only inside them; the router (and the supervisor, its client over the
 router namespace's loopback) in the first, the controller and the plant in the other two. All
 roles are Zenoh clients of `redbot-hil router`. Namespaces share the host's CLOCK_MONOTONIC, so
-the test and every role measure on one clock (bus.clock).
+the test and every role measure on one clock (common.clock).
 
 - closed loop: 10 s (plant time, lock step: the same commands on both sides whatever the load of
   this shared host) across the namespaces walks as far as the same loop on one host's loopback
@@ -33,7 +33,7 @@ from pathlib import Path
 
 import pytest
 
-from bus.clock import NS_PER_S, now_ns
+from common.clock import NS_PER_S, now_ns
 from bus.ids import Function, split_id
 from bus.recording import read_log
 
@@ -120,7 +120,7 @@ class Proc:
             self.err.append(line.rstrip("\n"))
 
     def wait_ready(self, timeout_s: float = READY_TIMEOUT_S) -> int:
-        """bus.clock time at which READY was seen."""
+        """common.clock time at which READY was seen."""
         deadline = time.monotonic() + timeout_s
         while not self._ready.wait(0.05):
             if self.p.poll() is not None or time.monotonic() > deadline:
@@ -237,7 +237,7 @@ def test_closed_loop_across_namespaces_walks_as_on_one_host(netns, tmp_path, fre
 
 
 def _first_after(log: Path, t_ns: int, functions: set[int]) -> int | None:
-    """bus.clock time of the first frame of `functions` in a --record log at or after t_ns."""
+    """common.clock time of the first frame of `functions` in a --record log at or after t_ns."""
     times = [f.timestamp_ns for f in read_log(log).frames if split_id(f.can_id)[0] in functions and f.timestamp_ns >= t_ns]
     return min(times) if times else None
 
@@ -280,7 +280,7 @@ def test_router_restart_both_sides_rejoin_and_watchdog_covers_the_gap(netns, tmp
 INTRUDER = r"""
 import json, signal, sys, threading, time
 import zenoh
-from bus.zenoh_transport import session_config
+from bus.transports.zenoh import session_config
 from bus.raw import RawFrame, to_wire
 from bus.ids import Function, make_id
 zcfg, endpoint, put_s = sys.argv[1], sys.argv[2], float(sys.argv[3])
@@ -308,7 +308,7 @@ print(json.dumps(out), flush=True)
 
 
 def test_secured_profile_only_the_authorised_controller_drives_the_plant(netns, tmp_path):
-    from bus.security import write_security_profile
+    from deploy.certs import write_security_profile
 
     hosts = [ADDR["controller"][0], ADDR["plant"][0], "127.0.0.1"]
     prof = write_security_profile(tmp_path / "certs", router_hosts=hosts, port=PORT)

@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from controller import ifa
-from controller.network import Network, TopologyError, load_topology, topology_from_dict
+from controller.spiking import ifa
+from controller.spiking.network import Network, TopologyError, load_topology, topology_from_dict
 
 
 @pytest.fixture

@@ -6,8 +6,8 @@ import json
 import numpy as np
 import pytest
 
-from controller.network import Network, load_topology
-from controller.params import NetworkParams, ParamsError, load_params, params_from_dict, save_params
+from controller.spiking.network import Network, load_topology
+from controller.spiking.params import NetworkParams, ParamsError, load_params, params_from_dict, save_params
 
 
 @pytest.fixture
@@ -78,8 +78,8 @@ def test_missing_and_malformed_files(tmp_path):
 
 
 def test_bundled_1p5hz_human_file_walks_at_1p5hz_with_legs_half_a_period_apart():
-    from controller.params import bundled_params_path
-    from controller.servo_out import NetworkStepper
+    from controller.spiking.params import bundled_params_path
+    from controller.spiking.stepper import NetworkStepper
 
     p = load_params(bundled_params_path())
     assert p.target["frequency_hz"] == 1.5 and p.target["phase_deg"] == 45.0

@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bus.clock import Deadlines
+from common.clock import Deadlines
 from bus.codec import Decoder, encode, encode_command
-from bus.config import load_config
+from common.config import load_config
 from bus.frames import (
     BodyStateFrame, EStopFrame, FeedbackAssembler, FeedbackFrame, PlantStatusFrame, ProcessState, WatchdogState,
 )

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from bus.frames import GaitSetFrame, GaitSetState
-from controller.params import bundled_params_path, load_params
-from controller.reconfig import (
+from controller.spiking.params import bundled_params_path, load_params
+from controller.runtime.reconfig import (
     BlendedSource, Reconfigurator, RisingCrossing, check_request, evolve_stepper, mark_joint, period_of,
 )
-from controller.servo_out import NetworkStepper
+from controller.spiking.stepper import NetworkStepper
 
 PARAMS = load_params(bundled_params_path())
 TPC = 20  # ticks per command at 1 kHz / 50 Hz
@@ -110,8 +110,8 @@ def test_reconfigurator_worker_rejects_evolves_and_swaps():
     """A real spawn worker: a bad request is answered REJECTED and counted; a good one ACCEPTED, then SWAPPED.
     The worker runs SCHED_IDLE, is raised to SCHED_BATCH once an evolution has run ESCALATE_S, and is idle
     again for the next one (the controller's clock is shifted to get past ESCALATE_S without waiting)."""
-    from bus.clock import now_ns
-    from controller.reconfig import ESCALATE_S
+    from common.clock import now_ns
+    from controller.runtime.reconfig import ESCALATE_S
 
     shift_ns = [0]
     answers = []

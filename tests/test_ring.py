@@ -6,8 +6,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from controller import matsuoka as mk
-from controller import ring as rg
+from controller.matsuoka import oscillator as mk
+from controller.matsuoka import ring as rg
 
 LH, RH = rg.JOINTS.index("LH"), rg.JOINTS.index("RH")
 
@@ -132,7 +132,7 @@ def test_ring_period_can_be_set_to_another_gait_cycle():
 
 
 def test_figures_are_written(tmp_path, default_run):
-    from controller import seedb_plots_osc as plots
+    from controller.matsuoka import plots_osc as plots
     t, y, _ = default_run
     out = plots.fig_ring_outputs(tmp_path / "fig4.png", t, y)
     assert out.stat().st_size > 10_000 and out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

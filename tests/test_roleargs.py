@@ -5,8 +5,8 @@ import argparse
 
 import pytest
 
-from bus.config import ConfigError
-from bus.roleargs import add_common_args, config_from_args
+from common.config import ConfigError
+from common.roleargs import add_common_args, config_from_args
 
 
 def _parse(argv):

@@ -1,4 +1,4 @@
-"""`redbot-hil router` (bus/router.py): a real router process on loopback with real client sessions."""
+"""`redbot-hil router` (deploy/router.py): a real router process on loopback with real client sessions."""
 from __future__ import annotations
 
 import signal
@@ -11,9 +11,9 @@ import tomllib
 import pytest
 import zenoh
 
-from bus.config import load_config
-from bus.router import DEFAULT_LISTEN, profile_path, router_config
-from bus.zenoh_transport import session_config
+from common.config import load_config
+from deploy.router import DEFAULT_LISTEN, profile_path, router_config
+from bus.transports.zenoh import session_config
 
 PY = sys.executable
 

@@ -1,4 +1,4 @@
-"""Secured profile (bus/security.py) with real Zenoh sessions on loopback: TLS + client
+"""Secured profile (deploy/certs.py) with real Zenoh sessions on loopback: TLS + client
 certificates + user/password at the router, and its access-control list per role."""
 from __future__ import annotations
 
@@ -12,11 +12,11 @@ import pytest
 import zenoh
 from cryptography import x509
 
-from bus.config import load_config
-from bus.router import Router
-from bus.security import ROLES, access_control, subject_name, write_security_profile
+from common.config import load_config
+from deploy.router import Router
+from deploy.certs import ROLES, access_control, subject_name, write_security_profile
 from bus.transport import TransportError, open_transport
-from bus.zenoh_transport import session_config
+from bus.transports.zenoh import session_config
 
 
 @pytest.fixture

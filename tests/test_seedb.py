@@ -7,10 +7,10 @@ import sys
 import numpy as np
 import pytest
 
-from bus.config import ServoCalibration
-from controller import cmac as cm
-from controller.gaitplan import JOINTS
-from controller.seedb import N_CYCLE, CmacGaitStepper, SeedBConfig, SeedBError, run
+from common.config import ServoCalibration
+from controller.matsuoka import cmac as cm
+from controller.matsuoka.gaitplan import JOINTS
+from controller.matsuoka.seedb import N_CYCLE, CmacGaitStepper, SeedBConfig, SeedBError, run
 from redbot_hil.cli import main
 
 JSON_KEYS = ("equilibrium_class", "limit_cycle_period_s", "ring_phase_lags_deg", "zmp_margin_planned_m",
@@ -74,7 +74,7 @@ def test_per_tick_api_follows_the_recorded_cycle_and_plan(result):
 
 
 def test_plots_written(result, tmp_path):
-    from controller.seedb_cli import write_plots
+    from controller.matsuoka.cli import write_plots
 
     paths = write_plots(result, tmp_path)
     names = {p.name for p in paths}

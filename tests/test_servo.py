@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from bus.config import ServoCalibration
+from common.config import ServoCalibration
 from plant.servo import ACTIVE, HOLD, LIMP, ServoArray, ServoParams, angle_to_pulse_us, pulse_to_angle_rad
 
 CALS = (

@@ -6,11 +6,11 @@ import math
 import numpy as np
 import pytest
 
-from bus.config import ServoCalibration
-from controller import ifa
-from controller.network import Network, load_topology
-from controller.params import NetworkParams
-from controller.servo_out import LowPass, NetworkStepper, angle_to_pulse_us, lpf_sample, servo_pulses_us
+from common.config import ServoCalibration
+from controller.spiking import ifa
+from controller.spiking.network import Network, load_topology
+from controller.spiking.params import NetworkParams
+from controller.spiking.stepper import LowPass, NetworkStepper, angle_to_pulse_us, lpf_sample, servo_pulses_us
 
 
 def test_lpf_has_unit_area_and_settles_at_the_rate():
@@ -70,8 +70,8 @@ def test_network_stepper_reproduces_simulate_spikes_and_angles():
 
 
 def test_servo_pulses_map_joints_through_gain_offset_and_calibration():
-    from bus.config import Config
-    from controller.params import ServoMap
+    from common.config import Config
+    from controller.spiking.params import ServoMap
 
     cals = Config().servos
     smap = {"left_hip": ServoMap("left_hip", gain=2.0, offset_deg=5.0), "left_knee": ServoMap("left_knee")}

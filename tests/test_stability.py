@@ -6,8 +6,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from controller import matsuoka as mk
-from controller import stability as st
+from controller.matsuoka import oscillator as mk
+from controller.matsuoka import stability as st
 
 
 def _match(a: np.ndarray, b: np.ndarray) -> float:

@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller import fitness as fit
-from controller.gaitdata import human_profile
-from controller.network import Network, load_topology
-from controller.stages import STAGE_LIMITS, StagedEvolution, evolve
+from controller.spiking import fitness as fit
+from controller.spiking.gaitdata import human_profile
+from controller.spiking.network import Network, load_topology
+from controller.spiking.stages import STAGE_LIMITS, StagedEvolution, evolve
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,7 @@ from bus.raw import RawFrame
 from supervisor.metrics import LoopMetrics, SeqStream
 
 MS = 1_000_000
-T0 = 10_000 * MS            # an arbitrary bus.clock origin (10 s)
+T0 = 10_000 * MS            # an arbitrary common.clock origin (10 s)
 CMD_NS = 20 * MS            # 50 Hz
 
 

@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 
-from supervisor.stats import Recorder
+from common.stats import Recorder
 
 
 def test_percentiles_are_exact_observed_values():

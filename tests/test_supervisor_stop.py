@@ -29,7 +29,7 @@ import sys, threading, zenoh
 from bus.codec import encode
 from bus.frames import TickTimingFrame
 from bus.raw import to_wire
-from bus.zenoh_transport import session_config
+from bus.transports.zenoh import session_config
 s = zenoh.open(session_config("peer", connect=[sys.argv[1]]))
 payloads = [to_wire(encode(TickTimingFrame(1, (5, 6, 7, 8), k % 256))) for k in range(256)]
 pub = s.declare_publisher("redbot/1/status")

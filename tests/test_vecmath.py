@@ -1,11 +1,11 @@
-"""controller.vecmath: libmvec's vector exp/log/expm1 inside numba kernels, and the scalar fallback."""
+"""controller.spiking.vecmath: libmvec's vector exp/log/expm1 inside numba kernels, and the scalar fallback."""
 import math
 
 import numba
 import numpy as np
 import pytest
 
-from controller import vecmath as vm
+from controller.spiking import vecmath as vm
 
 
 @numba.njit

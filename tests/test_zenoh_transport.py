@@ -16,11 +16,11 @@ import time
 import pytest
 import zenoh
 
-from bus.config import load_config
+from common.config import load_config
 from bus.ids import Function, make_id
 from bus.raw import RawFrame
 from bus.transport import TransportError, open_transport
-from bus.zenoh_transport import (
+from bus.transports.zenoh import (
     ZenohTransport,
     frame_key,
     multicast_scouting_enabled,

@@ -2,12 +2,12 @@
 
     build_cpg_fmu(params_path_or_obj=None, fmi_version=2, out_dir=".", calibrations=None) -> Path
 
-The parameter file (controller/params.py; default: the bundled controller/data/gait_1p5hz_human.json) fixes
+The parameter file (controller/spiking/params.py; default: the bundled controller/data/gait_1p5hz_human.json) fixes
 the network's shape, which is compiled into a generated header (cpg_model.h: neurons, edges in the CSR order
-of controller/ifa.py, joints, value references, start values); its values become the FMU's parameters, so an
+of controller/spiking/ifa.py, joints, value references, start values); its values become the FMU's parameters, so an
 importer may change any gene, the simulation constants, the servo map and the servo calibrations (default
-bus.config.ServoCalibration per servo) before initialisation without rebuilding. The C core (cpg_core.c) is a
-port of controller/ifa.py's per-network step and of the controller's servo mapping; fmi2.c / fmi3.c are the
+common.config.ServoCalibration per servo) before initialisation without rebuilding. The C core (cpg_core.c) is a
+port of controller/spiking/ifa.py's per-network step and of the controller's servo mapping; fmi2.c / fmi3.c are the
 entry points. fmu.build.build_fmu compiles and zips (docs/fmu-cpg.md lists the variables).
 """
 from __future__ import annotations
@@ -20,17 +20,17 @@ from typing import Sequence
 
 import numpy as np
 
-from bus.config import ServoCalibration
-from controller import ifa
-from controller.network import GENE_PARAMS
-from controller.params import NetworkParams, bundled_params_path, load_params
+from common.config import ServoCalibration
+from controller.spiking import ifa
+from controller.spiking.network import GENE_PARAMS
+from controller.spiking.params import NetworkParams, bundled_params_path, load_params
 from fmu.build import BuildError, Variable, build_fmu, default_token
 
 MODEL_NAME = "SpikingCPG"
 SRC_DIR = Path(__file__).resolve().parent
 CORE_SOURCES = ("cpg_core.c",)
 ENTRY_SOURCES = {2: "fmi2.c", 3: "fmi3.c"}
-_GENE_RULE = {"tau": 1, "v_thresh": 1, "b": 2, "ginc": 2}   # 1: > 0, 2: >= 0 (as controller/params.py)
+_GENE_RULE = {"tau": 1, "v_thresh": 1, "b": 2, "ginc": 2}   # 1: > 0, 2: >= 0 (as controller/spiking/params.py)
 
 
 @dataclass(frozen=True)
@@ -90,7 +90,7 @@ def cpg_variables(params: NetworkParams, calibrations: Sequence[ServoCalibration
     V.append(Variable("time", 0, "independent", "continuous", unit="s", description="simulation time"))
     for k, (name, value) in enumerate(zip(net.gene_names, params.genes)):
         V.append(Variable(name, vr["GENE0"] + k, "parameter", "fixed", start=float(value),
-                          description="evolved gene (controller/network.py genome)"))
+                          description="evolved gene (controller/spiking/network.py genome)"))
     V.append(Variable("t_reset_s", vr["T_RESET"], "parameter", "fixed", start=params.t_reset_s, unit="s",
                       description="adaptation reset after this long without a spike (seed A)"))
     V.append(Variable("tau_s", vr["TAU_S"], "parameter", "fixed", start=params.tau_s, unit="s",
@@ -111,7 +111,7 @@ def cpg_variables(params: NetworkParams, calibrations: Sequence[ServoCalibration
                                      ("MIN0", "min_us", "us", 500.0, 2500.0), ("MAX0", "max_us", "us", 500.0, 2500.0)):
         for k, s in enumerate(servos):
             V.append(Variable(f"servo.{s}.{field}", vr[key] + k, "parameter", "fixed", start=getattr(cal[k], field),
-                              unit=unit, min=lo, max=hi, description="servo calibration (bus.config.ServoCalibration)"))
+                              unit=unit, min=lo, max=hi, description="servo calibration (common.config.ServoCalibration)"))
     for k, s in enumerate(servos):
         V.append(Variable(f"servo.{s}.pulse_us", vr["PULSE0"] + k, "output", "discrete", unit="us",
                           description="commanded pulse width, 1 us resolution, clamped to [min_us, max_us]"))
@@ -151,7 +151,7 @@ def model_header(params: NetworkParams, variables: list[Variable], lay: Layout) 
     col = {n: k for k, n in enumerate(names)}
     edges = [(col[a], col[b], net.gene(f"w.{w}")) for a, b, w in topo.edges]
     N, E = len(names), len(edges)
-    in_starts, in_order = ifa._csr(pop.post, N)     # the order controller/ifa.py sums inputs in
+    in_starts, in_order = ifa._csr(pop.post, N)     # the order controller/spiking/ifa.py sums inputs in
     out_starts, out_order = ifa._csr(pop.pre, N)
     neuron_gene = [net.gene(f"{topo.neuron_group[i]}.{p}") for i in range(N) for p in GENE_PARAMS]
     assert GENE_PARAMS == ("a", "b", "ginc", "d", "tau", "v_thresh")
@@ -198,11 +198,11 @@ def model_header(params: NetworkParams, variables: list[Variable], lay: Layout) 
 def build_cpg_fmu(params_path_or_obj=None, fmi_version: int = 2, out_dir: str | Path = ".",
                   calibrations: Sequence[ServoCalibration] | None = None) -> Path:
     """Build SpikingCPG.fmu (FMI 2.0 or 3.0 co-simulation) into out_dir from a parameter file path, a
-    controller.params.NetworkParams, or None (the bundled gait); returns the .fmu path.
+    controller.spiking.params.NetworkParams, or None (the bundled gait); returns the .fmu path.
 
-    calibrations: start values of the servo calibration parameters (e.g. bus.config Config.servos); a driven
+    calibrations: start values of the servo calibration parameters (e.g. common.config Config.servos); a driven
     servo without one gets ServoCalibration's defaults, calibrations of servos no joint drives are ignored.
-    Raises BuildError (or controller.params.ParamsError for a bad parameter file) naming what is wrong."""
+    Raises BuildError (or controller.spiking.params.ParamsError for a bad parameter file) naming what is wrong."""
     if fmi_version not in (2, 3):
         raise BuildError(f"fmi_version = {fmi_version!r}: allowed 2 or 3")
     params = _load(params_path_or_obj)

@@ -6,7 +6,7 @@ One source of truth for the model data: the FMU's resources/redbot.xml is plant/
 variant deletion tables of plant/model.py are written into a generated C header (variants.h), so the C side builds
 each variant the way plant.model.build_spec does (mjs_findElement + mjs_delete). The value references live in vr.h,
 which `plant_variables` parses. MuJoCo's shared library (from the mujoco wheel) goes beside the binary ($ORIGIN).
-Start values of calibration, servo parameters, root and physics step come from a bus.config.Config (default config
+Start values of calibration, servo parameters, root and physics step come from a common.config.Config (default config
 if None), so the FMU's defaults are the plant process's defaults.
 """
 from __future__ import annotations
@@ -40,8 +40,8 @@ def servo_slots(header: Path = HERE / "vr.h") -> tuple[str, ...]:
 
 
 def plant_variables(fmi_version: int, config=None) -> list[Variable]:
-    """All variables of RedBotPlant.fmu, start values from config (bus.config.Config; default config if None)."""
-    from bus.config import ServoCalibration, load_config
+    """All variables of RedBotPlant.fmu, start values from config (common.config.Config; default config if None)."""
+    from common.config import ServoCalibration, load_config
     from plant.mujoco_plant import servo_params_from_config
     from plant.servo import ServoParams
 

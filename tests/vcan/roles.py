@@ -1,7 +1,7 @@
 """The separate OS processes of the vcan scenarios (run as `python roles.py ROLE ...`).
 
 send:      put servo command ticks on the CAN channel through the project's codec (bus.codec)
-           and CAN transport (bus.can_transport), paced, and write what was sent (JSON).
+           and CAN transport (bus.transports.can), paced, and write what was sent (JSON).
 receive:   print READY once its socket is bound, decode with bus.codec.Decoder (which counts and
            drops bad frames) until N frames were seen or the channel went idle; write the
            accepted frames and the reject counters.
@@ -23,10 +23,10 @@ REPO = Path(__file__).resolve().parents[2]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-from bus.can_transport import CanTransport  # noqa: E402
-from bus.clock import Deadlines  # noqa: E402
+from bus.transports.can import CanTransport  # noqa: E402
+from common.clock import Deadlines  # noqa: E402
 from bus.codec import Decoder, encode, frame_id, limits_from_servos, signals  # noqa: E402
-from bus.config import load_config  # noqa: E402
+from common.config import load_config  # noqa: E402
 from bus.frames import command_frames  # noqa: E402
 
 ROBOT_ID = 1
@@ -102,7 +102,7 @@ def role_receive(a: argparse.Namespace) -> int:
 
 def role_zenoh_sub(a: argparse.Namespace) -> int:
     """Zenoh side of the bridge: every frame of robot 1, raw (no decoding), until the end marker."""
-    from bus.zenoh_transport import ZenohTransport
+    from bus.transports.zenoh import ZenohTransport
 
     got, markers = [], 0
     with ZenohTransport(ROBOT_ID, listen=[a.listen], subscribe=None) as z:
@@ -129,7 +129,7 @@ def role_zenoh_pub(a: argparse.Namespace) -> int:
     """Zenoh side sending: after GO on stdin and a matching subscriber (the bridge), command ticks
     through bus.codec + ZenohTransport, then the end marker."""
     from bus.raw import RawFrame
-    from bus.zenoh_transport import ZenohTransport
+    from bus.transports.zenoh import ZenohTransport
 
     limits = servo_limits()
     marker_id, marker_data = a.end_marker.split("#")

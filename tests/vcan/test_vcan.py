@@ -1,6 +1,6 @@
 """Real SocketCAN (vcan0) between separate processes: natively or inside the user-mode kernel.
 
-The project's codec (bus.codec) and CAN transport (bus.can_transport) on both ends; Debian's
+The project's codec (bus.codec) and CAN transport (bus.transports.can) on both ends; Debian's
 can-utils and cantools as the independent other side. Correctness only: guest timing is not host
 timing (tests/vcan/uml.py), so nothing here is timed.
 """

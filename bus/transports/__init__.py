@@ -1,0 +1,1 @@
+"""The transports behind bus.transport.Transport."""

@@ -1,0 +1,346 @@
+"""Zenoh implementation of bus.transport.Transport.
+
+Session: peer mode by default, multicast scouting OFF, explicit endpoints (`listen` and/or
+`connect`, e.g. tcp/127.0.0.1:PORT); client mode to a router. Key expression of a frame:
+`redbot/<robot id of its identifier>/<topic of its function>` (bus.ids, bus.transport.topic_of);
+payload: bus.raw.to_wire (2-byte LE identifier + the CAN data bytes), so a bridge is a copy.
+
+Publisher QoS and receive path were chosen by measurement: bench/bench_bus.py, two processes,
+ping-pong, one frame in flight, one-way latency by the shared CLOCK_MONOTONIC, raw Python UDP with
+the same 10-byte payload in the same run, medians of 5 interleaved rounds; docs/transports.md has
+the tables. On this 2-core shared host where the threads run decides more than any setting here:
+both processes on one CPU (`--cpus 0`), this transport is 34-42 us p50 = 6.1-7.0x UDP (5.9 us);
+left to the scheduler 77-121 us (13-21x), with every variant's order changing from run to run.
+zenoh-python alone (no project code, FIFO recv) is 22-26 us = 4.0-5.0x on one CPU: the sample
+reaches the receiver's first Python instruction 22 us after put() starts (put call 6 us), so the
+1.3x target is out of reach with zenoh-python; the project adds 10-15 us (one thread hop for a
+receive with a timeout and counted drops; 2-3 us of Python per frame).
+
+- express=False (Zenoh's batching stays on): express measured no faster (one CPU: 38-43 vs
+  34-42 us) and halves burst throughput (41-68 k vs 78-128 k frames/s); batching is why a
+  3-frame command tick is 3.4x UDP on one CPU (UDP wakes its receiver once per datagram).
+- congestion_control=BLOCK, reliability RELIABLE: DROP is no faster (one CPU: 34-41 us), and in
+  earlier runs 20 k-frame bursts lost 1-10 % of the frames with DROP on this loaded host even
+  with a 16-batch queue and a 20 ms wait_before_drop; with BLOCK none. BLOCK cannot block forever: a link blocked for 1 s (wait_before_close) is closed;
+  measured with a SIGSTOPped receiver: worst send 1.000 s over 12 s of sends, then sends go on.
+  Lease 2 s, so a vanished peer is noticed quickly.
+- priority=REAL_TIME for servo/cmd (ESTOP included), INTERACTIVE_HIGH for servo/state, DATA
+  for the rest: no measurable change on loopback (DATA within noise), kept so that commands
+  overtake status frames when a link is congested.
+- receive path: a Zenoh callback (run by zenoh-python in its own Python thread, indirect=True)
+  appends to a bounded queue.SimpleQueue read with get(timeout). FifoChannel + blocking recv is
+  1-9 us faster (one hop fewer) but has no receive with a timeout and, when full, blocks Zenoh's
+  receive thread (back-pressure on the sender, drops nobody counts); RingChannel drops the
+  oldest silently and needs polling (busy polling burns a core: 55 us free, 4 ms on one CPU);
+  the callback in Zenoh's own thread (indirect=False) is 12-20 us slower (the reader waits for
+  the GIL the callback holds).
+- low_latency (off; config transport.zenoh.low_latency): Zenoh's low-latency transport is a
+  little faster on one CPU (31-33 us; 24-26 us with a FIFO), but it has no priority
+  lanes, must be set on every peer and router, and with a SIGSTOPped receiver a send blocked for
+  more than 60 s, with congestion DROP as with BLOCK (wait_before_close does not apply). Unsafe.
+- Also measured, no gain: shared memory for the 10-byte payloads (threshold forced to 1 byte),
+  a udp/ link instead of tcp/, ZENOH_RUNTIME worker threads (already 1 per runtime here); Zenoh
+  logging is never initialised, so it costs nothing.
+
+A process never receives its own puts (publisher allowed_destination and subscriber
+allowed_origin are REMOTE), as a CAN socket does not, so a bridge cannot loop.
+A peer that disappears leaves a session that keeps running (recv times out, puts go nowhere).
+close() returns within 1 s: Zenoh's own close can wait for a stuck peer's lease, so it runs in a
+(non-daemon) thread that close() waits for at most 0.5 s; process exit waits for it to finish.
+"""
+from __future__ import annotations
+
+import json
+import queue
+import re
+import threading
+from typing import Iterable
+
+import zenoh
+
+from common.clock import now_ns
+from bus.ids import Function, key_expr, split_id
+from bus.raw import RawFrame, from_wire, to_wire
+from bus.transport import (
+    ALL_TOPICS,
+    FrameSink,
+    Transport,
+    TransportError,
+    check_robot_id,
+    check_topics,
+    topic_of,
+)
+
+KEY_PREFIX = "redbot"
+
+_PRIORITY_BY_TOPIC = {
+    "servo/cmd": zenoh.Priority.REAL_TIME,
+    "servo/state": zenoh.Priority.INTERACTIVE_HIGH,
+    "status": zenoh.Priority.DATA,
+}
+
+TX_QUEUE_BATCHES = 16        # per priority lane (default 2: with express, 2 frames)
+WAIT_BEFORE_DROP_US = 20_000  # DROP publishers (benchmark variant): wait this long for space (default 1 ms)
+WAIT_BEFORE_CLOSE_US = 1_000_000  # BLOCK: a link blocked this long is closed, so a sender never blocks longer
+LEASE_MS = 2_000  # a silent peer is declared gone after this (default 10 s)
+# Reconnection to a lost router/peer endpoint: first retry after 100 ms, at most every 1 s
+# (Zenoh's default 1 s doubling to 4 s); a restarted router is rejoined within about 1 s.
+CONNECT_RETRY = {"period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 2}
+CLOSE_WAIT_S = 0.5  # close() waits this long for the session to finish closing, then lets it finish alone
+RECEIVE_PATHS = ("callback", "callback-direct", "fifo", "ring")  # first: the default (see module docstring)
+_STOP = object()  # queued by close() to wake a blocked recv
+
+
+def _zerr(e: Exception) -> str:
+    """A ZError's text without the Rust source locations."""
+    return re.sub(r"\s*at \S+\.rs:\d+\.?", "", str(e)).strip()
+
+
+def frame_key(can_id: int) -> str:
+    """Key expression a frame is published on, e.g. redbot/1/servo/cmd."""
+    _, robot_id = split_id(can_id)
+    return key_expr(robot_id, topic_of(can_id))
+
+
+def subscription_keys(robot_id: int, topics: Iterable[str] | None, any_robot: bool = False) -> list[str]:
+    """Key expressions a receiver of `topics` (None: all) declares subscribers on."""
+    who = "*" if any_robot else str(robot_id)
+    if topics is None:
+        return [f"{KEY_PREFIX}/{who}/**"]
+    return [f"{KEY_PREFIX}/{who}/{t}" for t in dict.fromkeys(topics)]
+
+
+def session_config(mode: str = "peer", connect: Iterable[str] = (), listen: Iterable[str] = (),
+                   multicast_scouting: bool = False, low_latency: bool = False,
+                   zenoh_config: str | None = None) -> zenoh.Config:
+    """Zenoh config with explicit endpoints only (no multicast scouting unless asked for).
+
+    `low_latency` selects Zenoh's low-latency unicast transport (no QoS lanes, so no
+    priorities); every peer and router it talks to must use it too. `zenoh_config`: a native
+    Zenoh JSON5 file (TLS, authentication, access control; deploy/certs.py) read first, the
+    settings here applied on top of it."""
+    if mode not in ("peer", "client", "router"):
+        raise TransportError(f"zenoh mode {mode!r}: allowed: peer, client, router")
+    connect, listen = list(connect), list(listen)
+    if mode == "client" and not connect:
+        raise TransportError("zenoh client mode needs a router endpoint: --connect tcp/127.0.0.1:7447")
+    if zenoh_config is None:
+        cfg = zenoh.Config()
+    else:
+        try:
+            cfg = zenoh.Config.from_file(str(zenoh_config))
+        except (zenoh.ZError, OSError, ValueError) as e:
+            raise TransportError(f"transport.zenoh.zenoh_config {str(zenoh_config)!r}: {_zerr(e)}") from None
+    cfg.insert_json5("mode", json.dumps(mode))
+    cfg.insert_json5("scouting/multicast/enabled", json.dumps(bool(multicast_scouting)))
+    cfg.insert_json5("connect/endpoints", json.dumps(connect))
+    cfg.insert_json5("listen/endpoints", json.dumps(listen))
+    cfg.insert_json5("connect/retry", json.dumps(CONNECT_RETRY))
+    for lane in ("real_time", "interactive_high", "data"):
+        cfg.insert_json5(f"transport/link/tx/queue/size/{lane}", str(TX_QUEUE_BATCHES))
+    cfg.insert_json5("transport/link/tx/queue/congestion_control/drop/wait_before_drop", str(WAIT_BEFORE_DROP_US))
+    cfg.insert_json5("transport/link/tx/queue/congestion_control/block/wait_before_close", str(WAIT_BEFORE_CLOSE_US))
+    cfg.insert_json5("transport/link/tx/lease", str(LEASE_MS))
+    if low_latency:
+        cfg.insert_json5("transport/unicast/lowlatency", "true")
+        cfg.insert_json5("transport/unicast/qos/enabled", "false")
+    return cfg
+
+
+def _matching(pub: zenoh.Publisher) -> bool:
+    """Whether a remote subscriber matches (the property is a MatchingStatus object, not a bool)."""
+    status = pub.matching_status
+    return bool(getattr(status, "matching", status))
+
+
+class ZenohTransport(Transport):
+    """RawFrames over a Zenoh session; see the module docstring for QoS and receive path."""
+
+    kind = "zenoh"
+
+    def __init__(
+        self,
+        robot_id: int,
+        *,
+        mode: str = "peer",
+        connect: Iterable[str] = (),
+        listen: Iterable[str] = (),
+        multicast_scouting: bool = False,
+        subscribe: Iterable[str] | None = None,
+        any_robot: bool = False,
+        queue_size: int = 4096,
+        record_to: FrameSink | None = None,
+        express: bool = False,
+        congestion_control: zenoh.CongestionControl = zenoh.CongestionControl.BLOCK,
+        priority: zenoh.Priority | None = None,
+        receive_path: str = "callback",
+        low_latency: bool = False,
+        zenoh_config: str | None = None,
+    ):
+        super().__init__(record_to)
+        self.robot_id = check_robot_id(robot_id)
+        self.topics = check_topics(subscribe)
+        if queue_size < 1:
+            raise ValueError(f"queue_size {queue_size} must be >= 1")
+        if receive_path not in RECEIVE_PATHS:
+            raise ValueError(f"receive_path {receive_path!r}: allowed: {', '.join(RECEIVE_PATHS)}")
+        self.queue_size = queue_size
+        self.receive_path = receive_path
+        self._express = express
+        self._congestion = congestion_control
+        self._priority = priority
+        self.config = session_config(mode, connect, listen, multicast_scouting, low_latency, zenoh_config)
+        self.endpoints = {"mode": mode, "connect": list(connect), "listen": list(listen)}
+        try:
+            self.session = zenoh.open(self.config)
+        except zenoh.ZError as e:
+            raise TransportError(f"cannot open zenoh {mode} session (connect={list(connect)}, listen={list(listen)}): {_zerr(e)}") from None
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._pub_by_id: dict[int, zenoh.Publisher] = {}  # saves frame_key (0.7 us) on every send
+        self._pub_lock = threading.Lock()
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._handlers: list = []  # fifo/ring handlers, polled by _recv
+        self._subscribers = []
+        keys = [] if self.topics == () else subscription_keys(self.robot_id, self.topics, any_robot)
+        try:
+            for key in keys:
+                if receive_path in ("callback", "callback-direct"):
+                    cb = zenoh.handlers.Callback(self._on_sample, indirect=receive_path == "callback")
+                    sub = self.session.declare_subscriber(key, cb, allowed_origin=zenoh.Locality.REMOTE)
+                else:
+                    channel = zenoh.handlers.FifoChannel(queue_size) if receive_path == "fifo" else zenoh.handlers.RingChannel(queue_size)
+                    sub = self.session.declare_subscriber(key, channel, allowed_origin=zenoh.Locality.REMOTE)
+                    self._handlers.append(sub)
+                self._subscribers.append(sub)
+        except zenoh.ZError as e:
+            self.session.close()
+            raise TransportError(f"cannot subscribe to {keys}: {_zerr(e)}") from None
+
+    # -- receive ---------------------------------------------------------------------------
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        """Zenoh callback: decode the payload and queue the frame, or count why not."""
+        t = now_ns()
+        try:
+            frame = from_wire(sample.payload.to_bytes(), t)
+        except ValueError:
+            self.counters.wire_errors += 1
+            return
+        if self._queue.qsize() >= self.queue_size:
+            self.counters.dropped += 1
+            return
+        self._queue.put(frame)
+
+    def _recv(self, timeout_s: float | None) -> RawFrame | None:
+        if self._handlers:
+            return self._recv_polled(timeout_s)
+        try:
+            item = self._queue.get(timeout=timeout_s) if timeout_s is None or timeout_s > 0 else self._queue.get_nowait()
+        except queue.Empty:
+            return None
+        return None if item is _STOP else item
+
+    def _recv_polled(self, timeout_s: float | None) -> RawFrame | None:
+        """FIFO/ring channel path (kept for the benchmark): single subscriber blocking recv, else poll."""
+        deadline = None if timeout_s is None else now_ns() + int(timeout_s * 1e9)
+        while not self._closed:
+            if len(self._handlers) == 1 and self.receive_path == "fifo" and timeout_s is None:
+                try:
+                    sample = self._handlers[0].recv()
+                except zenoh.ZError:
+                    return None
+            else:
+                sample = None
+                for h in self._handlers:
+                    sample = h.try_recv()
+                    if sample is not None:
+                        break
+            if sample is not None:
+                try:
+                    return from_wire(sample.payload.to_bytes(), now_ns())
+                except ValueError:
+                    self.counters.wire_errors += 1
+                    continue
+            if deadline is not None and now_ns() >= deadline:
+                return None
+        return None
+
+    # -- send ------------------------------------------------------------------------------
+    def _publisher(self, key: str) -> zenoh.Publisher:
+        pub = self._publishers.get(key)
+        if pub is None:
+            with self._pub_lock:
+                pub = self._publishers.get(key)
+                if pub is None:
+                    topic = key.split("/", 2)[2]
+                    prio = self._priority or _PRIORITY_BY_TOPIC.get(topic, zenoh.Priority.DATA)
+                    pub = self.session.declare_publisher(
+                        key, express=self._express, priority=prio, congestion_control=self._congestion,
+                        reliability=zenoh.Reliability.RELIABLE, allowed_destination=zenoh.Locality.REMOTE,
+                    )
+                    self._publishers[key] = pub
+        return pub
+
+    def _send(self, frame: RawFrame) -> None:
+        try:
+            pub = self._pub_by_id.get(frame.can_id)
+            if pub is None:
+                pub = self._pub_by_id.setdefault(frame.can_id, self._publisher(frame_key(frame.can_id)))
+            pub.put(to_wire(frame))
+        except zenoh.ZError as e:
+            self.counters.send_errors += 1
+            raise TransportError(f"zenoh put of frame 0x{frame.can_id:03X} failed: {_zerr(e)}") from None
+
+    def wait_matched(self, can_ids: Iterable[int], timeout_s: float) -> bool:
+        """True once every key the identifiers publish on has a matching remote subscriber."""
+        pubs = [self._publisher(k) for k in dict.fromkeys(frame_key(i) for i in can_ids)]
+        deadline = now_ns() + int(timeout_s * 1e9)
+        stop = threading.Event()
+        while not self._closed:
+            if all(_matching(p) for p in pubs):
+                return True
+            if now_ns() >= deadline:
+                return False
+            stop.wait(0.005)
+        return False
+
+    def peers(self) -> int:
+        """How many peers and routers this session is connected to now."""
+        info = self.session.info
+        return len(info.peers_zid()) + len(info.routers_zid())
+
+    # -- close -----------------------------------------------------------------------------
+    def _close(self) -> None:
+        self._queue.put(_STOP)
+        closer = threading.Thread(target=self._close_session, name="zenoh-close")  # not daemon: exit waits for it
+        _closing.add(closer)
+        closer.start()
+        closer.join(CLOSE_WAIT_S)  # a stuck peer can hold session.close() until its lease ends
+
+    def _close_session(self) -> None:
+        try:
+            self.session.close()
+        except zenoh.ZError:
+            pass
+        finally:
+            _closing.discard(threading.current_thread())
+
+
+_closing: set[threading.Thread] = set()  # sessions still closing after close() returned
+
+
+def wait_all_closed(timeout_s: float) -> bool:
+    """Wait until every session given to close() has finished closing; False on timeout
+    (a command-line tool then exits anyway, see bus/cli.py)."""
+    deadline = now_ns() + int(timeout_s * 1e9)
+    for t in list(_closing):
+        t.join(max(0.0, (deadline - now_ns()) / 1e9))
+    return not any(t.is_alive() for t in list(_closing))
+
+
+def multicast_scouting_enabled(transport: ZenohTransport) -> bool:
+    """What the session config says about multicast scouting (tests check it is off)."""
+    return bool(json.loads(transport.config.get_json("scouting/multicast/enabled")))
+
+
+__all__ = ["ZenohTransport", "frame_key", "subscription_keys", "session_config", "multicast_scouting_enabled",
+           "KEY_PREFIX", "ALL_TOPICS", "Function"]

@@ -1,0 +1,211 @@
+"""The one configuration model shared by every process (TOML file plus CLI overrides).
+
+`load_config(path, overrides)` returns a validated `Config`; any bad value raises `ConfigError`
+whose message names the key, the value and what is allowed, one line per problem.
+SI units inside; microseconds and degrees only where a field name says so.
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+
+class ConfigError(ValueError):
+    """A configuration value is missing, of the wrong type or out of range."""
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+
+
+class ServoCalibration(_Model):
+    """Maps a joint angle to a hobby-servo pulse width: pulse_us = centre_us + sign * us_per_deg * angle_deg."""
+
+    name: str
+    centre_us: float = Field(1500.0, ge=500.0, le=2500.0)
+    us_per_deg: float = Field(10.0, gt=0.0, le=50.0)
+    sign: Literal[-1, 1] = 1
+    min_us: float = Field(700.0, ge=500.0, le=2500.0)
+    max_us: float = Field(2300.0, ge=500.0, le=2500.0)
+
+    @model_validator(mode="after")
+    def _limits_ordered(self) -> "ServoCalibration":
+        if not self.min_us < self.max_us:
+            raise ValueError(f"min_us ({self.min_us}) must be < max_us ({self.max_us})")
+        if not self.min_us <= self.centre_us <= self.max_us:
+            raise ValueError(f"centre_us ({self.centre_us}) must lie in [min_us, max_us] = [{self.min_us}, {self.max_us}]")
+        return self
+
+
+def _default_servos() -> tuple[ServoCalibration, ...]:
+    # RedBot: hips and knees. 700-2300 us = +-80 deg about the straight leg at 10 us/deg, so the
+    # human knee profile (0..68 deg flexion) and hip profile (-1..39 deg) fit with margin.
+    return tuple(ServoCalibration(name=n) for n in ("left_hip", "right_hip", "left_knee", "right_knee"))
+
+
+class ZenohConfig(_Model):
+    """Zenoh session settings. Defaults: peer on loopback, multicast scouting off."""
+
+    mode: Literal["peer", "client", "router"] = "peer"
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    multicast_scouting: bool = False
+    # Zenoh's low-latency unicast transport: about 2x lower one-way latency here, but no priority
+    # lanes, every peer/router must set it too, and a stuck peer can block a sender indefinitely
+    # (bus/transports/zenoh.py, docs/transports.md). Off by default.
+    low_latency: bool = False
+    # Path of a native Zenoh JSON5 config file for what this model does not cover (TLS
+    # certificates, user/password authentication, the router's access control: deploy/certs.py
+    # writes them). The keys above are applied on top of it. None: no file.
+    zenoh_config: str | None = None
+
+    @field_validator("connect", "listen")
+    @classmethod
+    def _endpoints(cls, v: tuple[str, ...]) -> tuple[str, ...]:
+        for ep in v:
+            proto, sep, rest = ep.partition("/")
+            if not sep or proto not in ("tcp", "udp", "tls", "quic", "unixsock-stream") or not rest:
+                raise ValueError(f"endpoint {ep!r} must look like tcp/127.0.0.1:7447")
+        return v
+
+
+class CanConfig(_Model):
+    """python-can settings: socketcan on vcan0/can0, or python-can's in-process 'virtual' bus."""
+
+    interface: Literal["socketcan", "virtual"] = "socketcan"
+    channel: str = "vcan0"
+
+
+class TransportConfig(_Model):
+    kind: Literal["zenoh", "can"] = "zenoh"
+    zenoh: ZenohConfig = ZenohConfig()
+    can: CanConfig = CanConfig()
+
+
+class ControllerConfig(_Model):
+    tick_hz: float = Field(1000.0, gt=0.0, le=20000.0)
+    command_hz: float = Field(50.0, gt=0.0, le=1000.0)
+    params: str | None = None
+    sched_fifo: bool = False
+    # Which CPG drives the joints: "ifa" = seed A's spiking network (params file, four servos), "matsuoka" =
+    # seed B's Matsuoka ring + CA-CMACs (controller/matsuoka/source.py), which drives the ankles too (six servos).
+    cpg: Literal["ifa", "matsuoka"] = "ifa"
+
+    @model_validator(mode="after")
+    def _command_divides_tick(self) -> "ControllerConfig":
+        ratio = self.tick_hz / self.command_hz
+        if ratio < 1 or abs(ratio - round(ratio)) > 1e-9:
+            raise ValueError(f"tick_hz ({self.tick_hz}) must be a whole multiple of command_hz ({self.command_hz})")
+        return self
+
+
+class PlantConfig(_Model):
+    kind: Literal["mujoco", "fmu"] = "mujoco"
+    fmu_path: str | None = None
+    root: Literal["boom", "planar"] = "boom"
+    physics_dt_s: float = Field(0.001, gt=0.0, le=0.01)
+    pwm_hz: float = Field(50.0, ge=20.0, le=333.0)
+    watchdog_periods: int = Field(3, ge=1, le=1000)
+    safe_state: Literal["limp", "hold"] = "limp"
+
+    @model_validator(mode="after")
+    def _fmu_needs_path(self) -> "PlantConfig":
+        if self.kind == "fmu" and not self.fmu_path:
+            raise ValueError("kind = 'fmu' needs fmu_path")
+        return self
+
+
+class SupervisorConfig(_Model):
+    fall_height_m: float = Field(0.08, gt=0.0, le=2.0)   # torso below this height = fallen
+    report: str | None = None                            # JSON report path
+    baseline: bool = False                               # run cyclictest in the same window
+
+
+class Config(_Model):
+    """Everything a process needs to know about the robot and the bus."""
+
+    robot_id: int = Field(1, ge=1, le=15)
+    # realtime: every role free-runs on the wall clock; lockstep: the plant advances exactly one
+    # command period per command and the controller waits for its feedback (deterministic).
+    mode: Literal["realtime", "lockstep"] = "realtime"
+    transport: TransportConfig = TransportConfig()
+    controller: ControllerConfig = ControllerConfig()
+    plant: PlantConfig = PlantConfig()
+    supervisor: SupervisorConfig = SupervisorConfig()
+    servos: tuple[ServoCalibration, ...] = Field(default_factory=_default_servos, min_length=1, max_length=6)
+
+    @field_validator("servos")
+    @classmethod
+    def _unique_names(cls, v: tuple[ServoCalibration, ...]) -> tuple[ServoCalibration, ...]:
+        names = [s.name for s in v]
+        if len(set(names)) != len(names):
+            raise ValueError(f"servo names must be unique, got {names}")
+        return v
+
+    def servo(self, name: str) -> ServoCalibration:
+        for s in self.servos:
+            if s.name == name:
+                return s
+        raise KeyError(f"no servo named {name!r}; configured: {[s.name for s in self.servos]}")
+
+
+def _format_errors(err: ValidationError) -> str:
+    lines = []
+    for e in err.errors():
+        key = ".".join(str(p) for p in e["loc"]) or "<root>"
+        value = e.get("input")
+        msg = e["msg"].removeprefix("Value error, ")
+        lines.append(f"config key '{key}' = {value!r}: {msg}")
+    return "\n".join(lines)
+
+
+def _set_dotted(tree: dict[str, Any], dotted: str, value: Any) -> None:
+    parts = dotted.split(".")
+    node = tree
+    for p in parts[:-1]:
+        node = node.setdefault(p, {})
+        if not isinstance(node, dict):
+            raise ConfigError(f"config key '{dotted}': '{p}' is not a table")
+    node[parts[-1]] = value
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """Parse one CLI override `key.sub=value`; the value is read as TOML (so 2, 2.5, true, "x", [..])."""
+    key, sep, raw = text.partition("=")
+    if not sep or not key.strip():
+        raise ConfigError(f"override {text!r} must look like key.sub=value")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw  # bare word: a string
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ConfigError(f"config key '{key.strip()}' = {raw!r}: must be a finite number")
+    return key.strip(), value
+
+
+def config_from_dict(tree: dict[str, Any]) -> Config:
+    try:
+        return Config.model_validate(tree)
+    except ValidationError as e:
+        raise ConfigError(_format_errors(e)) from None
+
+
+def load_config(path: str | Path | None = None, overrides: dict[str, Any] | list[str] | None = None) -> Config:
+    """Read a TOML file (or start from defaults), apply dotted overrides, validate."""
+    tree: dict[str, Any] = {}
+    if path is not None:
+        p = Path(path)
+        try:
+            tree = tomllib.loads(p.read_text())
+        except FileNotFoundError:
+            raise ConfigError(f"config file {str(p)!r} does not exist") from None
+        except tomllib.TOMLDecodeError as e:
+            raise ConfigError(f"config file {str(p)!r} is not valid TOML: {e}") from None
+    items = overrides.items() if isinstance(overrides, dict) else (parse_override(o) for o in (overrides or []))
+    for k, v in items:
+        _set_dotted(tree, k, v)
+    return config_from_dict(tree)

@@ -1,0 +1,347 @@
+"""The controller's tick logic without sockets or clocks of its own: angles -> pulses -> frames.
+
+`ControllerCore` is everything the controller does in one tick, given an angle source (a
+`controller.spiking.stepper.NetworkStepper`, or `controller.runtime.reconfig.BlendedSource` that swaps networks),
+the servo calibrations and a frame sink (`send(RawFrame)`):
+
+    tick() -> int | None            step the source once; every ticks_per_command-th tick (the last
+                                    tick of each command period) map joint angles to servo pulses
+                                    (calibration, clamped to min_us..max_us), encode one command
+                                    (seq + 1 per command, stamp = send time) and send it; returns
+                                    the running seq of the command sent, else None
+    resend() -> int                 send the last command again (same seq and pulses, new stamp)
+    catch_up(n)                     step n ticks without I/O (deadlines lost in a stall; counted missed)
+    record_lateness(lateness_ns)    one tick's lateness: missed-tick count, status maximum, and a
+                                    TICK_TIMING frame every 4 ticks (sent at once)
+    stalls                          WHEN ticks were missed: [first deadline index, missed ticks, max
+                                    lateness us] per run of consecutive missed deadlines (deadline k
+                                    is due k periods after the loop's start), at most MAX_STALLS
+                                    runs (missed ticks beyond them counted in stalls_dropped)
+    status_frame() -> frame         STATUS_CONTROLLER (state, missed ticks, max lateness since the
+                                    previous status, ticks); the caller sends it at 10 Hz
+    on_raw(raw) -> frame | None     one received frame: feedback groups are assembled (last_feedback,
+                                    loop latency of the seq it answers), GAIT_SET goes to on_gait_set
+
+Nothing here sleeps or reads the wall clock except through `clock_ns` (default common.clock.now_ns),
+so tests drive it tick by tick. `ServoMapper` is the joint -> servo path alone.
+
+`WakeupStats` measures what cyclictest measures: one lateness per wake-up. cyclictest sleeps to its
+next deadline, reads the clock (a sample), then skips every deadline already past at that reading.
+Here a tick is a wake-up if its deadline was not yet past at the previous wake-up (whether its wait
+slept or began late because the work overran); a tick whose deadline was already past then is
+`ticks_caught_up` (run without sleeping after a stall, or stepped by catch_up), a period cyclictest
+skips. One 50 ms stall is then one late wake-up, as in cyclictest, where the per-tick figures
+(record_lateness, TICK_TIMING) show ~50 late ticks.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, Protocol, Sequence
+
+import numpy as np
+
+from common.clock import now_ns
+from bus.codec import Decoder, encode, encode_command
+from common.config import ServoCalibration
+from bus.frames import (
+    SEQ_MOD, ControllerStatusFrame, Feedback, FeedbackAssembler, FeedbackFrame, GaitSetFrame, GaitSetState,
+    ProcessState, TickTimingBatcher, seq_wrap, stamp_us_from_ns,
+)
+from bus.raw import RawFrame
+from common.stats import Recorder
+
+STATUS_HZ = 10.0
+MISSED_MAX = 4095
+LATENESS_MAX_US = 65535
+LATE_WAKEUP_US = 1000       # a wake-up later than this counts late (whole us, as cyclictest's histogram bins)
+MAX_STALLS = 2000           # runs of missed ticks kept with their time (the report stays bounded)
+
+
+class AngleSource(Protocol):
+    joint_names: list[str]
+
+    def step(self) -> np.ndarray: ...
+
+
+class ServoMapper:
+    """Joint angles (rad, source joint order) -> servo angles (deg) and pulses (us) in config servo order.
+
+    servo angle = gain * joint angle + offset_deg (params.servo_map); pulse = centre_us + sign *
+    us_per_deg * angle, rounded to 1 us and clamped to [min_us, max_us] (NaN gives centre_us). A configured
+    servo that no joint drives is held at centre_us (enabled): e.g. locked ankles of a 6-servo
+    config driven by the 4-joint RedBot network. A joint mapped to a servo the config lacks is a
+    ValueError naming both.
+    """
+
+    def __init__(self, joint_names: Sequence[str], servo_map: dict, servos: Sequence[ServoCalibration]):
+        names = [s.name for s in servos]
+        n = len(servos)
+        self.servo_names = names
+        self._src = np.full(n, -1, dtype=np.int64)     # joint index driving each servo, -1 = none
+        self._gain = np.zeros(n)
+        self._offset_deg = np.zeros(n)
+        for j, joint in enumerate(joint_names):
+            m = servo_map.get(joint)
+            if m is None:
+                continue
+            if m.servo not in names:
+                raise ValueError(f"params servo_map: joint {joint!r} drives servo {m.servo!r}, which the config "
+                                 f"does not have (servos: {', '.join(names)})")
+            k = names.index(m.servo)
+            self._src[k], self._gain[k], self._offset_deg[k] = j, m.gain, m.offset_deg
+        self._driven = self._src >= 0
+        self._src_idx = np.where(self._driven, self._src, 0)
+        self._centre = np.array([s.centre_us for s in servos])
+        self._scale = np.array([s.sign * s.us_per_deg for s in servos])
+        self._lo = np.array([s.min_us for s in servos])
+        self._hi = np.array([s.max_us for s in servos])
+        self.enabled = (True,) * n
+
+    def angles_deg(self, joint_angles_rad: np.ndarray) -> np.ndarray:
+        deg = np.degrees(np.asarray(joint_angles_rad, dtype=np.float64))[self._src_idx]
+        return np.where(self._driven, self._gain * deg + self._offset_deg, 0.0)
+
+    def pulses_us(self, servo_angles_deg: np.ndarray) -> np.ndarray:
+        with np.errstate(invalid="ignore", over="ignore"):
+            pulse = self._centre + self._scale * np.asarray(servo_angles_deg, dtype=np.float64)
+        pulse = np.where(np.isnan(pulse), self._centre, pulse)   # as servo_out.angle_to_pulse_us
+        return np.clip(np.rint(pulse), self._lo, self._hi)
+
+
+@dataclass
+class LoopCounters:
+    ticks: int = 0
+    commands: int = 0
+    resends: int = 0
+    missed_ticks: int = 0
+    caught_up: int = 0            # ticks stepped without I/O after a stall (network kept on wall time)
+    commands_skipped: int = 0     # command slots that fell into a stall (not sent late)
+    feedback: int = 0
+    timing_frames: int = 0
+    status_frames: int = 0
+    send_errors: int = 0
+
+
+class ControllerCore:
+    """One controller's per-tick work; see the module docstring."""
+
+    def __init__(self, source: AngleSource, servo_map: dict, servos: Sequence[ServoCalibration], robot_id: int,
+                 ticks_per_command: int, send: Callable[[RawFrame], None], tick_period_s: float,
+                 clock_ns: Callable[[], int] = now_ns,
+                 on_gait_set: Callable[[GaitSetFrame], None] | None = None):
+        if ticks_per_command < 1:
+            raise ValueError(f"ticks_per_command {ticks_per_command} must be >= 1")
+        self.source = source
+        self.mapper = ServoMapper(source.joint_names, servo_map, servos)
+        self.robot_id = robot_id
+        self.ticks_per_command = int(ticks_per_command)
+        self.period_ns = int(round(tick_period_s * 1e9))
+        self._send = send
+        self.clock_ns = clock_ns
+        self.on_gait_set = on_gait_set
+        self.counters = LoopCounters()
+        self.seq = -1                               # running seq of the last command (wire: mod 2**14)
+        self.last_angles_deg: np.ndarray | None = None   # commanded servo angles of the last command
+        self.last_pulses_us: np.ndarray | None = None
+        self.sent_ns = np.zeros(SEQ_MOD, dtype=np.int64)  # first send time of each wire seq
+        self.timing = TickTimingBatcher(robot_id)
+        self._lateness_max_ns = 0
+        self.lateness_max_ns_total = 0
+        self.decoder = Decoder(robot_id=robot_id)
+        self.assembler = FeedbackAssembler(len(servos))
+        self.last_feedback: Feedback | None = None
+        self.last_feedback_ns = 0
+        self.loop_latency_ns: list[int] = []        # command send -> matching feedback arrival
+        self.max_latency_samples = 200_000
+        self.state = ProcessState.RUNNING
+        self.deadlines = 0                          # deadlines accounted so far (record_lateness + count_missed)
+        self.stalls: list[list[int]] = []          # [first deadline index, missed ticks, max lateness us]
+        self.stalls_dropped = 0                     # missed ticks beyond MAX_STALLS runs (no time kept)
+
+    # -- output -------------------------------------------------------------------------------
+    def _emit(self, raw: RawFrame) -> None:
+        try:
+            self._send(raw)
+        except Exception:  # a transport that cannot send must not stop the tick loop
+            self.counters.send_errors += 1
+
+    def tick(self) -> int | None:
+        """Advance the source one tick; send a command on the last tick of each command period."""
+        angles = self.source.step()
+        c = self.counters
+        c.ticks += 1
+        if c.ticks % self.ticks_per_command:
+            return None
+        self.seq += 1
+        deg = self.mapper.angles_deg(angles)
+        self.last_angles_deg = deg
+        self.last_pulses_us = self.mapper.pulses_us(deg)
+        self._send_command(first=True)
+        c.commands += 1
+        return self.seq
+
+    def _send_command(self, first: bool) -> None:
+        t = self.clock_ns()
+        if first:
+            self.sent_ns[seq_wrap(self.seq)] = t
+        for raw in encode_command(self.robot_id, self.last_pulses_us.tolist(), self.mapper.enabled, self.seq,
+                                  stamp_us_from_ns(t)):
+            self._emit(raw)
+
+    def resend(self) -> int:
+        """Send the last command again (lock step after a feedback timeout); its seq."""
+        if self.last_pulses_us is None:
+            raise RuntimeError("no command sent yet")
+        self._send_command(first=False)
+        self.counters.resends += 1
+        return self.seq
+
+    # -- timing -------------------------------------------------------------------------------
+    def record_lateness(self, lateness_ns: int) -> None:
+        """One tick's lateness (wake-up minus deadline); late by more than one period = missed."""
+        if lateness_ns > self.period_ns:
+            self.counters.missed_ticks += 1
+            self._note_missed(1, lateness_ns)
+        self.deadlines += 1
+        if lateness_ns > self._lateness_max_ns:
+            self._lateness_max_ns = lateness_ns
+            if lateness_ns > self.lateness_max_ns_total:
+                self.lateness_max_ns_total = lateness_ns
+        frame = self.timing.add(lateness_ns)
+        if frame is not None:
+            self._emit(encode(frame))
+            self.counters.timing_frames += 1
+
+    def count_missed(self, n: int) -> None:
+        """Deadlines skipped after a stall (never run): each is a missed tick."""
+        if n <= 0:
+            return
+        self.counters.missed_ticks += n
+        self._note_missed(n, 0)
+        self.deadlines += n
+
+    def _note_missed(self, n: int, lateness_ns: int) -> None:
+        """n missed deadlines from self.deadlines on: extend the current run of misses or start one."""
+        us = int(lateness_ns // 1000)
+        last = self.stalls[-1] if self.stalls else None
+        if last is not None and last[0] + last[1] == self.deadlines:
+            last[1] += n
+            last[2] = max(last[2], us)
+        elif len(self.stalls) < MAX_STALLS:
+            self.stalls.append([self.deadlines, n, us])
+        else:
+            self.stalls_dropped += n
+
+    def stalls_report(self) -> list[list]:
+        """The runs of missed ticks as [start s after the loop's first deadline, missed ticks, max lateness us]."""
+        p = self.period_ns / 1e9
+        return [[round(k * p, 4), n, us] for k, n, us in self.stalls]
+
+    def catch_up(self, n: int) -> None:
+        """Step the source n ticks without sending (deadlines lost in a stall): the network stays on
+        wall time, so a loaded host does not slow the gait; the command slots in them are skipped."""
+        c = self.counters
+        step = self.source.step
+        for _ in range(n):
+            step()
+            c.ticks += 1
+            if c.ticks % self.ticks_per_command == 0:
+                c.commands_skipped += 1
+        c.caught_up += n
+
+    def status_frame(self) -> ControllerStatusFrame:
+        """STATUS_CONTROLLER now; resets the since-last-status lateness maximum."""
+        c = self.counters
+        us = self._lateness_max_ns // 1000
+        self._lateness_max_ns = 0
+        return ControllerStatusFrame(self.robot_id, self.state, min(c.missed_ticks, MISSED_MAX),
+                                     int(min(max(us, 0), LATENESS_MAX_US)), c.ticks % (1 << 32))
+
+    def send_status(self) -> None:
+        self._emit(encode(self.status_frame()))
+        self.counters.status_frames += 1
+
+    # -- input --------------------------------------------------------------------------------
+    def on_raw(self, raw: RawFrame):
+        """Decode one received frame and act on it; returns the typed frame (None if rejected)."""
+        frame = self.decoder.decode(raw)
+        if frame is None:
+            return None
+        if isinstance(frame, FeedbackFrame):
+            fb = self.assembler.add(frame)
+            if fb is not None:
+                self._on_feedback(fb)
+        elif isinstance(frame, GaitSetFrame):
+            if frame.state == GaitSetState.REQUEST and self.on_gait_set is not None:
+                self.on_gait_set(frame)
+        return frame
+
+    def _on_feedback(self, fb: Feedback) -> None:
+        self.counters.feedback += 1
+        self.last_feedback = fb
+        self.last_feedback_ns = fb.rx_ns
+        sent = int(self.sent_ns[fb.seq])
+        if sent and len(self.loop_latency_ns) < self.max_latency_samples:
+            self.loop_latency_ns.append(fb.rx_ns - sent)
+
+    def feedback_answers(self, seq: int) -> bool:
+        """The last complete feedback answers command `seq` (running or wire seq) or a later one."""
+        fb = self.last_feedback
+        if fb is None:
+            return False
+        d = (fb.seq - seq_wrap(seq) + SEQ_MOD // 2) % SEQ_MOD - SEQ_MOD // 2
+        return d >= 0
+
+
+class WakeupStats:
+    """Wake-up lateness (exact percentiles), late wake-ups and ticks caught up without sleeping; see the module docstring."""
+
+    def __init__(self, late_us: int = LATE_WAKEUP_US):
+        self.lateness = Recorder(capacity=1 << 16)
+        self.late_us = int(late_us)
+        self.late = 0               # wake-ups later than late_us (lateness in whole us > late_us)
+        self.caught_up = 0          # ticks whose deadline was past at the previous wake-up
+        self.dropped = 0            # deadlines past after a stall and never stepped (beyond the catch-up limit)
+        self.last_wake_ns: int | None = None
+
+    def record(self, deadline_ns: int, lateness_ns: int) -> bool:
+        """One tick, due at deadline_ns, begun lateness_ns after it; True if it counts as a wake-up."""
+        if self.last_wake_ns is not None and deadline_ns < self.last_wake_ns:
+            self.caught_up += 1
+            return False
+        self.last_wake_ns = deadline_ns + lateness_ns
+        self.lateness.record_ns(lateness_ns)
+        if lateness_ns // 1000 > self.late_us:
+            self.late += 1
+        return True
+
+    def wait(self, deadlines) -> int:
+        """deadlines.wait() (common.clock.Deadlines: it does the sleeping), classified; returns its lateness in ns."""
+        deadline = deadlines.deadline_ns
+        late = deadlines.wait()
+        self.record(deadline, late)
+        return late
+
+    def add_caught_up(self, stepped: int, dropped: int = 0) -> None:
+        """Deadlines past after a stall: `stepped` run at once without sleeping, `dropped` never run."""
+        self.caught_up += stepped
+        self.dropped += dropped
+
+    def report(self) -> dict:
+        s = self.lateness.summary().as_dict()
+        return {"wakeup_lateness_us": {k: (v if s["count"] else None) for k, v in s.items()},
+                "wakeups_late_1ms": self.late, "ticks_caught_up": self.caught_up,
+                "deadlines_dropped": self.dropped}
+
+
+def ticks_per_command(tick_hz: float, command_hz: float) -> int:
+    """Whole ticks per command period (config guarantees tick_hz is a multiple of command_hz)."""
+    n = tick_hz / command_hz
+    if n < 1 or abs(n - round(n)) > 1e-9:
+        raise ValueError(f"tick_hz ({tick_hz}) must be a whole multiple of command_hz ({command_hz})")
+    return int(round(n))
+
+
+def status_every_ticks(tick_hz: float) -> int:
+    return max(1, int(math.floor(tick_hz / STATUS_HZ)))

@@ -1,0 +1,1 @@
+"""Seed A: IFA neurons, the RedBot network, burst detection, breeder GA, staged fitness, parameter files."""

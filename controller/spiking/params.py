@@ -1,0 +1,191 @@
+"""Versioned parameter file (JSON) that holds one evolved network; the controller process loads it.
+
+Layout (format "redbot-hil-params", version 1):
+    topology   : a built-in topology name ("redbot") or an inline topology object (controller.spiking.network)
+    genes      : {gene name: value} for every gene of that topology (names as in Network.gene_names)
+    t_reset_s, tau_s, c, dt_s : simulation constants the network was evolved with
+    target     : {frequency_hz, phase_deg, profile}          what was asked for
+    achieved   : {frequency_hz, frequency_paper_hz, phase_deg, mse_hip_deg2, mse_knee_deg2} (null if not measured)
+    servo_map  : {joint name: {servo, gain, offset_deg}}     servo angle = gain * joint angle + offset_deg
+    stages     : [{name, generations, fitness, wall_s, converged}]
+    seed       : GA seed
+Every problem raises ParamsError naming the field.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from controller.spiking import ifa
+from controller.spiking.network import GENE_PARAMS, Network, Topology, TopologyError, load_topology, topology_from_dict
+
+PARAMS_FORMAT = "redbot-hil-params"
+PARAMS_VERSION = 1
+_POSITIVE = ("tau", "v_thresh")   # must be > 0
+_NON_NEGATIVE = ("b", "ginc")     # must be >= 0
+
+
+class ParamsError(ValueError):
+    """A parameter file is missing, malformed or holds a value that is not allowed; names the field."""
+
+
+@dataclass(frozen=True)
+class ServoMap:
+    servo: str
+    gain: float = 1.0
+    offset_deg: float = 0.0
+
+
+@dataclass
+class NetworkParams:
+    """An evolved network plus what it was evolved for."""
+
+    topology: Topology
+    genes: np.ndarray
+    t_reset_s: float
+    tau_s: float = ifa.DEFAULTS.tau_s
+    c: float = ifa.DEFAULTS.c
+    dt_s: float = ifa.DEFAULTS.dt_s
+    topology_ref: str | None = "redbot"      # built-in name, or None to store the topology inline
+    target: dict = field(default_factory=dict)
+    achieved: dict = field(default_factory=dict)
+    servo_map: dict[str, ServoMap] = field(default_factory=dict)
+    stages: list[dict] = field(default_factory=list)
+    seed: int | None = None
+
+    @property
+    def network(self) -> Network:
+        return Network(self.topology)
+
+    def population(self) -> ifa.Population:
+        """The one-network ifa.Population (all neurons, topology order)."""
+        pop, _ = self.network.population(self.genes[None, :], self.t_reset_s, tau_s=self.tau_s, c=self.c)
+        return pop
+
+    def to_dict(self) -> dict:
+        net = self.network
+        return {
+            "format": PARAMS_FORMAT, "version": PARAMS_VERSION,
+            "topology": self.topology_ref if self.topology_ref else self.topology.to_dict(),
+            "genes": {n: float(v) for n, v in zip(net.gene_names, self.genes)},
+            "t_reset_s": self.t_reset_s, "tau_s": self.tau_s, "c": self.c, "dt_s": self.dt_s,
+            "target": self.target, "achieved": self.achieved,
+            "servo_map": {j: {"servo": m.servo, "gain": m.gain, "offset_deg": m.offset_deg}
+                          for j, m in self.servo_map.items()},
+            "stages": self.stages, "seed": self.seed,
+        }
+
+
+def default_servo_map(topology: Topology) -> dict[str, ServoMap]:
+    """Each joint drives the servo of the same name (common.config default names), unit gain."""
+    return {j.name: ServoMap(servo=j.name) for j in topology.joints}
+
+
+def _number(d: dict, key: str, where: str, positive: bool = False, non_negative: bool = False,
+            default=None) -> float:
+    if key not in d:
+        if default is not None:
+            return default
+        raise ParamsError(f"{where}: field {key!r} is missing")
+    v = d[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
+        raise ParamsError(f"{where}: field {key!r} must be a finite number, got {v!r}")
+    if positive and not v > 0:
+        raise ParamsError(f"{where}: field {key!r} must be > 0, got {v!r}")
+    if non_negative and v < 0:
+        raise ParamsError(f"{where}: field {key!r} must be >= 0, got {v!r}")
+    return float(v)
+
+
+def params_from_dict(d: dict, source: str = "<params>") -> NetworkParams:
+    """Validate a parameter-file object; every error names the field."""
+    if not isinstance(d, dict):
+        raise ParamsError(f"{source}: top level must be an object")
+    if d.get("format") != PARAMS_FORMAT:
+        raise ParamsError(f"{source}: field 'format' must be {PARAMS_FORMAT!r}, got {d.get('format')!r}")
+    if d.get("version") != PARAMS_VERSION:
+        raise ParamsError(f"{source}: field 'version' must be {PARAMS_VERSION}, got {d.get('version')!r}")
+    topo = d.get("topology")
+    try:
+        if isinstance(topo, str):
+            topology, ref = load_topology(topo), topo
+        elif isinstance(topo, dict):
+            topology, ref = topology_from_dict(topo, f"{source}: topology"), None
+        else:
+            raise ParamsError(f"{source}: field 'topology' must be a built-in name or an object, got {topo!r}")
+    except TopologyError as e:
+        raise ParamsError(f"{source}: field 'topology': {e}") from None
+    net = Network(topology)
+    genes_in = d.get("genes")
+    if not isinstance(genes_in, dict):
+        raise ParamsError(f"{source}: field 'genes' must be an object of gene name -> number")
+    unknown = [k for k in genes_in if k not in net.gene_names]
+    if unknown:
+        raise ParamsError(f"{source}: genes.{unknown[0]} is not a gene of topology {topology.name!r}")
+    genes = np.empty(len(net.gene_names))
+    for i, name in enumerate(net.gene_names):
+        param = name.split(".", 1)[1] if not name.startswith(("w.", "gain.", "offset.")) else ""
+        genes[i] = _number(genes_in, name, f"{source}: genes", positive=param in _POSITIVE,
+                           non_negative=param in _NON_NEGATIVE)
+    servo_in = d.get("servo_map", {})
+    if not isinstance(servo_in, dict):
+        raise ParamsError(f"{source}: field 'servo_map' must be an object")
+    joints = {j.name for j in topology.joints}
+    servo_map = default_servo_map(topology)
+    for jn, spec in servo_in.items():
+        if jn not in joints:
+            raise ParamsError(f"{source}: servo_map.{jn} is not a joint of topology {topology.name!r}; joints: {sorted(joints)}")
+        if not isinstance(spec, dict) or not isinstance(spec.get("servo"), str):
+            raise ParamsError(f"{source}: servo_map.{jn} must be {{servo: name, gain, offset_deg}}")
+        servo_map[jn] = ServoMap(spec["servo"], _number(spec, "gain", f"{source}: servo_map.{jn}", default=1.0),
+                                 _number(spec, "offset_deg", f"{source}: servo_map.{jn}", default=0.0))
+    for k in ("target", "achieved"):
+        if not isinstance(d.get(k, {}), dict):
+            raise ParamsError(f"{source}: field {k!r} must be an object")
+    stages = d.get("stages", [])
+    if not isinstance(stages, list):
+        raise ParamsError(f"{source}: field 'stages' must be a list")
+    dt_s = _number(d, "dt_s", source, positive=True, default=ifa.DEFAULTS.dt_s)
+    if dt_s > 0.01:
+        raise ParamsError(f"{source}: field 'dt_s' must be <= 0.01 s, got {dt_s}")
+    return NetworkParams(topology=topology, genes=genes, t_reset_s=_number(d, "t_reset_s", source, positive=True),
+                         tau_s=_number(d, "tau_s", source, positive=True, default=ifa.DEFAULTS.tau_s),
+                         c=_number(d, "c", source, default=ifa.DEFAULTS.c), dt_s=dt_s, topology_ref=ref,
+                         target=d.get("target", {}), achieved=d.get("achieved", {}), servo_map=servo_map,
+                         stages=stages, seed=d.get("seed"))
+
+
+def load_params(path: str | Path) -> NetworkParams:
+    """Read and validate a parameter file."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as e:
+        raise ParamsError(f"parameter file {str(p)!r}: cannot read ({e.strerror})") from None
+    try:
+        d = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ParamsError(f"parameter file {str(p)!r}: not valid JSON ({e.msg} at line {e.lineno})") from None
+    return params_from_dict(d, str(p))
+
+
+def save_params(params: NetworkParams, path: str | Path) -> None:
+    """Write a parameter file (validated by a round trip first, so a bad object never reaches disk)."""
+    d = params.to_dict()
+    params_from_dict(json.loads(json.dumps(d)), "<to be saved>")
+    Path(path).write_text(json.dumps(d, indent=1) + "\n")
+
+
+def bundled_params_path(name: str = "gait_1p5hz_human.json") -> Path:
+    """Path of a parameter file shipped in controller/data/."""
+    from importlib import resources
+
+    return Path(str(resources.files("controller") / "data" / name))
+
+
+__all__ = ["GENE_PARAMS", "NetworkParams", "ParamsError", "ServoMap", "load_params", "save_params",
+           "params_from_dict", "default_servo_map", "bundled_params_path"]

@@ -1,0 +1,126 @@
+"""Deployment subcommands: `router`, `certs`, `health` (deploy/router.py, deploy/certs.py).
+
+    redbot-hil router [--config FILE] [-o KEY=VALUE] [--listen EP] [--connect EP] [--seconds S]
+        a Zenoh router (mode router; default listen tcp/127.0.0.1:7447); prints `READY router`;
+        SIGTERM/SIGINT: close and exit 0; bad input (port in use, bad file): one line, exit 2.
+    redbot-hil certs --out DIR [--robot-id N ...] [--router-host H ...] [--port P] [--refer-dir D]
+        CA, router and per-role client certificates, passwords, router/role session files.
+    redbot-hil health --role ROLE [--config FILE ...] [--timeout S]
+        exit 0 once a STATUS frame of ROLE arrives (router: once its endpoint accepts a session),
+        1 otherwise: the container HEALTHCHECK (docker/Dockerfile).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import signal
+import sys
+import threading
+
+
+def _usage(msg: str) -> Exception:
+    from redbot_hil.cli import UsageError
+
+    return UsageError(msg)
+
+
+def _session_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("configuration")
+    g.add_argument("--config", metavar="FILE", help="TOML configuration file, e.g. deploy/profiles/router.toml")
+    g.add_argument("-o", "--set", dest="overrides", metavar="KEY=VALUE", action="append", default=[],
+                   help="override one config key, e.g. -o transport.zenoh.zenoh_config=router.json5")
+    g.add_argument("--listen", metavar="ENDPOINT", action="append", default=None,
+                   help="endpoint to listen on (repeatable; default tcp/127.0.0.1:7447)")
+    g.add_argument("--connect", metavar="ENDPOINT", action="append", default=None,
+                   help="another router to connect to (repeatable)")
+
+
+def run_router(args: argparse.Namespace) -> int:
+    from common.roleargs import config_from_args
+    from deploy.router import serve
+    from bus.transport import TransportError
+
+    if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds > 0):
+        raise _usage(f"--seconds {args.seconds!r}: must be a number > 0")
+    cfg = config_from_args(args)
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    if args.seconds is not None:
+        timer = threading.Timer(args.seconds, stop.set)
+        timer.daemon = True  # a SIGTERM before it fires must not wait for it
+        timer.start()
+
+    def ready(line: str) -> None:
+        print(line, flush=True)
+
+    try:
+        serve(cfg, stop, ready)
+    except TransportError as e:
+        raise _usage(str(e)) from None
+    finally:
+        stop.set()
+    return 0
+
+
+def run_certs(args: argparse.Namespace) -> int:
+    from deploy.certs import write_security_profile
+
+    try:
+        prof = write_security_profile(args.out, robot_ids=args.robot_id or [1], router_hosts=args.router_host or ["127.0.0.1"],
+                                      port=args.port, days=args.days, refer_dir=args.refer_dir)
+    except (ValueError, OSError) as e:
+        raise _usage(str(e)) from None
+    print(f"wrote CA, router and {len(prof.roles)} role certificates to {prof.out_dir}")
+    print(f"router:  redbot-hil router --config {prof.router_toml}")
+    for name, path in prof.roles.items():
+        role = name.rsplit("-", 1)[0]
+        if role in ("controller", "plant", "supervisor"):
+            print(f"{name}: redbot-hil {role} --config {path}")
+    return 0
+
+
+def run_health(args: argparse.Namespace) -> int:
+    from common.roleargs import config_from_args
+    from deploy.router import wait_status
+    from bus.transport import TransportError
+
+    if not (math.isfinite(args.timeout) and args.timeout > 0):
+        raise _usage(f"--timeout {args.timeout!r}: must be a number > 0")
+    cfg = config_from_args(args)
+    try:
+        ok = wait_status(cfg, args.role, args.timeout)
+    except TransportError as e:
+        print(f"redbot-hil health: {e}", file=sys.stderr)
+        return 1
+    print(f"{args.role}: {'healthy' if ok else 'no status within %g s' % args.timeout}")
+    return 0 if ok else 1
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("router", help="run a Zenoh router (multi-host deployments)",
+                       description="Zenoh router from zenoh-python with the project's settings; prints READY router.")
+    _session_args(p)
+    p.add_argument("--seconds", type=float, metavar="S", help="stop after S s (default: until SIGTERM)")
+    p.set_defaults(func=run_router)
+
+    p = sub.add_parser("certs", help="generate TLS certificates, passwords and the secured router/role profiles",
+                       description="Private CA, router and per-role certificates, user/password dictionary, "
+                                   "router access control (deploy/certs.py).")
+    p.add_argument("--out", required=True, metavar="DIR", help="directory to write (created, mode 0700)")
+    p.add_argument("--robot-id", type=int, action="append", metavar="N", help="robot id 1..15 (repeatable; default 1)")
+    p.add_argument("--router-host", action="append", metavar="HOST",
+                   help="address or name clients reach the router by (repeatable; first = listen; default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=7447, help="router TLS port (default 7447)")
+    p.add_argument("--days", type=int, default=365, help="certificate validity in days (default 365)")
+    p.add_argument("--refer-dir", metavar="DIR", help="directory the session files name (e.g. /certs in a container)")
+    p.set_defaults(func=run_certs)
+
+    p = sub.add_parser("health", help="exit 0 once a role's status frame arrives (container health check)",
+                       description="Health check by the status key redbot/<id>/status.")
+    _session_args(p)
+    p.add_argument("--role", required=True, choices=("controller", "plant", "supervisor", "router"))
+    p.add_argument("--robot-id", type=int, help="robot id 1..15")
+    p.add_argument("--zenoh-mode", choices=("peer", "client"), help="Zenoh session mode (default: the config's)")
+    p.add_argument("--timeout", type=float, default=5.0, metavar="S", help="wait at most S s (default 5)")
+    p.set_defaults(func=run_health)
