@@ -14,6 +14,9 @@ What it does, and why:
   instantiationToken, which the C side must compare at instantiate), FMU_FMI_VERSION (2 or 3);
 - copies `resources` into resources/ and zips the tree (sorted entries, fixed timestamps: the same inputs give the
   same archive).
+
+A model's C sources implement the model interface (fmu/include/model.h); `fmi_layer_sources` gives the shared FMI 2.0
+or 3.0 layer (fmu/src/) they are compiled with, and FMI_LAYER_INCLUDE its include directory.
 """
 from __future__ import annotations
 
@@ -35,6 +38,8 @@ Variability = Literal["constant", "fixed", "tunable", "discrete", "continuous"]
 VarType = Literal["Real", "Float64", "Integer", "Int32", "Boolean"]
 
 PLATFORM_DIR = {2: "linux64", 3: "x86_64-linux"}
+FMI_LAYER_INCLUDE = Path(__file__).resolve().parent / "include"
+_FMI_LAYER_SRC = Path(__file__).resolve().parent / "src"
 _TYPE_FMI = {  # canonical name -> (FMI 2 element, FMI 3 element)
     "Real": ("Real", "Float64"), "Float64": ("Real", "Float64"),
     "Integer": ("Integer", "Int32"), "Int32": ("Integer", "Int32"),
@@ -123,6 +128,18 @@ def fmi_include_dir() -> Path:
     if not (d / "fmi2Functions.h").is_file() or not (d / "fmi3Functions.h").is_file():
         raise BuildError(f"FMI headers not found in {str(d)!r} (fmpy installs them; reinstall fmpy)")
     return d
+
+
+def fmi_layer_sources(fmi_version: int) -> list[Path]:
+    """The shared FMI layer's C sources for one FMI version: the entry points and the instance they share."""
+    if fmi_version not in (2, 3):
+        raise BuildError(f"fmi_version = {fmi_version!r}: allowed 2 or 3")
+    return [_FMI_LAYER_SRC / "instance.c", _FMI_LAYER_SRC / f"fmi{fmi_version}Functions.c"]
+
+
+def fmi_layer_headers() -> list[Path]:
+    """The shared FMI layer's headers (the model interface among them), for `depends` and instantiation tokens."""
+    return sorted(FMI_LAYER_INCLUDE.glob("*.h"))
 
 
 def default_token(model_name: str, fmi_version: int, variables: Sequence[Variable], sources: Sequence[Path],

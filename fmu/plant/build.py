@@ -4,7 +4,8 @@
 
 One source of truth for the model data: the FMU's resources/redbot.xml is plant/models/redbot.xml itself, and the
 variant deletion tables of plant/model.py are written into a generated C header (variants.h), so the C side builds
-each variant the way plant.model.build_spec does (mjs_findElement + mjs_delete). The value references live in vr.h,
+each variant the way plant.model.build_spec does (mjs_findElement + mjs_delete). The model (plant_core.c, servo.c)
+implements fmu/include/model.h and is compiled with the shared FMI layer (fmu.build.fmi_layer_sources). The value references live in vr.h,
 which `plant_variables` parses. MuJoCo's shared library (from the mujoco wheel) goes beside the binary ($ORIGIN).
 Start values of calibration, servo parameters, root and physics step come from a common.config.Config (default config
 if None), so the FMU's defaults are the plant process's defaults.
@@ -15,12 +16,11 @@ import re
 import tempfile
 from pathlib import Path
 
-from fmu.build import BuildError, Variable, build_fmu
+from fmu.build import FMI_LAYER_INCLUDE, BuildError, Variable, build_fmu, fmi_layer_headers, fmi_layer_sources
 
 HERE = Path(__file__).resolve().parent
 MODEL_NAME = "RedBotPlant"
 C_SOURCES = ("servo.c", "plant_core.c")
-FMI_SOURCE = {2: "fmi2_plant.c", 3: "fmi3_plant.c"}
 DEFAULT_STEP_S = 0.02      # one command period at the default 50 Hz command rate
 DEFAULT_STOP_S = 5.0
 
@@ -178,11 +178,11 @@ def build_plant_fmu(out_dir: Path, fmi_version: int = 2, config=None, fmu_name: 
     include, lib = mujoco_paths()
     with tempfile.TemporaryDirectory(prefix="redbot-plant-gen-") as gen:
         (Path(gen) / "variants.h").write_text(variants_header())
-        sources = [HERE / s for s in (*C_SOURCES, FMI_SOURCE[fmi_version])]
+        sources = [*fmi_layer_sources(fmi_version), *(HERE / s for s in C_SOURCES)]
         return build_fmu(
             MODEL_NAME, sources, plant_variables(fmi_version, config), fmi_version, Path(out_dir),
-            resources={MODEL_PATH.name: MODEL_PATH}, libraries=[lib], include_dirs=[HERE, Path(gen), include],
+            resources={MODEL_PATH.name: MODEL_PATH}, libraries=[lib], include_dirs=[FMI_LAYER_INCLUDE, HERE, Path(gen), include],
             default_step_s=DEFAULT_STEP_S, default_stop_s=DEFAULT_STOP_S, fmu_name=fmu_name,
             description="RedBot planar hobby-servo biped: MuJoCo physics and servo model (redbot-hil)",
-            depends=[HERE / "vr.h", HERE / "servo.h", HERE / "plant_core.h", Path(gen) / "variants.h"],
+            depends=[HERE / "vr.h", HERE / "servo.h", Path(gen) / "variants.h", *fmi_layer_headers()],
         )

@@ -1,29 +1,58 @@
-/* RedBot plant core: see plant_core.h. */
-#include "plant_core.h"
-
+/* RedBotPlant's model (the model interface of fmu/include/model.h): C twin of plant/mujoco_plant.py, with the
+ * MuJoCo model built as plant/model.py builds it.
+ *
+ * The MJCF is resources/redbot.xml (the same file the Python plant reads); the variant's elements are deleted
+ * (tables in the generated variants.h, written from plant/model.py at build time), the torso is held at
+ * boom_pitch_rad for the boom root, the physics step is set, then the spec is compiled. The servo model is servo.c.
+ * Each physics step is servo_step -> ctrl and actuator power -> mj_step. Bad values are refused before they reach
+ * the model, each with a logged reason. Value references: vr.h.
+ */
 #include <math.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
+#include <mujoco/mujoco.h>
+
+#include "model.h"
+#include "servo.h"
 #include "variants.h" /* generated at build time from plant/model.py (fmu/plant/build.py) */
+#include "vr.h"
+
+struct Model {
+    /* parameters */
+    double physics_dt_s;
+    int root;               /* 0 boom, 1 planar */
+    int ankles_driven;
+    ServoParams sp;
+    ServoCal cal[N_SERVO_VARS];
+    int command_mode;       /* 0 held, 1 counted */
+    /* inputs */
+    double pulse_us[N_SERVO_VARS];
+    int enabled[N_SERVO_VARS];
+    int command_seq, last_seq, force_safe;
+    long long inputs_rejected;
+    /* model */
+    char resource_dir[4096];
+    mjModel *m;
+    mjData *d;
+    ServoArray *servos;
+    int n_servo;
+    int slot_of[N_SERVO_VARS];  /* model servo i -> variable slot */
+    int servo_of[N_SERVO_VARS]; /* variable slot -> model servo index or -1 */
+    int act[N_SERVO_VARS], qadr[N_SERVO_VARS], dadr[N_SERVO_VARS], bit[N_SERVO_VARS];
+    int torso, hip_site, floor_geom, feet[2];
+    long long steps;
+    double x0_m, start_time_s;
+    int bad_qacc_seen;
+    const ModelLogger *log;
+};
 
 static const char *const SLOT_NAMES[N_SERVO_VARS] = {SERVO_NAMES};
 
-void core_logf(PlantCore *c, int status, const char *category, const char *fmt, ...) {
-    if (c->log == NULL || (status == CORE_OK && !c->debug)) return;
-    char msg[1024];
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(msg, sizeof msg, fmt, ap);
-    va_end(ap);
-    c->log(c->log_env, status, category, msg);
-}
+#define ERR(c, ...) model_error((c)->log, __VA_ARGS__)
 
-#define ERR(c, ...) (core_logf((c), CORE_ERROR, "logStatusError", __VA_ARGS__), CORE_ERROR)
-
-static void set_defaults(PlantCore *c) {
+static void set_defaults(Model *c) {
     c->physics_dt_s = 0.001;
     c->root = 0;
     c->ankles_driven = 0;
@@ -41,15 +70,7 @@ static void set_defaults(PlantCore *c) {
     c->start_time_s = 0.0;
 }
 
-void core_init(PlantCore *c, const char *resource_dir, core_log_fn log, void *log_env) {
-    memset(c, 0, sizeof(*c));
-    c->log = log;
-    c->log_env = log_env;
-    if (resource_dir) snprintf(c->resource_dir, sizeof c->resource_dir, "%s", resource_dir);
-    set_defaults(c);
-}
-
-static void free_model(PlantCore *c) {
+static void free_model(Model *c) {
     if (c->d) mj_deleteData(c->d);
     if (c->m) mj_deleteModel(c->m);
     free(c->servos);
@@ -58,21 +79,42 @@ static void free_model(PlantCore *c) {
     c->servos = NULL;
 }
 
-void core_free(PlantCore *c) { free_model(c); }
-
-void core_reset(PlantCore *c) {
-    free_model(c);
+Model *model_create(const char *resource_dir, const ModelLogger *log) {
+    if (resource_dir == NULL) {
+        model_error(log, "the resource location is not a local directory (FMI 2: it must be a file: URI)");
+        return NULL;
+    }
+    Model *c = calloc(1, sizeof(Model));
+    if (c == NULL) {
+        model_error(log, "out of memory");
+        return NULL;
+    }
+    c->log = log;
+    snprintf(c->resource_dir, sizeof c->resource_dir, "%s", resource_dir);
     set_defaults(c);
+    return c;
 }
 
-int core_loaded(const PlantCore *c) { return c->m != NULL; }
+void model_free(Model *c) {
+    if (c == NULL) return;
+    free_model(c);
+    free(c);
+}
 
-static void gather_measured(const PlantCore *c, double *q) {
+ModelStatus model_reset(Model *c) {
+    free_model(c);
+    set_defaults(c);
+    return MODEL_OK;
+}
+
+static int loaded(const Model *c) { return c->m != NULL; }
+
+static void gather_measured(const Model *c, double *q) {
     for (int i = 0; i < c->n_servo; i++) q[i] = c->d->qpos[c->qadr[i]];
 }
 
 /* An unpowered (limp) servo's actuator group is disabled: no torque at all. */
-static void apply_power_and_ctrl(PlantCore *c) {
+static void apply_power_and_ctrl(Model *c) {
     int mask = 0;
     for (int i = 0; i < c->n_servo; i++) {
         c->d->ctrl[c->act[i]] = c->servos->setpoint_rad[i];
@@ -81,7 +123,7 @@ static void apply_power_and_ctrl(PlantCore *c) {
     c->m->opt.disableactuator = mask;
 }
 
-static int delete_elements(PlantCore *c, mjSpec *spec, const VariantDeletion *table, int n, const char *path) {
+static ModelStatus delete_elements(Model *c, mjSpec *spec, const VariantDeletion *table, int n, const char *path) {
     for (int i = 0; i < n; i++) {
         mjsElement *e = mjs_findElement(spec, table[i].type, table[i].name);
         if (e == NULL)
@@ -89,16 +131,17 @@ static int delete_elements(PlantCore *c, mjSpec *spec, const VariantDeletion *ta
                        table[i].kind, table[i].name, c->root ? "planar" : "boom", c->ankles_driven);
         if (mjs_delete(spec, e) != 0) return ERR(c, "MJCF '%s': cannot delete %s '%s'", path, table[i].kind, table[i].name);
     }
-    return CORE_OK;
+    return MODEL_OK;
 }
 
-static int find_id(PlantCore *c, mjtObj type, const char *kind, const char *name, const char *path, int *out) {
+static ModelStatus find_id(Model *c, mjtObj type, const char *kind, const char *name, const char *path, int *out) {
     *out = mj_name2id(c->m, type, name);
     if (*out < 0) return ERR(c, "MJCF '%s' has no %s named '%s'", path, kind, name);
-    return CORE_OK;
+    return MODEL_OK;
 }
 
-int core_load(PlantCore *c) {
+/* Build the model and servos from the parameters and reset to the start time. */
+static ModelStatus load(Model *c) {
     char path[4200], err[1024] = "";
     char reason[512];
     free_model(c);
@@ -115,12 +158,12 @@ int core_load(PlantCore *c) {
     fclose(f);
     mjSpec *spec = mj_parseXML(path, NULL, err, (int)sizeof err);
     if (spec == NULL) return ERR(c, "cannot load MJCF '%s': %s", path, err);
-    int rc = CORE_OK;
+    ModelStatus rc = MODEL_OK;
     if (c->root == 0) rc = delete_elements(c, spec, DELETE_FOR_BOOM, N_DELETE_FOR_BOOM, path);
     else rc = delete_elements(c, spec, DELETE_FOR_PLANAR, N_DELETE_FOR_PLANAR, path);
-    if (rc == CORE_OK && !c->ankles_driven)
+    if (rc == MODEL_OK && !c->ankles_driven)
         rc = delete_elements(c, spec, DELETE_FOR_LOCKED_ANKLES, N_DELETE_FOR_LOCKED_ANKLES, path);
-    if (rc == CORE_OK && c->root == 0) {
+    if (rc == MODEL_OK && c->root == 0) {
         mjsElement *e = mjs_findElement(spec, mjOBJ_NUMERIC, BOOM_PITCH_NUMERIC);
         mjsNumeric *num = e ? mjs_asNumeric(e) : NULL;
         int size = 0;
@@ -138,13 +181,13 @@ int core_load(PlantCore *c) {
             torso->quat[3] = 0.0;
         }
     }
-    if (rc == CORE_OK) {
+    if (rc == MODEL_OK) {
         spec->option.timestep = c->physics_dt_s;
         c->m = mj_compile(spec, NULL);
         if (c->m == NULL) rc = ERR(c, "cannot compile MJCF '%s': %s", path, mjs_getError(spec));
     }
     mj_deleteSpec(spec);
-    if (rc != CORE_OK) return rc;
+    if (rc != MODEL_OK) return rc;
     c->d = mj_makeData(c->m);
     c->servos = calloc(1, sizeof(ServoArray));
     if (c->d == NULL || c->servos == NULL) {
@@ -158,10 +201,10 @@ int core_load(PlantCore *c) {
     ServoCal cal[N_SERVO_VARS];
     for (int i = 0; i < n; i++) {
         int a, jnt;
-        if (find_id(c, mjOBJ_ACTUATOR, cat, SLOT_NAMES[i], path, &a) != CORE_OK ||
-            find_id(c, mjOBJ_JOINT, "joint", SLOT_NAMES[i], path, &jnt) != CORE_OK) {
+        if (find_id(c, mjOBJ_ACTUATOR, cat, SLOT_NAMES[i], path, &a) != MODEL_OK ||
+            find_id(c, mjOBJ_JOINT, "joint", SLOT_NAMES[i], path, &jnt) != MODEL_OK) {
             free_model(c);
-            return CORE_ERROR;
+            return MODEL_ERROR;
         }
         c->slot_of[i] = i;
         c->servo_of[i] = i;
@@ -171,13 +214,13 @@ int core_load(PlantCore *c) {
         c->bit[i] = 1 << c->m->actuator_group[a];
         cal[i] = c->cal[i];
     }
-    if (find_id(c, mjOBJ_BODY, "body", TORSO_BODY, path, &c->torso) != CORE_OK ||
-        find_id(c, mjOBJ_SITE, "site", HIP_SITE, path, &c->hip_site) != CORE_OK ||
-        find_id(c, mjOBJ_GEOM, "geom", FLOOR_GEOM, path, &c->floor_geom) != CORE_OK ||
-        find_id(c, mjOBJ_GEOM, "geom", FOOT_GEOMS[0], path, &c->feet[0]) != CORE_OK ||
-        find_id(c, mjOBJ_GEOM, "geom", FOOT_GEOMS[1], path, &c->feet[1]) != CORE_OK) {
+    if (find_id(c, mjOBJ_BODY, "body", TORSO_BODY, path, &c->torso) != MODEL_OK ||
+        find_id(c, mjOBJ_SITE, "site", HIP_SITE, path, &c->hip_site) != MODEL_OK ||
+        find_id(c, mjOBJ_GEOM, "geom", FLOOR_GEOM, path, &c->floor_geom) != MODEL_OK ||
+        find_id(c, mjOBJ_GEOM, "geom", FOOT_GEOMS[0], path, &c->feet[0]) != MODEL_OK ||
+        find_id(c, mjOBJ_GEOM, "geom", FOOT_GEOMS[1], path, &c->feet[1]) != MODEL_OK) {
         free_model(c);
-        return CORE_ERROR;
+        return MODEL_ERROR;
     }
     /* the Python plant's reset(): initial pose, forward kinematics, servos without pulse */
     mj_resetData(c->m, c->d);
@@ -190,15 +233,15 @@ int core_load(PlantCore *c) {
     apply_power_and_ctrl(c);
     c->last_seq = c->command_seq;
     c->bad_qacc_seen = 0;
-    core_logf(c, CORE_OK, "logEvents", "model '%s' loaded: root %s, %d servos, physics step %g s", path,
+    model_log(c->log, MODEL_OK, "logEvents", "model '%s' loaded: root %s, %d servos, physics step %g s", path,
               c->root ? "planar" : "boom", n, c->physics_dt_s);
-    return CORE_OK;
+    return MODEL_OK;
 }
 
-static double plant_time(const PlantCore *c) { return (double)c->steps * c->physics_dt_s; }
+static double plant_time(const Model *c) { return (double)c->steps * c->physics_dt_s; }
 
-int core_do_step(PlantCore *c, double t_s, double h_s) {
-    if (!core_loaded(c)) return ERR(c, "doStep: the model is not loaded (initialization failed or not done)");
+ModelStatus model_do_step(Model *c, double t_s, double h_s) {
+    if (!loaded(c)) return ERR(c, "doStep: the model is not loaded (initialization failed or not done)");
     double dt = c->physics_dt_s;
     double ratio = h_s / dt;
     double k = isfinite(ratio) ? nearbyint(ratio) : 0.0;
@@ -234,13 +277,27 @@ int core_do_step(PlantCore *c, double t_s, double h_s) {
     int bad = c->d->warning[mjWARN_BADQACC].number;
     if (bad > c->bad_qacc_seen) {
         c->bad_qacc_seen = bad;
-        core_logf(c, CORE_WARNING, "logStatusWarning", "MuJoCo reset the simulation after an unstable step (bad qacc) at t = %g s", now);
-        return CORE_WARNING;
+        model_log(c->log, MODEL_WARNING, "logStatusWarning", "MuJoCo reset the simulation after an unstable step (bad qacc) at t = %g s", now);
+        return MODEL_WARNING;
     }
-    return CORE_OK;
+    return MODEL_OK;
 }
 
-static int contact(const PlantCore *c, int foot) {
+ModelStatus model_enter_initialization(Model *c, double start_time_s) {
+    c->start_time_s = start_time_s;
+    return MODEL_OK;
+}
+
+ModelStatus model_exit_initialization(Model *c) { return loaded(c) ? MODEL_OK : load(c); }
+
+/* Outputs asked for during initialization: build the model now (rebuilt if a parameter changes afterwards). */
+void model_update_initial_outputs(Model *c) {
+    if (!loaded(c)) load(c);
+}
+
+double model_time(const Model *c) { return c->start_time_s + (loaded(c) ? plant_time(c) : 0.0); }
+
+static int contact(const Model *c, int foot) {
     for (int i = 0; i < c->d->ncon; i++) {
         const int *g = c->d->contact[i].geom;
         if ((g[0] == c->floor_geom && g[1] == c->feet[foot]) || (g[1] == c->floor_geom && g[0] == c->feet[foot])) return 1;
@@ -250,31 +307,31 @@ static int contact(const PlantCore *c, int foot) {
 
 #define IN_SLOT(vr, base) ((vr) >= (base) && (vr) < (base) + N_SERVO_VARS)
 
-static int need_model(PlantCore *c, unsigned vr) {
-    if (core_loaded(c)) return CORE_OK;
+static ModelStatus need_model(Model *c, ValueReference vr) {
+    if (loaded(c)) return MODEL_OK;
     return ERR(c, "value reference %u: outputs are available once the model is initialized", vr);
 }
 
-int core_get_real(PlantCore *c, unsigned vr, double *v) {
-    if (vr == VR_TIME) { *v = c->start_time_s + (core_loaded(c) ? plant_time(c) : 0.0); return CORE_OK; }
-    if (IN_SLOT(vr, VR_PULSE_US)) { *v = c->pulse_us[vr - VR_PULSE_US]; return CORE_OK; }
-    if (IN_SLOT(vr, VR_CENTRE_US)) { *v = c->cal[vr - VR_CENTRE_US].centre_us; return CORE_OK; }
-    if (IN_SLOT(vr, VR_US_PER_DEG)) { *v = c->cal[vr - VR_US_PER_DEG].us_per_deg; return CORE_OK; }
-    if (IN_SLOT(vr, VR_MIN_US)) { *v = c->cal[vr - VR_MIN_US].min_us; return CORE_OK; }
-    if (IN_SLOT(vr, VR_MAX_US)) { *v = c->cal[vr - VR_MAX_US].max_us; return CORE_OK; }
+ModelStatus model_get_float64(Model *c, ValueReference vr, double *v) {
+    if (vr == VR_TIME) { *v = model_time(c); return MODEL_OK; }
+    if (IN_SLOT(vr, VR_PULSE_US)) { *v = c->pulse_us[vr - VR_PULSE_US]; return MODEL_OK; }
+    if (IN_SLOT(vr, VR_CENTRE_US)) { *v = c->cal[vr - VR_CENTRE_US].centre_us; return MODEL_OK; }
+    if (IN_SLOT(vr, VR_US_PER_DEG)) { *v = c->cal[vr - VR_US_PER_DEG].us_per_deg; return MODEL_OK; }
+    if (IN_SLOT(vr, VR_MIN_US)) { *v = c->cal[vr - VR_MIN_US].min_us; return MODEL_OK; }
+    if (IN_SLOT(vr, VR_MAX_US)) { *v = c->cal[vr - VR_MAX_US].max_us; return MODEL_OK; }
     switch (vr) {
-    case VR_PHYSICS_DT_S: *v = c->physics_dt_s; return CORE_OK;
-    case VR_PWM_HZ: *v = c->sp.pwm_hz; return CORE_OK;
-    case VR_SPEED_RAD_S: *v = c->sp.speed_rad_s; return CORE_OK;
-    case VR_DEADBAND_US: *v = c->sp.deadband_us; return CORE_OK;
-    case VR_DELAY_S: *v = c->sp.delay_s; return CORE_OK;
-    case VR_TIMEOUT_S: *v = c->sp.timeout_s; return CORE_OK;
+    case VR_PHYSICS_DT_S: *v = c->physics_dt_s; return MODEL_OK;
+    case VR_PWM_HZ: *v = c->sp.pwm_hz; return MODEL_OK;
+    case VR_SPEED_RAD_S: *v = c->sp.speed_rad_s; return MODEL_OK;
+    case VR_DEADBAND_US: *v = c->sp.deadband_us; return MODEL_OK;
+    case VR_DELAY_S: *v = c->sp.delay_s; return MODEL_OK;
+    case VR_TIMEOUT_S: *v = c->sp.timeout_s; return MODEL_OK;
     default: break;
     }
     int is_output = IN_SLOT(vr, VR_ANGLE_RAD) || IN_SLOT(vr, VR_VELOCITY_RAD_S) || vr == VR_TORSO_HEIGHT_M ||
                     vr == VR_TORSO_PITCH_RAD || vr == VR_X_M;
     if (!is_output) return ERR(c, "getReal/getFloat64: unknown value reference %u", vr);
-    if (need_model(c, vr) != CORE_OK) return CORE_ERROR;
+    if (need_model(c, vr) != MODEL_OK) return MODEL_ERROR;
     if (IN_SLOT(vr, VR_ANGLE_RAD)) {
         int i = c->servo_of[vr - VR_ANGLE_RAD];
         *v = i < 0 ? 0.0 : c->d->qpos[c->qadr[i]];
@@ -289,21 +346,21 @@ int core_get_real(PlantCore *c, unsigned vr, double *v) {
     } else {
         *v = c->d->site_xpos[3 * c->hip_site + 0] - c->x0_m;
     }
-    return CORE_OK;
+    return MODEL_OK;
 }
 
-static int param_locked(PlantCore *c, unsigned vr, int can_set_params) {
-    if (can_set_params) return 0;
-    core_logf(c, CORE_ERROR, "logStatusError", "value reference %u is a fixed parameter: it can only be set before the end of initialization", vr);
+static int param_locked(Model *c, ValueReference vr, ModelPhase phase) {
+    if (phase == PHASE_INSTANTIATED || phase == PHASE_INITIALIZATION) return 0;
+    model_log(c->log, MODEL_ERROR, "logStatusError", "value reference %u is a fixed parameter: it can only be set before the end of initialization", vr);
     return 1;
 }
 
 /* A fixed parameter changed during initialization after the model was built early: rebuild at exitInit. */
-static void params_changed(PlantCore *c) {
-    if (core_loaded(c)) free_model(c);
+static void params_changed(Model *c) {
+    if (loaded(c)) free_model(c);
 }
 
-int core_set_real(PlantCore *c, unsigned vr, double v, int can_set_params) {
+ModelStatus model_set_float64(Model *c, ValueReference vr, double v, ModelPhase phase) {
     if (IN_SLOT(vr, VR_PULSE_US)) {
         int j = vr - VR_PULSE_US;
         if (!isfinite(v) || v < c->cal[j].min_us || v > c->cal[j].max_us) {
@@ -312,13 +369,13 @@ int core_set_real(PlantCore *c, unsigned vr, double v, int can_set_params) {
                        SLOT_NAMES[j], v, c->cal[j].min_us, c->cal[j].max_us);
         }
         c->pulse_us[j] = v;
-        return CORE_OK;
+        return MODEL_OK;
     }
     int is_param = IN_SLOT(vr, VR_CENTRE_US) || IN_SLOT(vr, VR_US_PER_DEG) || IN_SLOT(vr, VR_MIN_US) ||
                    IN_SLOT(vr, VR_MAX_US) || vr == VR_PHYSICS_DT_S || vr == VR_PWM_HZ || vr == VR_SPEED_RAD_S ||
                    vr == VR_DEADBAND_US || vr == VR_DELAY_S || vr == VR_TIMEOUT_S;
     if (!is_param) return ERR(c, "setReal/setFloat64: value reference %u is not a Real input or parameter", vr);
-    if (param_locked(c, vr, can_set_params)) return CORE_ERROR;
+    if (param_locked(c, vr, phase)) return MODEL_ERROR;
     if (!isfinite(v)) {
         c->inputs_rejected++;
         return ERR(c, "value reference %u: %g rejected: parameters must be finite", vr, v);
@@ -334,23 +391,23 @@ int core_set_real(PlantCore *c, unsigned vr, double v, int can_set_params) {
     else if (vr == VR_DEADBAND_US) c->sp.deadband_us = v;
     else if (vr == VR_DELAY_S) c->sp.delay_s = v;
     else c->sp.timeout_s = v;
-    return CORE_OK;
+    return MODEL_OK;
 }
 
-int core_get_int(PlantCore *c, unsigned vr, int *v) {
-    if (IN_SLOT(vr, VR_SIGN)) { *v = (int)c->cal[vr - VR_SIGN].sign; return CORE_OK; }
+ModelStatus model_get_int32(Model *c, ValueReference vr, int32_t *v) {
+    if (IN_SLOT(vr, VR_SIGN)) { *v = (int)c->cal[vr - VR_SIGN].sign; return MODEL_OK; }
     switch (vr) {
-    case VR_COMMAND_SEQ: *v = c->command_seq; return CORE_OK;
-    case VR_FORCE_SAFE: *v = c->force_safe; return CORE_OK;
-    case VR_ROOT: *v = c->root; return CORE_OK;
-    case VR_SAFE_STATE: *v = c->sp.safe_state; return CORE_OK;
-    case VR_QUEUE_LEN: *v = c->sp.queue_len; return CORE_OK;
-    case VR_COMMAND_MODE: *v = c->command_mode; return CORE_OK;
-    case VR_INPUTS_REJECTED: *v = (int)(c->inputs_rejected > 2147483647LL ? 2147483647LL : c->inputs_rejected); return CORE_OK;
+    case VR_COMMAND_SEQ: *v = c->command_seq; return MODEL_OK;
+    case VR_FORCE_SAFE: *v = c->force_safe; return MODEL_OK;
+    case VR_ROOT: *v = c->root; return MODEL_OK;
+    case VR_SAFE_STATE: *v = c->sp.safe_state; return MODEL_OK;
+    case VR_QUEUE_LEN: *v = c->sp.queue_len; return MODEL_OK;
+    case VR_COMMAND_MODE: *v = c->command_mode; return MODEL_OK;
+    case VR_INPUTS_REJECTED: *v = (int)(c->inputs_rejected > 2147483647LL ? 2147483647LL : c->inputs_rejected); return MODEL_OK;
     default: break;
     }
     if (!IN_SLOT(vr, VR_STATUS) && vr != VR_PULSES_REJECTED) return ERR(c, "getInteger/getInt32: unknown value reference %u", vr);
-    if (need_model(c, vr) != CORE_OK) return CORE_ERROR;
+    if (need_model(c, vr) != MODEL_OK) return MODEL_ERROR;
     if (vr == VR_PULSES_REJECTED) {
         long long r = servo_rejected_total(c->servos);
         *v = (int)(r > 2147483647LL ? 2147483647LL : r);
@@ -358,19 +415,19 @@ int core_get_int(PlantCore *c, unsigned vr, int *v) {
         int i = c->servo_of[vr - VR_STATUS];
         *v = i < 0 ? SERVO_LIMP : c->servos->status[i];
     }
-    return CORE_OK;
+    return MODEL_OK;
 }
 
-int core_set_int(PlantCore *c, unsigned vr, int v, int can_set_params) {
-    if (vr == VR_COMMAND_SEQ) { c->command_seq = v; return CORE_OK; }
+ModelStatus model_set_int32(Model *c, ValueReference vr, int32_t v, ModelPhase phase) {
+    if (vr == VR_COMMAND_SEQ) { c->command_seq = v; return MODEL_OK; }
     if (vr == VR_FORCE_SAFE) {
         if (v < 0 || v > 2) { c->inputs_rejected++; return ERR(c, "force_safe = %d rejected: allowed 0 (none), 1 (safe state), 2 (limp)", v); }
         c->force_safe = v;
-        return CORE_OK;
+        return MODEL_OK;
     }
     int is_param = IN_SLOT(vr, VR_SIGN) || vr == VR_ROOT || vr == VR_SAFE_STATE || vr == VR_QUEUE_LEN || vr == VR_COMMAND_MODE;
     if (!is_param) return ERR(c, "setInteger/setInt32: value reference %u is not an Integer input or parameter", vr);
-    if (param_locked(c, vr, can_set_params)) return CORE_ERROR;
+    if (param_locked(c, vr, phase)) return MODEL_ERROR;
     const char *bad = NULL;
     if (IN_SLOT(vr, VR_SIGN) && v != 1 && v != -1) bad = "sign: allowed 1 or -1";
     if (vr == VR_ROOT && v != 0 && v != 1) bad = "root: allowed 0 (boom), 1 (planar)";
@@ -384,23 +441,23 @@ int core_set_int(PlantCore *c, unsigned vr, int v, int can_set_params) {
     else if (vr == VR_SAFE_STATE) c->sp.safe_state = v;
     else if (vr == VR_QUEUE_LEN) c->sp.queue_len = v;
     else c->command_mode = v;
-    return CORE_OK;
+    return MODEL_OK;
 }
 
-int core_get_bool(PlantCore *c, unsigned vr, int *v) {
-    if (IN_SLOT(vr, VR_ENABLED)) { *v = c->enabled[vr - VR_ENABLED]; return CORE_OK; }
-    if (vr == VR_ANKLES_DRIVEN) { *v = c->ankles_driven; return CORE_OK; }
+ModelStatus model_get_boolean(Model *c, ValueReference vr, bool *v) {
+    if (IN_SLOT(vr, VR_ENABLED)) { *v = c->enabled[vr - VR_ENABLED]; return MODEL_OK; }
+    if (vr == VR_ANKLES_DRIVEN) { *v = c->ankles_driven; return MODEL_OK; }
     if (vr != VR_CONTACT_LEFT && vr != VR_CONTACT_RIGHT) return ERR(c, "getBoolean: unknown value reference %u", vr);
-    if (need_model(c, vr) != CORE_OK) return CORE_ERROR;
+    if (need_model(c, vr) != MODEL_OK) return MODEL_ERROR;
     *v = contact(c, vr == VR_CONTACT_LEFT ? 0 : 1);
-    return CORE_OK;
+    return MODEL_OK;
 }
 
-int core_set_bool(PlantCore *c, unsigned vr, int v, int can_set_params) {
-    if (IN_SLOT(vr, VR_ENABLED)) { c->enabled[vr - VR_ENABLED] = v != 0; return CORE_OK; }
+ModelStatus model_set_boolean(Model *c, ValueReference vr, bool v, ModelPhase phase) {
+    if (IN_SLOT(vr, VR_ENABLED)) { c->enabled[vr - VR_ENABLED] = v != 0; return MODEL_OK; }
     if (vr != VR_ANKLES_DRIVEN) return ERR(c, "setBoolean: value reference %u is not a Boolean input or parameter", vr);
-    if (param_locked(c, vr, can_set_params)) return CORE_ERROR;
+    if (param_locked(c, vr, phase)) return MODEL_ERROR;
     params_changed(c);
     c->ankles_driven = v != 0;
-    return CORE_OK;
+    return MODEL_OK;
 }
