@@ -271,7 +271,7 @@ def test_calls_out_of_order_and_bad_values_are_errors_with_messages(cpg_fmus, ve
     s = Slave(cpg_fmus[version])
     with pytest.raises(Exception):
         s.step(0.0, 0.001)                 # before initialisation
-    assert "not allowed in state 'instantiated'" in s.log.errors()[-1]
+    assert "not allowed in state instantiated" in s.log.errors()[-1]
     s.init()
     with pytest.raises(Exception):
         s.set_real({"osc.tau": float("nan")})

@@ -6,9 +6,9 @@ The parameter file (controller/spiking/params.py; default: the bundled controlle
 the network's shape, which is compiled into a generated header (cpg_model.h: neurons, edges in the CSR order
 of controller/spiking/ifa.py, joints, value references, start values); its values become the FMU's parameters, so an
 importer may change any gene, the simulation constants, the servo map and the servo calibrations (default
-common.config.ServoCalibration per servo) before initialisation without rebuilding. The C core (cpg_core.c) is a
-port of controller/spiking/ifa.py's per-network step and of the controller's servo mapping; fmi2.c / fmi3.c are the
-entry points. fmu.build.build_fmu compiles and zips (docs/fmu-cpg.md lists the variables).
+common.config.ServoCalibration per servo) before initialisation without rebuilding. The model (cpg_core.c, a C twin of
+controller/spiking/ifa.py's per-network step and of the controller's servo mapping) implements fmu/include/model.h and is
+compiled with the shared FMI layer; fmu.build.build_fmu compiles and zips (docs/fmu-cpg.md lists the variables).
 """
 from __future__ import annotations
 
@@ -24,12 +24,12 @@ from common.config import ServoCalibration
 from controller.spiking import ifa
 from controller.spiking.network import GENE_PARAMS
 from controller.spiking.params import NetworkParams, bundled_params_path, load_params
-from fmu.build import BuildError, Variable, build_fmu, default_token
+from fmu.build import (FMI_LAYER_INCLUDE, BuildError, Variable, build_fmu, default_token, fmi_layer_headers,
+                       fmi_layer_sources)
 
 MODEL_NAME = "SpikingCPG"
 SRC_DIR = Path(__file__).resolve().parent
 CORE_SOURCES = ("cpg_core.c",)
-ENTRY_SOURCES = {2: "fmi2.c", 3: "fmi3.c"}
 _GENE_RULE = {"tau": 1, "v_thresh": 1, "b": 2, "ginc": 2}   # 1: > 0, 2: >= 0 (as controller/spiking/params.py)
 
 
@@ -210,13 +210,14 @@ def build_cpg_fmu(params_path_or_obj=None, fmi_version: int = 2, out_dir: str | 
     header = model_header(params, variables, lay)
     if fmi_version == 2:  # optional in FMI 2, and FMI Library (libcosim) logs an error for it; VR 0 stays time
         variables = [v for v in variables if v.causality != "independent"]
-    sources = [SRC_DIR / s for s in CORE_SOURCES] + [SRC_DIR / ENTRY_SOURCES[fmi_version]]
+    sources = [*fmi_layer_sources(fmi_version), *(SRC_DIR / s for s in CORE_SOURCES)]
     params_json = json.dumps(params.to_dict(), indent=1).encode()
-    token = default_token(MODEL_NAME, fmi_version, variables, sources, [header.encode(), params_json])
+    token = default_token(MODEL_NAME, fmi_version, variables, sources,
+                          [header.encode(), params_json, *(h.read_bytes() for h in fmi_layer_headers())])
     with tempfile.TemporaryDirectory(prefix="spikingcpg-") as tmp:
         (Path(tmp) / "cpg_model.h").write_text(header)
         (Path(tmp) / "params.json").write_bytes(params_json)
         return build_fmu(MODEL_NAME, sources, variables, fmi_version, Path(out_dir), instantiation_token=token,
-                         resources={"params.json": Path(tmp) / "params.json"}, include_dirs=[Path(tmp), SRC_DIR],
+                         resources={"params.json": Path(tmp) / "params.json"}, include_dirs=[Path(tmp), SRC_DIR, FMI_LAYER_INCLUDE],
                          cflags=["-ffp-contract=off"], default_step_s=params.dt_s * 20, default_stop_s=10.0,
                          description=f"Spiking CPG (IFA network, topology {params.topology.name!r}) -> servo pulses")
