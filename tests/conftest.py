@@ -36,3 +36,17 @@ def plant_fmu_builder(tmp_path_factory):
 def plant_fmu(request, tmp_path_factory) -> tuple[int, Path]:
     """(FMI version, path) of the plant FMU, for the FMU test modules."""
     return request.param, build_plant_fmu_once(tmp_path_factory, request.param)
+
+
+@pytest.fixture(scope="session")
+def fmu2(plant_fmu_builder) -> Path:
+    """RedBotPlant.fmu for FMI 2.0."""
+    return plant_fmu_builder(2)
+
+
+@pytest.fixture(scope="session")
+def cpg_fmus(tmp_path_factory) -> dict[int, Path]:
+    """{2: path, 3: path} of SpikingCPG.fmu built from the bundled parameters, once per test session."""
+    from fmu.cpg.build import build_cpg_fmu
+
+    return {v: build_cpg_fmu(None, v, tmp_path_factory.mktemp(f"cpg{v}")) for v in (2, 3)}

@@ -132,16 +132,9 @@ def run_master(master: str, fmus: dict[str, Path], seconds: float, read: list[st
 
 
 @pytest.fixture(scope="session")
-def fmus(tmp_path_factory):
-    """{("cpg"|"plant", 2|3): path}, built with the project's builders (system gcc)."""
-    from fmu.cpg.build import build_cpg_fmu
-    from fmu.plant.build import build_plant_fmu
-
-    out = {}
-    for v in (2, 3):
-        out["cpg", v] = build_cpg_fmu(None, v, tmp_path_factory.mktemp(f"cpg{v}"))
-        out["plant", v] = build_plant_fmu(tmp_path_factory.mktemp(f"plant{v}"), v)
-    return out
+def fmus(cpg_fmus, plant_fmu_builder):
+    """{("cpg"|"plant", 2|3): path}, the session's builds (tests/conftest.py)."""
+    return {**{("cpg", v): cpg_fmus[v] for v in (2, 3)}, **{("plant", v): plant_fmu_builder(v) for v in (2, 3)}}
 
 
 @pytest.fixture(scope="session")
