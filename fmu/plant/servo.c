@@ -1,4 +1,4 @@
-/* Hobby-servo array model: see servo.h and plant/servo.py (the reference; same names, same order of operations). */
+/* Hobby-servo array model: C twin of plant/servo.py (same names, same order of operations); see servo.h. */
 #include "servo.h"
 
 #include <math.h>

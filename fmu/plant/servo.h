@@ -1,5 +1,5 @@
-/* Hobby-servo array model in C: a line-by-line port of plant/servo.py (ServoArray), cross-checked against it step
- * by step by tests/test_fmu_plant_build.py. Fixed-size arrays, no allocation per step.
+/* Hobby-servo array model: C twin of plant/servo.py (ServoArray), line by line, checked against it step by step by
+ * tests/parity/test_servo_c_vs_servo_py.py. Fixed-size arrays, no allocation per step.
  *
  *   servo_apply(s, pulses_us, enabled, now_s, accepted)   a command arrives: validate, queue for the next PWM frame
  *   servo_step(s, dt_s, now_s, measured_rad)              once per physics step: latch due pulses, dead band,
