@@ -1,4 +1,4 @@
-/* Value references of RedBotPlant.fmu: the ONE table both the C code and fmu/plant/variables.py (which parses the
+/* Value references of RedBotPlant.fmu: the ONE table both the C code and fmu/plant/build.py (which parses the
  * #defines below) use. Per-servo variables are BASE + servo index, servos in the order of SERVO_NAMES. */
 #ifndef REDBOT_VR_H
 #define REDBOT_VR_H
