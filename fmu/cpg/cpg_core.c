@@ -1,6 +1,6 @@
-/* SpikingCPG's model (the model interface of fmu/include/model.h): C twin of controller/ifa.py's compiled
- * per-network step (_cross, _project, _events, _finish_start; the arrays' lane index dropped), controller/servo_out.py
- * (LowPass, NetworkStepper) and controller/loop.py (ServoMapper): same formulas, same loop and summation order,
+/* SpikingCPG's model (the model interface of fmu/include/model.h): C twin of controller/spiking/ifa.py's compiled
+ * per-network step (_cross, _project, _events, _finish_start; the arrays' lane index dropped), controller/spiking/stepper.py
+ * (LowPass, NetworkStepper) and controller/runtime/core.py (ServoMapper): same formulas, same loop and summation order,
  * double precision, no fast-math, so spike times agree to rounding.
  *
  * The network's shape (neurons, edges, joints, value references, start values) comes from cpg_model.h, which
@@ -30,7 +30,7 @@ struct Model {
     double start_time_s;
     int64_t n_steps; /* internal steps done since initialisation */
 
-    /* derived at exitInitializationMode (as controller/network.py Network.population) */
+    /* derived at exitInitializationMode (as controller/spiking/network.py Network.population) */
     double dt, tau_s, c, t_reset, dec_s, f_avg;
     double a[CPG_N], b[CPG_N], ginc[CPG_N], d[CPG_N], tau[CPG_N], vth[CPG_N], dec_g[CPG_N];
     double w[CPG_E > 0 ? CPG_E : 1];
@@ -100,7 +100,7 @@ static int check_range(Model *m, const char *func, uint32_t vr, double lo, int l
     return 1;
 }
 
-/* Everything params.py and bus.config.ServoCalibration reject is rejected here, naming the variable. */
+/* Everything params.py and common.config.ServoCalibration reject is rejected here, naming the variable. */
 static int check_params(Model *m, const char *func) {
     int ok = 1;
     for (int k = 0; k < CPG_NG; k++) {
@@ -204,7 +204,7 @@ static void compute_outputs(Model *m) {
 }
 
 /* Crossing time within the step (clamped to [t0, dt]) of the held path that ends the step at ve > vth:
- * controller/ifa.py _cross. */
+ * controller/spiking/ifa.py _cross. */
 static double cross(double ve, double drive, double k, double vth, double dt, double t0) {
     double x;
     if (k > K_MIN) {
@@ -220,7 +220,7 @@ static double cross(double ve, double drive, double k, double vth, double dt, do
     return x;
 }
 
-/* One step of dt: controller/ifa.py's compiled per-network step (_project, _events, _finish_start for one
+/* One step of dt: controller/spiking/ifa.py's compiled per-network step (_project, _events, _finish_start for one
  * network; the start-of-step part of _finish_start runs here at the start of the step, with the same t),
  * then the low-pass filters. Over the step I is the step average of the presynaptic traces and g is held,
  * so v follows a closed-form path; v is only touched through its end-of-step projection vend. */
