@@ -8,7 +8,7 @@ Makes the parameter files with `redbot-hil evolve` (1.0 Hz and 2.0 Hz, phase 45 
 --keep DIR reused when present), then runs the controller (1.0 Hz params) and H8's MuJoCo plant process
 (`python -m plant`, boom root) as separate processes over Zenoh on loopback, in N pairs of two runs with
 the same duration, interleaved (with, without, with, ...): one with a GAIT_SET request to 2.0 Hz at
-`--request-at` s (sent through controller.runtime.reconfig.request_gait, the function behind `redbot-hil set`, from
+`--request-at` s (sent through controller.runtime.reconfigurator.request_gait, the function behind `redbot-hil set`, from
 this process, which also listens to every frame), one without. --concurrent runs each pair's two runs at
 the same time instead (two controller + plant sets, each on its own ports): both then see the same host
 noise, at the price of twice the load. If the plant process is not available the commanded angles are
@@ -51,7 +51,7 @@ from common.clock import now_ns  # noqa: E402
 from bus.codec import Decoder  # noqa: E402
 from bus.frames import FeedbackFrame, GaitSetFrame, ServoCommandFrame, latency_ns  # noqa: E402
 from bus.transports.zenoh import ZenohTransport  # noqa: E402
-from controller.runtime.reconfig import request_gait  # noqa: E402
+from controller.runtime.reconfigurator import request_gait  # noqa: E402
 from redbot_hil.run import free_ports  # noqa: E402
 
 PY = sys.executable

@@ -12,10 +12,15 @@ counters say what was copied and what failed.
 """
 from __future__ import annotations
 
+import logging
 import threading
 from dataclasses import asdict, dataclass
 
 from bus.transport import Transport, TransportError
+from common.errors import UsageError
+from common.lifecycle import Role
+
+log = logging.getLogger(__name__)
 
 _POLL_S = 0.1
 
@@ -84,9 +89,50 @@ class Bridge:
         self.stop()
 
 
-if __name__ == "__main__":  # python -m bus.bridge ...  ==  redbot-hil bridge ...
-    import sys
+class BridgeRole(Role):
+    """`redbot-hil bridge`: the Bridge between the config's CAN channel and its Zenoh session, as a role."""
 
-    from bus.cli import main
+    name = "bridge"
 
-    sys.exit(main(["bridge", *sys.argv[1:]]))
+    def __init__(self, config):
+        self.config = config
+        self.can_side = self.zenoh_side = self.clock_token = None
+        self.bridge: Bridge | None = None
+
+    def start(self) -> None:
+        from bus.transports import open_transport
+
+        try:
+            self.can_side = open_transport(self.config, "bridge", kind="can", subscribe=None)
+            self.zenoh_side = open_transport(self.config, "bridge", kind="zenoh", subscribe=None)
+        except (TransportError, ValueError) as e:
+            raise UsageError(str(e).splitlines()[0]) from None
+        self.clock_token = self.zenoh_side.announce_clock("bridge")
+        c, z = self.config.transport.can, self.config.transport.zenoh
+        log.info("robot %d: %s %s <-> zenoh %s listen=%s connect=%s (redbot/%d/**)", self.config.robot_id,
+                 c.interface, c.channel, z.mode, list(z.listen), list(z.connect), self.config.robot_id)
+
+    def loop(self, stop) -> None:
+        self.bridge = Bridge(self.can_side, self.zenoh_side).start()
+        try:
+            while not stop.is_set() and not self.bridge.wait(0.2):
+                pass
+        finally:
+            self.bridge.stop()
+        if self.bridge.error:
+            log.error("stopped: %s", self.bridge.error)
+            self.exit_code = 1
+
+    def close(self) -> None:
+        for side in (self.can_side, self.zenoh_side):
+            if side is not None:
+                side.close()
+
+    def report(self) -> dict:
+        return {"copied": self.bridge.counters.as_dict() if self.bridge else None,
+                "can": self.can_side.counters.as_dict() if self.can_side else None,
+                "zenoh": self.zenoh_side.counters.as_dict() if self.zenoh_side else None,
+                "error": self.bridge.error if self.bridge else None}
+
+    def summary(self, report: dict) -> str:
+        return f"{report['copied']}; can {report['can']}; zenoh {report['zenoh']}"

@@ -68,11 +68,3 @@ def run_dump(transport: Transport, decoder: codec.Decoder, out: TextIO, *, stop:
     stats.rejected = {k: v for k, v in decoder.counters.items() if k != "ok"}
     stats.transport = transport.counters.as_dict()
     return stats
-
-
-if __name__ == "__main__":  # python -m bus.dump ...  ==  redbot-hil dump ...
-    import sys
-
-    from bus.cli import main
-
-    sys.exit(main(["dump", *sys.argv[1:]]))

@@ -31,7 +31,7 @@ import socket
 from dataclasses import dataclass
 
 HOST_TOPIC = "host"
-ROLES = ("controller", "plant", "supervisor", "bridge")
+ROLES = ("controller", "plant", "supervisor", "bridge", "record")
 _SAFE = re.compile(r"[^A-Za-z0-9_.\-]")
 
 
@@ -147,19 +147,6 @@ class ClockWatcher:
             self._sub.undeclare()
         except Exception:  # the session may already be closed
             pass
-
-
-# -- wiring helpers for the roles (a transport without a Zenoh session, e.g. CAN, has no announcements) --
-def announce_on(transport, robot_id: int, role: str):
-    """announce() on a Zenoh transport's session; None for a transport without one (CAN)."""
-    session = getattr(transport, "session", None)
-    return None if session is None else announce(session, robot_id, role)
-
-
-def watch_on(transport, robot_id: int) -> ClockWatcher | None:
-    """A ClockWatcher on a Zenoh transport's session; None for a transport without one (CAN)."""
-    session = getattr(transport, "session", None)
-    return None if session is None else ClockWatcher(session, robot_id)
 
 
 def assumed_single_host(kind: str = "can") -> dict:

@@ -11,15 +11,15 @@ into key expressions, CAN into acceptance filters. `subscribe=None` means every 
 robot. Neither transport delivers a process's own sends back to it (CAN: no own messages;
 Zenoh: remote-only locality), which is what keeps the bridge free of loops.
 
-`open_transport(cfg, role)` picks the implementation from `cfg.transport.kind`; nothing above
-bus/ needs to know which one is in use.
+Implementations register in bus/transports/ (TRANSPORTS), whose `open_transport(cfg, role)` picks
+one by `cfg.transport.kind`; nothing above bus/ needs to know which one is in use.
 """
 from __future__ import annotations
 
 import threading
 from abc import ABC, abstractmethod
 from dataclasses import asdict, dataclass
-from typing import TYPE_CHECKING, Iterable, Protocol
+from typing import TYPE_CHECKING, Any, Iterable, Protocol
 
 from common.clock import now_ns
 from bus.ids import MAX_ROBOT_ID, TOPIC, Function, split_id
@@ -152,6 +152,15 @@ class Transport(ABC):
         subscriber exists; CAN: always true). Returns False on timeout."""
         return True
 
+    def announce_clock(self, role: str) -> Any:
+        """Tell the other roles which monotonic clock this process stamps with (bus/hosts.py); returns
+        a handle to keep alive, or None where the bus carries no announcements (CAN)."""
+        return None
+
+    def watch_clocks(self):
+        """A bus.hosts.ClockWatcher of the other roles' announcements, or None (no announcements)."""
+        return None
+
     def close(self) -> None:
         """Release the bus; idempotent; returns within about 1 s even if the peer has gone."""
         with self._close_lock:
@@ -170,6 +179,12 @@ class Transport(ABC):
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    @classmethod
+    def from_config(cls, cfg: "Config", role: str, topics: tuple[str, ...] | None, *, any_robot: bool = False,
+                    queue_size: int = 4096, record_to: FrameSink | None = None) -> "Transport":
+        """The transport as the config's own section describes it (bus.transports.open_transport)."""
+        raise NotImplementedError
+
     # -- implementation ---------------------------------------------------------------------
     @abstractmethod
     def _send(self, frame: RawFrame) -> None: ...
@@ -179,42 +194,3 @@ class Transport(ABC):
 
     @abstractmethod
     def _close(self) -> None: ...
-
-
-_DEFAULT = object()
-
-
-def open_transport(
-    cfg: "Config",
-    role: str,
-    *,
-    subscribe: Iterable[str] | None | object = _DEFAULT,
-    any_robot: bool = False,
-    queue_size: int = 4096,
-    record_to: FrameSink | None = None,
-) -> Transport:
-    """Open the transport `cfg.transport.kind` for `role` (a label; it sets the default
-    subscription, ROLE_TOPICS). `subscribe`: topics to receive (None = all of this robot,
-    () = send only). `any_robot`: receive every robot's frames (dump, record of a shared bus)."""
-    topics = ROLE_TOPICS.get(role) if subscribe is _DEFAULT else subscribe
-    topics = check_topics(topics)  # type: ignore[arg-type]
-    kind = cfg.transport.kind
-    if kind == "zenoh":
-        from bus.transports.zenoh import ZenohTransport
-
-        z = cfg.transport.zenoh
-        return ZenohTransport(
-            robot_id=cfg.robot_id, mode=z.mode, connect=z.connect, listen=z.listen,
-            multicast_scouting=z.multicast_scouting, low_latency=z.low_latency, zenoh_config=z.zenoh_config,
-            subscribe=topics, any_robot=any_robot,
-            queue_size=queue_size, record_to=record_to,
-        )
-    if kind == "can":
-        from bus.transports.can import CanTransport
-
-        c = cfg.transport.can
-        return CanTransport(
-            robot_id=cfg.robot_id, channel=c.channel, interface=c.interface, subscribe=topics,
-            any_robot=any_robot, record_to=record_to,
-        )
-    raise TransportError(f"transport.kind {kind!r}: allowed: zenoh, can")

@@ -31,10 +31,15 @@ class Deadlines:
     microseconds on a loaded Linux host.
     """
 
-    def __init__(self, period_s: float, spin_s: float = 0.0002, start_ns: int | None = None):
-        if not (period_s > 0):
-            raise ValueError(f"period_s must be > 0, got {period_s!r}")
-        self.period_ns = int(round(period_s * NS_PER_S))
+    def __init__(self, period_s: float | None = None, spin_s: float = 0.0002, start_ns: int | None = None, *,
+                 period_ns: int | None = None):
+        if period_ns is None:
+            if not (period_s is not None and period_s > 0):
+                raise ValueError(f"period_s must be > 0, got {period_s!r}")
+            period_ns = int(round(period_s * NS_PER_S))
+        if not period_ns > 0:
+            raise ValueError(f"period_ns must be > 0, got {period_ns!r}")
+        self.period_ns = int(period_ns)
         self.spin_ns = max(0, int(spin_s * NS_PER_S))
         self.start_ns = now_ns() if start_ns is None else start_ns
         self.k = 0

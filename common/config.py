@@ -11,11 +11,8 @@ import tomllib
 from pathlib import Path
 from typing import Any, Literal
 
+from common.errors import ConfigError
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
-
-
-class ConfigError(ValueError):
-    """A configuration value is missing, of the wrong type or out of range."""
 
 
 class _Model(BaseModel):
@@ -62,6 +59,15 @@ class ZenohConfig(_Model):
     # certificates, user/password authentication, the router's access control: deploy/certs.py
     # writes them). The keys above are applied on top of it. None: no file.
     zenoh_config: str | None = None
+    # The endpoints of the roles of one run, by role (redbot-hil run writes them): a role named here
+    # listens on its own and connects to all the others; any other process connects to all of them.
+    peers: dict[str, str] = {}
+
+    @field_validator("peers")
+    @classmethod
+    def _peer_endpoints(cls, v: dict[str, str]) -> dict[str, str]:
+        cls._endpoints(tuple(v.values()))
+        return v
 
     @field_validator("connect", "listen")
     @classmethod
@@ -81,7 +87,8 @@ class CanConfig(_Model):
 
 
 class TransportConfig(_Model):
-    kind: Literal["zenoh", "can"] = "zenoh"
+    # a name of bus.transports.TRANSPORTS (checked there: the registry owns the names)
+    kind: str = Field("zenoh", min_length=1)
     zenoh: ZenohConfig = ZenohConfig()
     can: CanConfig = CanConfig()
 
@@ -91,9 +98,9 @@ class ControllerConfig(_Model):
     command_hz: float = Field(50.0, gt=0.0, le=1000.0)
     params: str | None = None
     sched_fifo: bool = False
-    # Which CPG drives the joints: "ifa" = seed A's spiking network (params file, four servos), "matsuoka" =
-    # seed B's Matsuoka ring + CA-CMACs (controller/matsuoka/source.py), which drives the ankles too (six servos).
-    cpg: Literal["ifa", "matsuoka"] = "ifa"
+    # Which CPG drives the joints: a name of controller.cpgs.CPGS ("ifa" = seed A's spiking network, params
+    # file, four servos; "matsuoka" = seed B's Matsuoka ring + CA-CMACs, which drives the ankles too).
+    cpg: str = Field("ifa", min_length=1)
 
     @model_validator(mode="after")
     def _command_divides_tick(self) -> "ControllerConfig":
@@ -102,21 +109,37 @@ class ControllerConfig(_Model):
             raise ValueError(f"tick_hz ({self.tick_hz}) must be a whole multiple of command_hz ({self.command_hz})")
         return self
 
+    # The tick and command periods: the one place where the rates become periods.
+    @property
+    def tick_period_ns(self) -> int:
+        return int(round(1e9 / self.tick_hz))
+
+    @property
+    def tick_period_s(self) -> float:
+        return self.tick_period_ns / 1e9
+
+    @property
+    def ticks_per_command(self) -> int:
+        return int(round(self.tick_hz / self.command_hz))
+
+    @property
+    def command_period_ns(self) -> int:
+        return self.tick_period_ns * self.ticks_per_command
+
+    @property
+    def command_period_s(self) -> float:
+        return self.command_period_ns / 1e9
+
 
 class PlantConfig(_Model):
-    kind: Literal["mujoco", "fmu"] = "mujoco"
-    fmu_path: str | None = None
+    kind: str = Field("mujoco", min_length=1)   # a name of plant.plants.PLANTS
+    fmu_path: str | None = None                 # kind "fmu": the FMU file
     root: Literal["boom", "planar"] = "boom"
+    ankles_driven: bool = False                 # seven-link model: the ankles have servos too (six servos)
     physics_dt_s: float = Field(0.001, gt=0.0, le=0.01)
     pwm_hz: float = Field(50.0, ge=20.0, le=333.0)
     watchdog_periods: int = Field(3, ge=1, le=1000)
     safe_state: Literal["limp", "hold"] = "limp"
-
-    @model_validator(mode="after")
-    def _fmu_needs_path(self) -> "PlantConfig":
-        if self.kind == "fmu" and not self.fmu_path:
-            raise ValueError("kind = 'fmu' needs fmu_path")
-        return self
 
 
 class SupervisorConfig(_Model):
@@ -209,3 +232,10 @@ def load_config(path: str | Path | None = None, overrides: dict[str, Any] | list
     for k, v in items:
         _set_dotted(tree, k, v)
     return config_from_dict(tree)
+
+
+def write_config(cfg: Config, path: str | Path) -> None:
+    """Write a config as a TOML file that load_config reads back to an equal Config (None values left out)."""
+    import tomli_w
+
+    Path(path).write_text(tomli_w.dumps(cfg.model_dump(mode="json", exclude_none=True)))

@@ -80,3 +80,14 @@ class Recorder:
         # 'higher': a reported percentile is always a value that was really observed.
         p = np.percentile(v, PERCENTILES, method="higher") / 1000.0
         return Summary(self._n, *(float(x) for x in p), float(v.max()) / 1000.0)
+
+
+def summary_us(rec: Recorder) -> dict:
+    """The one summary every report uses: {count, p50, p90, p99, p99.9, max} in microseconds (None when
+    there are no samples), plus `negative` when durations below zero were refused."""
+    d = rec.summary().as_dict()
+    if not rec.count:
+        d = {k: (v if k == "count" else None) for k, v in d.items()}
+    if rec.negative:
+        d["negative"] = rec.negative
+    return d

@@ -1,6 +1,8 @@
 """Subcommands of this package for `redbot-hil` (see redbot_hil/cli.py): `evolve`, `controller`, `set`."""
 from __future__ import annotations
 
+from common.errors import UsageError
+from common.roleargs import seconds
 import argparse
 import json
 import sys
@@ -65,8 +67,6 @@ class _Progress:
 
 
 def run_evolve(args: argparse.Namespace) -> int:
-    from redbot_hil.cli import UsageError
-
     from controller.spiking.gaitdata import GaitDataError, load_profile
     from controller.spiking.network import TopologyError
     from controller.spiking.params import save_params
@@ -129,34 +129,37 @@ def run_evolve(args: argparse.Namespace) -> int:
 
 
 def _register_controller(sub: argparse._SubParsersAction) -> None:
-    from common.roleargs import add_common_args
+    from bus.args import add_bus_args
+    from common.roleargs import add_role_args
+    from controller.cpgs import CPGS
 
     p = sub.add_parser("controller", help="run the controller process (network -> servo commands on the bus)",
                        description="Tick loop on absolute deadlines (realtime) or command by command (lockstep); "
-                                   "prints READY controller, then one JSON report line at exit.")
-    add_common_args(p)
-    p.add_argument("--params", metavar="FILE",
-                   help="evolved parameter file (default: controller.spiking.params, else the bundled 1.5 Hz human gait)")
-    p.add_argument("--seconds", type=float, metavar="S",
-                   help="stop after S s (wall time in realtime, plant time in lockstep); default: until SIGTERM")
-    p.add_argument("--record", metavar="FILE", help="record every frame sent and received (.log, .blf, ...)")
-    p.add_argument("--sched-fifo", action="store_true", help="ask for SCHED_FIFO (also controller.sched_fifo)")
-    p.add_argument("--spin-us", type=float, metavar="US", help="busy-wait this long before each deadline (default 200)")
-    p.add_argument("--blend-s", type=float, metavar="S", help="cross-fade length of a live network swap (default 0.3)")
-    p.add_argument("--no-reconfig", action="store_true", help="do not start the re-configuration worker")
-    p.add_argument("--cpg", choices=("ifa", "matsuoka"),
-                   help="ifa: seed A's spiking network (--params); matsuoka: seed B's ring + CA-CMACs, trained at "
-                        "start-up, six servos (run the plant with --ankles); default controller.cpg (ifa)")
+                                   "prints READY controller, and writes its report at exit (--report).")
+    add_bus_args(p)
+    add_role_args(p, seconds_help="stop after S s (wall time in realtime, plant time in lockstep); "
+                                  "default: until SIGTERM")
+    g = p.add_argument_group("controller")
+    g.add_argument("--cpg", choices=CPGS.names(), metavar=CPGS.metavar(),
+                   help="the CPG (controller.cpgs): " + "; ".join(f"{e.name}: {e.help}" for e in CPGS)
+                        + " (default controller.cpg)")
+    g.add_argument("--params", metavar="FILE",
+                   help="evolved parameter file (default: controller.params, else the bundled 1.5 Hz human gait)")
+    g.add_argument("--record", metavar="FILE", help="record every frame sent and received (.log, .blf, ...)")
+    g.add_argument("--sched-fifo", action="store_true", help="ask for SCHED_FIFO (also controller.sched_fifo)")
+    g.add_argument("--spin-us", type=float, metavar="US", help="busy-wait this long before each deadline (default 200)")
+    g.add_argument("--blend-s", type=seconds, metavar="S", help="cross-fade length of a live network swap (default 0.3)")
+    g.add_argument("--no-reconfig", action="store_true", help="do not start the re-configuration worker")
     p.set_defaults(func=run_controller)
 
 
 def _register_set(sub: argparse._SubParsersAction) -> None:
-    from common.roleargs import add_common_args
+    from bus.args import add_bus_args
 
     p = sub.add_parser("set", help="ask a running controller for a new gait (sends a GAIT_SET frame)",
                        description="Sends GAIT_SET on redbot/<id>/gait/set; the controller re-evolves and swaps "
                                    "the network in without a jump. Use --connect to reach the controller.")
-    add_common_args(p)
+    add_bus_args(p)
     p.add_argument("--freq", type=float, required=True, metavar="HZ", help="stepping frequency (the network reaches 0.5..3.5 Hz)")
     p.add_argument("--phase", type=float, required=True, metavar="DEG", help="knee lag after the hip (1..175 deg)")
     p.add_argument("--request-id", type=int, metavar="N", help="0..255 (default: random)")
@@ -167,68 +170,37 @@ def _register_set(sub: argparse._SubParsersAction) -> None:
 
 
 def run_controller(args: argparse.Namespace) -> int:
-    from redbot_hil.cli import UsageError
-
+    from common.lifecycle import check_report_path, run_role
+    from common.log import setup
     from common.roleargs import config_from_args
-    from bus.transport import TransportError
-    from controller.spiking.params import ParamsError, load_params
-    from controller.runtime.process import SPIN_US_DEFAULT, ControllerProcess, resolve_params_path
+    from controller.runtime.realtime import SPIN_US_DEFAULT
+    from controller.runtime.role import ControllerRole
 
-    if getattr(args, "cpg", None) is not None:
-        args.overrides = [*args.overrides, f'controller.cpg="{args.cpg}"']
-    cfg = config_from_args(args)
-    for name, low, high in (("seconds", 0.0, 1e9), ("spin_us", 0.0, 100_000.0), ("blend_s", 0.0, 60.0)):
-        v = getattr(args, name)
-        if v is not None and not (low <= v <= high and (v > 0 or name == "spin_us")):
-            raise UsageError(f"--{name.replace('_', '-')} {v}: must be {'>= 0' if name == 'spin_us' else '> 0'} "
-                             f"and at most {high:g}")
-    if cfg.controller.cpg == "matsuoka":
-        params, extra = None, _matsuoka_source(cfg, args)
-    else:
-        path = resolve_params_path(cfg, args.params)
-        try:
-            params = load_params(path)
-        except ParamsError as e:
-            raise UsageError(str(e)) from None
-        extra = {}
-    try:
-        proc = ControllerProcess(cfg, params, seconds=args.seconds,
-                                 spin_us=SPIN_US_DEFAULT if args.spin_us is None else args.spin_us,
-                                 record=args.record, blend_s=args.blend_s, reconfig=not args.no_reconfig, **extra)
-    except (TransportError, ValueError, KeyError) as e:   # port in use, servo map vs config, bad log name
-        raise UsageError(str(e).splitlines()[0] if str(e) else type(e).__name__) from None
-    return proc.run(sched_fifo=args.sched_fifo or cfg.controller.sched_fifo)
-
-
-def _matsuoka_source(cfg, args: argparse.Namespace) -> dict:
-    """--cpg matsuoka: train seed B's CMACs now (timed, on stderr) -> ControllerProcess source/servo_map/servos."""
-    from redbot_hil.cli import UsageError
-
-    from controller.matsuoka.source import servo_map, six_servos, train_source
-    from controller.matsuoka.seedb import SeedBError
-
+    setup("controller")
+    extra: dict = {}
+    if args.cpg is not None:
+        extra["controller.cpg"] = args.cpg
     if args.params is not None:
-        raise UsageError(f"--params {args.params}: an IFA parameter file; --cpg matsuoka trains its own CMACs")
-    try:
-        source = train_source(1.0 / cfg.controller.tick_hz)
-    except (SeedBError, ValueError) as e:
-        raise UsageError(f"--cpg matsuoka: {e}") from None
-    smap, servos = servo_map(cfg.plant.root), six_servos(cfg.servos)
-    source.limits_report = source.limits(smap, servos)
-    print(f"controller: seed B CA-CMACs trained in {source.train_s:.2f} s (ring period {source.model.ring_period_s:.3f} s, "
-          f"servos {', '.join(s.name for s in servos)})", file=sys.stderr, flush=True)
-    return {"source": source, "servo_map": smap, "servos": servos}
+        extra["controller.params"] = args.params
+    cfg = config_from_args(args, extra)
+    if args.spin_us is not None and not (0.0 <= args.spin_us <= 100_000.0):
+        raise UsageError(f"--spin-us {args.spin_us}: must be >= 0 and at most 100000")
+    if args.blend_s is not None and args.blend_s > 60.0:
+        raise UsageError(f"--blend-s {args.blend_s}: must be > 0 and at most 60")
+    check_report_path(args.record, "--record")
+    role = ControllerRole(cfg, seconds=args.seconds, spin_us=SPIN_US_DEFAULT if args.spin_us is None else args.spin_us,
+                          record=args.record, blend_s=args.blend_s, reconfig=not args.no_reconfig,
+                          sched_fifo=args.sched_fifo)
+    return run_role(role, args.report, json_out=args.json)
 
 
 def run_set(args: argparse.Namespace) -> int:
     import random
-
-    from redbot_hil.cli import UsageError
-
     from bus.codec import FrameError
     from common.roleargs import config_from_args
-    from bus.transport import TransportError, open_transport
-    from controller.runtime.reconfig import request_gait
+    from bus.transport import TransportError
+    from bus.transports import open_transport
+    from controller.runtime.reconfigurator import request_gait
 
     cfg = config_from_args(args)
     rid = random.randrange(256) if args.request_id is None else args.request_id

@@ -13,15 +13,10 @@ from __future__ import annotations
 
 import argparse
 import math
-import signal
 import sys
-import threading
 
-
-def _usage(msg: str) -> Exception:
-    from redbot_hil.cli import UsageError
-
-    return UsageError(msg)
+from common.errors import UsageError
+from common.roleargs import add_role_args
 
 
 def _session_args(p: argparse.ArgumentParser) -> None:
@@ -36,31 +31,13 @@ def _session_args(p: argparse.ArgumentParser) -> None:
 
 
 def run_router(args: argparse.Namespace) -> int:
+    from common.lifecycle import run_role
+    from common.log import setup
     from common.roleargs import config_from_args
-    from deploy.router import serve
-    from bus.transport import TransportError
+    from deploy.router import RouterRole
 
-    if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds > 0):
-        raise _usage(f"--seconds {args.seconds!r}: must be a number > 0")
-    cfg = config_from_args(args)
-    stop = threading.Event()
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(sig, lambda *_: stop.set())
-    if args.seconds is not None:
-        timer = threading.Timer(args.seconds, stop.set)
-        timer.daemon = True  # a SIGTERM before it fires must not wait for it
-        timer.start()
-
-    def ready(line: str) -> None:
-        print(line, flush=True)
-
-    try:
-        serve(cfg, stop, ready)
-    except TransportError as e:
-        raise _usage(str(e)) from None
-    finally:
-        stop.set()
-    return 0
+    setup("router")
+    return run_role(RouterRole(config_from_args(args), seconds=args.seconds), args.report, json_out=args.json)
 
 
 def run_certs(args: argparse.Namespace) -> int:
@@ -70,7 +47,7 @@ def run_certs(args: argparse.Namespace) -> int:
         prof = write_security_profile(args.out, robot_ids=args.robot_id or [1], router_hosts=args.router_host or ["127.0.0.1"],
                                       port=args.port, days=args.days, refer_dir=args.refer_dir)
     except (ValueError, OSError) as e:
-        raise _usage(str(e)) from None
+        raise UsageError(str(e)) from None
     print(f"wrote CA, router and {len(prof.roles)} role certificates to {prof.out_dir}")
     print(f"router:  redbot-hil router --config {prof.router_toml}")
     for name, path in prof.roles.items():
@@ -86,7 +63,7 @@ def run_health(args: argparse.Namespace) -> int:
     from bus.transport import TransportError
 
     if not (math.isfinite(args.timeout) and args.timeout > 0):
-        raise _usage(f"--timeout {args.timeout!r}: must be a number > 0")
+        raise UsageError(f"--timeout {args.timeout!r}: must be a number > 0")
     cfg = config_from_args(args)
     try:
         ok = wait_status(cfg, args.role, args.timeout)
@@ -101,7 +78,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("router", help="run a Zenoh router (multi-host deployments)",
                        description="Zenoh router from zenoh-python with the project's settings; prints READY router.")
     _session_args(p)
-    p.add_argument("--seconds", type=float, metavar="S", help="stop after S s (default: until SIGTERM)")
+    add_role_args(p)
     p.set_defaults(func=run_router)
 
     p = sub.add_parser("certs", help="generate TLS certificates, passwords and the secured router/role profiles",

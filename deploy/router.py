@@ -5,7 +5,7 @@
                                            transport.zenoh.listen says otherwise (nothing on a
                                            non-loopback address unless asked for)
     Router(cfg).open() / .close()          the running router (context manager)
-    serve(cfg, stop, ready=print) -> None  open, announce `READY router`, wait for `stop`, close
+    RouterRole(cfg, seconds=None)          the router as a role: READY once it listens, until stopped
     wait_status(cfg, role, timeout_s)      True once a STATUS frame of `role` arrives (health check)
 
 The router only forwards: roles are its clients (profile deploy/profiles/client.toml) or peers that
@@ -16,10 +16,11 @@ dictionary and access control from transport.zenoh.zenoh_config. The `eclipse/ze
 from __future__ import annotations
 
 import threading
-from typing import Callable
 
-from common.config import Config
 from bus.transport import TransportError
+from common.config import Config
+from common.errors import UsageError
+from common.lifecycle import Role
 
 DEFAULT_LISTEN = ("tcp/127.0.0.1:7447",)
 HEALTH_ROLES = ("controller", "plant", "supervisor", "router")
@@ -78,19 +79,41 @@ class Router:
         self.close()
 
 
-def serve(cfg: Config, stop: threading.Event, ready: Callable[[str], None] = print) -> None:
-    """Run the router until `stop` is set; `ready("READY router")` once it listens."""
-    with Router(cfg) as r:
-        ready("READY router")
-        stop.wait()
-        _ = r
+class RouterRole(Role):
+    """`redbot-hil router` as a role (common.lifecycle.run_role): READY once it listens, until SIGTERM or --seconds."""
+
+    name = "router"
+
+    def __init__(self, cfg: Config, seconds: float | None = None):
+        self.router = Router(cfg)
+        self.seconds = seconds
+        self.zid = None
+
+    def start(self) -> None:
+        try:
+            self.router.open()
+        except TransportError as e:
+            raise UsageError(str(e)) from None
+        self.zid = self.router.zid()
+
+    def loop(self, stop) -> None:
+        stop.wait(self.seconds)
+
+    def close(self) -> None:
+        self.router.close()
+
+    def report(self) -> dict:
+        return {"zid": self.zid, "listen": self.router.listen}
+
+    def summary(self, report: dict) -> str:
+        return f"stopped (listened on {', '.join(report['listen'])})"
 
 
 def wait_status(cfg: Config, role: str, timeout_s: float) -> bool:
     """Health check: True once a STATUS frame of `role` (robot cfg.robot_id) arrives within
     timeout_s; for role "router": once a session to the configured endpoint is open."""
     from bus.ids import Function, split_id
-    from bus.transport import open_transport
+    from bus.transports import open_transport
 
     if role not in HEALTH_ROLES:
         raise ValueError(f"role {role!r}: allowed: {', '.join(HEALTH_ROLES)}")

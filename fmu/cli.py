@@ -9,6 +9,7 @@ Exit code 0 when every FMU was built and passed its checks, 1 when a build or a 
 """
 from __future__ import annotations
 
+from common.errors import UsageError
 import argparse
 import importlib
 import importlib.util
@@ -36,10 +37,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.set_defaults(func=run_build)
 
 
-def _usage(message: str) -> Exception:
-    from redbot_hil.cli import UsageError
-
-    return UsageError(message)
 
 
 def cpg_builder():
@@ -65,15 +62,15 @@ def run_build(args: argparse.Namespace) -> int:
     from fmu.plant.build import build_plant_fmu
 
     if args.params is not None and not Path(args.params).is_file():
-        raise _usage(f"--params {args.params!r}: no such file")
+        raise UsageError(f"--params {args.params!r}: no such file")
     if args.config is not None and not Path(args.config).is_file():
-        raise _usage(f"--config {args.config!r}: no such file")
+        raise UsageError(f"--config {args.config!r}: no such file")
     config = load_config(args.config) if args.config else None
     out = Path(args.out)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        raise _usage(f"--out {args.out!r}: {e.strerror or e}") from None
+        raise UsageError(f"--out {args.out!r}: {e.strerror or e}") from None
     versions = (int(args.fmi),) if args.fmi else (2, 3)
     build_cpg = cpg_builder()
     jobs = []

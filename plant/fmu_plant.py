@@ -24,6 +24,7 @@ from typing import Sequence
 
 import numpy as np
 
+from common.errors import UsageError
 from common.config import Config, ServoCalibration
 from plant.base import Plant, PlantState, steps_for
 from plant.servo import STATUS_NAMES, ServoParams
@@ -57,23 +58,14 @@ class FmuPlant(Plant):
         servo_params: ServoParams = ServoParams(),
         instance_name: str = "redbot_plant",
     ):
-        from fmpy import extract, read_model_description
+        from fmpy import extract
 
         self.messages: list[tuple[int, str, str]] = []   # (status, category, message) the FMU logged
         self._fmu = None
         self._unzip: str | None = None
         self._initialized = False
         path = Path(fmu_path)
-        if not path.is_file():
-            raise FmuError(f"fmu_path {str(path)!r}: no such file")
-        if not zipfile.is_zipfile(path):
-            raise FmuError(f"fmu_path {str(path)!r}: not an FMU (not a zip archive)")
-        try:
-            md = read_model_description(str(path))
-        except Exception as e:  # fmpy raises plain Exceptions for a bad archive or XML
-            raise FmuError(f"fmu_path {str(path)!r}: cannot read modelDescription.xml: {e}") from None
-        if md.coSimulation is None:
-            raise FmuError(f"fmu_path {str(path)!r}: not a co-simulation FMU")
+        md = read_fmu(path)
         if root not in ROOT_CODES:
             raise FmuError(f"root = {root!r}: allowed {list(ROOT_CODES)}")
         if not (0.0 < physics_dt_s <= 0.01):
@@ -132,10 +124,11 @@ class FmuPlant(Plant):
         self.reset()
 
     @classmethod
-    def from_config(cls, config: Config, ankles_driven: bool = False) -> "FmuPlant":
+    def from_config(cls, config: Config, ankles_driven: bool | None = None) -> "FmuPlant":
         if not config.plant.fmu_path:
             raise FmuError("plant.fmu_path: needed for plant.kind = 'fmu'")
-        return cls(config.plant.fmu_path, root=config.plant.root, ankles_driven=ankles_driven,
+        ankles = config.plant.ankles_driven if ankles_driven is None else ankles_driven
+        return cls(config.plant.fmu_path, root=config.plant.root, ankles_driven=ankles,
                    physics_dt_s=config.plant.physics_dt_s, calibrations=config.servos,
                    servo_params=servo_params_for(config))
 
@@ -359,3 +352,32 @@ class FmuPlant(Plant):
             self.close()
         except Exception:
             pass
+
+
+def read_fmu(path: Path):
+    """The model description of a co-simulation FMU file; FmuError says what is wrong with the file."""
+    from fmpy import read_model_description
+
+    if not path.is_file():
+        raise FmuError(f"fmu_path {str(path)!r}: no such file")
+    if not zipfile.is_zipfile(path):
+        raise FmuError(f"fmu_path {str(path)!r}: not an FMU (not a zip archive)")
+    try:
+        md = read_model_description(str(path))
+    except Exception as e:  # fmpy raises plain Exceptions for a bad archive or XML
+        raise FmuError(f"fmu_path {str(path)!r}: cannot read modelDescription.xml: {e}") from None
+    if md.coSimulation is None:
+        raise FmuError(f"fmu_path {str(path)!r}: not a co-simulation FMU")
+    return md
+
+
+def preflight(config: Config) -> None:
+    """plant.kind = "fmu": plant.fmu_path names a readable co-simulation FMU."""
+    if not config.plant.fmu_path:
+        raise UsageError("--plant fmu:PATH: plant.fmu_path is not set")
+    if not Path(config.plant.fmu_path).is_file():
+        raise UsageError(f"--plant fmu:{config.plant.fmu_path}: file {config.plant.fmu_path!r} does not exist")
+    try:
+        read_fmu(Path(config.plant.fmu_path))
+    except FmuError as e:
+        raise UsageError(f"--plant fmu:{config.plant.fmu_path}: {e}") from None

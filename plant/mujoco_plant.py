@@ -62,10 +62,11 @@ class MujocoPlant(Plant):
         self.reset()
 
     @classmethod
-    def from_config(cls, config: Config, ankles_driven: bool = False, model_path: Path = MODEL_PATH) -> "MujocoPlant":
+    def from_config(cls, config: Config, ankles_driven: bool | None = None,
+                    model_path: Path = MODEL_PATH) -> "MujocoPlant":
         return cls(
             root=config.plant.root,
-            ankles_driven=ankles_driven,
+            ankles_driven=config.plant.ankles_driven if ankles_driven is None else ankles_driven,
             physics_dt_s=config.plant.physics_dt_s,
             calibrations=config.servos,
             servo_params=servo_params_from_config(config),

@@ -1,13 +1,15 @@
-"""The plant process loop (docs: /work/notes/LOOP.md): command frames in; physics; feedback, BODY_STATE, STATUS_PLANT out.
+"""The plant role: command frames in; physics; feedback, BODY_STATE, STATUS_PLANT out.
 
-    PlantProcess(config, plant, transport, trajectory=None)
+    PlantRole(config, plant=None, seconds=None, trajectory=None, record=None)
+        a bus role (bus.role.BusRole, run by common.lifecycle.run_role); without `plant` it builds the one
+        config plant.kind names (plant.plants.PLANTS); `trajectory`: .npz path written at close
         .run_realtime(stop, seconds=None)   physics every plant.physics_dt_s on common.clock.Deadlines (wall clock);
                                             a command is applied at its arrival (in the step whose wall-clock
                                             slot it arrived in, also when catching up after a stall), and after
                                             that step its feedback (answering its seq) and BODY_STATE go out
         .run_lockstep(stop, seconds=None)   per complete command: apply, advance exactly one command period,
                                             answer; never advances without a command (deterministic)
-        .summary() -> dict                  counters for the exit line
+        .report() -> dict                   counters, for the role report
     Trajectory()                            per-command plant state (qpos, qvel, time) for `--trajectory FILE.npz`
     servo_limits(config, servo_names)       (min_us, max_us) per plant servo, for the decoder
 
@@ -23,6 +25,7 @@ resend after a lost feedback) is answered again with the same feedback, without 
 """
 from __future__ import annotations
 
+import logging
 import math
 import threading
 from collections import deque
@@ -32,15 +35,17 @@ from typing import Sequence
 
 import numpy as np
 
-from common.clock import NS_PER_S, Deadlines, now_ns
 from bus.codec import Decoder, encode, encode_feedback
-from common.config import Config, ServoCalibration
 from bus.frames import (
     SEQ_MOD, BodyStateFrame, Command, CommandAssembler, EStopFrame, PlantStatusFrame, ProcessState,
     ServoCommandFrame, WatchdogState,
 )
 from bus.raw import RawFrame
-from bus.transport import Transport, TransportError
+from bus.role import BusRole
+from bus.transport import TransportError
+from common.clock import NS_PER_S, Deadlines, now_ns
+from common.config import Config, ServoCalibration
+from common.errors import UsageError
 from plant.base import Plant, PlantState
 from plant.watchdog import CommandWatchdog
 
@@ -49,6 +54,7 @@ MAX_DRAIN = 256               # frames taken per physics step at most, so a floo
 CATCH_UP_LIMIT_S = 0.1        # further behind the wall clock than this: skip the missed steps (counted)
 SPIN_S = 0.0                  # no busy-wait before a step: sleep overshoot (~0.1 ms) is harmless to physics, and
                               # the spin would cost ~15 % of a core that the controller on the same host needs
+log = logging.getLogger(__name__)
 _ANGLE_MAX_RAD = math.radians(179.9)
 _SAT12 = 4095
 _U32 = 1 << 32
@@ -106,31 +112,79 @@ class Counters:
     estops: int = 0
 
 
-class PlantProcess:
+def make_plant(config: Config) -> Plant:
+    """The plant config.plant.kind names (plant.plants.PLANTS); a bad model or calibration is a UsageError."""
+    from plant.plants import PLANTS
+
+    PLANTS.preflight(config.plant.kind, config)
+    cls = PLANTS.load(config.plant.kind)
+    try:
+        return cls.from_config(config)
+    except (ValueError, OSError) as e:
+        raise UsageError(f"--plant {config.plant.kind}: {e}") from None
+
+
+class PlantRole(BusRole):
     """One plant behind the bus; see the module docstring."""
 
-    def __init__(self, config: Config, plant: Plant, transport: Transport, trajectory: Trajectory | None = None):
-        self.config = config
+    name = "plant"
+
+    def __init__(self, config: Config, plant: Plant | None = None, *, seconds: float | None = None,
+                 trajectory: str | None = None, record: str | None = None):
+        super().__init__(config, record=record)
         self.plant = plant
-        self.transport = transport
-        self.trajectory = trajectory
+        self.seconds = seconds
+        self.trajectory_path = trajectory
+        self.trajectory = Trajectory() if trajectory else None
         self.robot_id = config.robot_id
-        self.n_servos = len(plant.servo_names)
-        self.decoder = Decoder(robot_id=config.robot_id, limits=servo_limits(config, plant.servo_names))
-        self.assembler = CommandAssembler(self.n_servos)
-        command_period_s = 1.0 / config.controller.command_hz
+        command_period_s = config.controller.command_period_s
         self.watchdog = CommandWatchdog(config.plant.watchdog_periods * command_period_s)
-        self.physics_dt_s = plant.physics_dt_s
-        self.steps_per_command = max(1, round(command_period_s / self.physics_dt_s))
         self.counters = Counters()
         self.estop = False
         self.mode = config.mode
-        self.state = plant.state()
         self._last_answer: tuple[int, list[RawFrame]] | None = None
         self._next_status_ns = 0
         self._wall_s = 0.0
         self._first_command_ns = 0   # arrival of the first complete command
         self._last_answer_ns = 0     # when the last answer went out
+        if plant is not None:
+            self._bind(plant)
+
+    def _bind(self, plant: Plant) -> None:
+        self.plant = plant
+        self.n_servos = len(plant.servo_names)
+        self.decoder = Decoder(robot_id=self.config.robot_id, limits=servo_limits(self.config, plant.servo_names))
+        self.assembler = CommandAssembler(self.n_servos)
+        self.physics_dt_s = plant.physics_dt_s
+        self.steps_per_command = max(1, round(self.config.controller.command_period_s / self.physics_dt_s))
+        self.state = plant.state()
+
+    # -- lifecycle ------------------------------------------------------------------------------
+    def start(self) -> None:
+        """The plant first (a bad model is reported before the bus is touched), then the transport."""
+        if self.plant is None:
+            self._bind(make_plant(self.config))
+        super().start()
+
+    def loop(self, stop) -> None:
+        self.run(stop.event, self.seconds)
+
+    def close(self) -> None:
+        try:
+            super().close()
+        finally:
+            if self.trajectory is not None and self.trajectory_path:
+                try:
+                    self.trajectory.save(self.trajectory_path, self.watchdog)
+                except OSError as e:
+                    log.error("--trajectory %r: %s", self.trajectory_path, e.strerror or e)
+                    self.exit_code = 2
+            if self.plant is not None:
+                self.plant.close()
+
+    def summary(self, report: dict) -> str:
+        return (f"stopped: {report.get('commands', 0)} commands, {report.get('steps', 0)} physics steps, "
+                f"{report.get('rejected', 0)} rejected, {report.get('watchdog_events', 0)} watchdog events")
 
     # -- receiving ------------------------------------------------------------------------------
     def receive(self, raw: RawFrame) -> Command | None:
@@ -317,9 +371,9 @@ class PlantProcess:
     def run(self, stop: threading.Event, seconds: float | None = None) -> None:
         (self.run_lockstep if self.mode == "lockstep" else self.run_realtime)(stop, seconds)
 
-    def summary(self) -> dict:
-        """What the process did, for its exit line. loop_*: from the first command's arrival to the last answer
-        (in lock step: the closed loop's physics steps per wall second)."""
+    def report(self) -> dict:
+        """What the role did. loop_*: from the first command's arrival to the last answer (in lock step: the
+        closed loop's physics steps per wall second)."""
         loop_s = max(0, self._last_answer_ns - self._first_command_ns) / NS_PER_S
         out = {"mode": self.mode, "wall_s": round(self._wall_s, 4), "sim_time_s": round(self.state.time_s, 6),
                "steps_per_s": round(self.counters.steps / self._wall_s, 1) if self._wall_s > 0 else 0.0,

@@ -8,9 +8,8 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import sys
 
-from common.config import ConfigError
+from common.roleargs import run_parsed
 
 # Modules that add subcommands; each exposes register(subparsers).
 SUBCOMMAND_MODULES = (
@@ -25,10 +24,6 @@ SUBCOMMAND_MODULES = (
 )
 
 
-class UsageError(Exception):
-    """A bad argument or input file: printed as one line, exit code 2."""
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="redbot-hil", description="Spiking-CPG biped hardware-in-the-loop co-simulation.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -38,12 +33,4 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except (UsageError, ConfigError) as e:
-        print(f"redbot-hil {args.command}: error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        return 130
+    return run_parsed(build_parser().parse_args(argv), "redbot-hil")

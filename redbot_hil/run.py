@@ -1,18 +1,21 @@
 """`redbot-hil run`: supervisor, plant and controller as three OS processes on the bus, then the report.
 
     RunOptions(...)                          what the user asked for (see redbot_hil/run_cli.py)
-    prepare(opts) -> Plan                    validate everything that can be checked before a process starts
-                                             (UsageError / ConfigError -> exit code 2); pick free ports
+    compose(opts) -> Config                  the one config of every role: file, overrides, run's flags, the
+                                             registries' preflights (UsageError / ConfigError -> exit code 2)
+    prepare(opts) -> Plan                    compose, check the output paths, pick free ports, write the config
     Loop(plan)                               the three role processes (context manager: ends every one)
         .start(role) -> ready_ns             start `python -m <role>`, wait for its `READY <role>` line
         .kill(role, sig=SIGKILL)             e.g. kill -9 the plant (fault tests)
         .stop(role) -> exit code             SIGTERM, SIGKILL after the grace period
         .close()                             stop all (plant, controller, then supervisor), never leaves one
-        .report() -> dict                    the supervisor's JSON report (after it stopped) + the roles' own lines
+        .report() -> dict                    the supervisor's report (after it stopped) + every role's own report
     run(opts) -> dict                        the whole thing: start, run S seconds, stop, report
 
-Topology (Zenoh): each role listens on its own free port tcp/127.0.0.1:P_role and connects to the
-other two (peer mode, multicast scouting off: common/config.py defaults). Start order supervisor ->
+Every role reads one config file (workdir/run.toml) and writes its report to workdir/<role>.json.
+Topology (Zenoh): the config's transport.zenoh.peers gives each role its own free port
+tcp/127.0.0.1:P_role, which it listens on, and the other two, which it connects to (peer mode,
+multicast scouting off: common/config.py defaults). Start order supervisor ->
 plant -> controller, each after the previous one's READY, so the supervisor sees the loop from its
 first command. Stop order plant -> controller -> supervisor: the plant goes first so that
 stopping the controller does not trip its watchdog; the supervisor last, so it saw everything.
@@ -38,10 +41,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from common.clock import NS_PER_S, now_ns
-from common.config import Config, load_config, parse_override
+from common.config import Config, load_config, parse_override, write_config
+from common.errors import UsageError
 
 ROLES = ("supervisor", "plant", "controller")
-TRANSPORTS = ("zenoh", "can")
 MODES = ("realtime", "lockstep")
 READY_TIMEOUT_S = 60.0       # start-up includes MuJoCo and numba imports on a loaded 2-core host
 STOP_GRACE_S = 5.0           # SIGTERM -> SIGKILL (roles promise to stop within 1 s)
@@ -52,10 +55,6 @@ class RoleError(RuntimeError):
     """A role died or did not become ready; the message carries its stderr tail."""
 
 
-def _usage(msg: str) -> Exception:
-    from redbot_hil.cli import UsageError
-
-    return UsageError(msg)
 
 
 @dataclass
@@ -82,53 +81,32 @@ class RunOptions:
 @dataclass
 class Plan:
     opts: RunOptions
-    config: Config
+    config: Config                        # composed once; every role reads it from config_path
     ports: dict[str, int]
     workdir: Path
-    report_path: Path
+    config_path: Path
     trajectory_path: Path | None
     gl: str | None = None                 # offscreen GL backend for --video
 
     def cleanup(self) -> None:
-        """Remove the work directory (stderr logs, the report file, the trajectory)."""
+        """Remove the work directory (the config, stderr logs, the reports, the trajectory)."""
         shutil.rmtree(self.workdir, ignore_errors=True)
 
+    def report_path(self, role: str) -> Path:
+        return self.workdir / f"{role}.json"
+
     def command(self, role: str) -> list[str]:
-        """argv of one role: `python -m <role>` with the shared flags and its own."""
-        o, cfg = self.opts, self.config
-        argv = [sys.executable, "-m", role]
-        if o.config:
-            argv += ["--config", o.config]
-        for ov in o.overrides:
-            argv += ["-o", ov]
-        argv += ["--transport", cfg.transport.kind, "--mode", cfg.mode]
-        if cfg.transport.kind == "zenoh":
-            argv += ["--listen", f"tcp/127.0.0.1:{self.ports[role]}"]
-            for other in ROLES:
-                if other != role:
-                    argv += ["--connect", f"tcp/127.0.0.1:{self.ports[other]}"]
+        """argv of one role: `python -m <role>` with the run's config file and the role's own flags."""
+        o = self.opts
+        argv = [sys.executable, "-m", role, "--config", str(self.config_path), "--report", str(self.report_path(role))]
         if role == "supervisor":
-            argv += ["--report", str(self.report_path)]
-            if o.plot:
-                argv += ["--plot", o.plot]
-            if o.baseline:
-                argv += ["--baseline"]
+            argv += ["--plot", o.plot] if o.plot else []
+            argv += ["--baseline"] if o.baseline else []
         elif role == "plant":
-            if o.plant:
-                argv += ["--plant", o.plant]
-            if o.root:
-                argv += ["--root", o.root]
             if self.trajectory_path is not None:
                 argv += ["--trajectory", str(self.trajectory_path)]
-            if cfg.controller.cpg == "matsuoka":
-                argv += ["--ankles"]
         elif role == "controller":
-            if o.params:
-                argv += ["--params", o.params]
-            argv += ["--cpg", cfg.controller.cpg]
-            if o.root:   # the seed B servo map's hip offset depends on the root (controller/matsuoka/source.py)
-                argv += ["-o", f'plant.root="{o.root}"']
-            if cfg.mode == "lockstep":
+            if self.config.mode == "lockstep":
                 argv += ["--seconds", repr(float(o.seconds))]
         return argv + list(o.extra.get(role, ()))
 
@@ -171,101 +149,103 @@ def gl_backend() -> str | None:
     return None
 
 
-def prepare(opts: RunOptions) -> Plan:
-    """Check the request (one clear UsageError/ConfigError each) and plan ports and files."""
-    if not (isinstance(opts.seconds, (int, float)) and math.isfinite(opts.seconds) and opts.seconds > 0):
-        raise _usage(f"--seconds {opts.seconds!r}: must be a number > 0")
-    if opts.transport is not None and opts.transport not in TRANSPORTS:
-        raise _usage(f"--transport {opts.transport!r}: allowed: {', '.join(TRANSPORTS)}")
-    if opts.mode is not None and opts.mode not in MODES:
-        raise _usage(f"--mode {opts.mode!r}: allowed: {', '.join(MODES)}")
+def compose(opts: RunOptions) -> Config:
+    """The one config every role of the run reads: the file and -o overrides, then run's own flags, then
+    what the chosen CPG needs (controller.cpgs entry `implies`); each part's preflight has passed."""
+    from bus.transports import TRANSPORTS
+    from controller.cpgs import CPGS
+    from plant.plants import PLANTS
+
     overrides: dict = {}
     for text in opts.overrides:
         k, v = parse_override(text)
         overrides[k] = v
-    if opts.transport:
+    if opts.transport is not None:
+        TRANSPORTS.entry(opts.transport, "--transport")
         overrides["transport.kind"] = opts.transport
-    if opts.mode:
+    if opts.mode is not None:
+        if opts.mode not in MODES:
+            raise UsageError(f"--mode {opts.mode!r}: allowed: {', '.join(MODES)}")
         overrides["mode"] = opts.mode
     if opts.plant is not None:
-        kind, sep, path = opts.plant.partition(":")
-        if opts.plant == "mujoco":
-            overrides["plant.kind"] = "mujoco"
-        elif kind == "fmu" and sep and path:
-            if not Path(path).is_file():
-                raise _usage(f"--plant fmu:{path}: file {path!r} does not exist")
-            overrides["plant.kind"], overrides["plant.fmu_path"] = "fmu", path
-        else:
-            raise _usage(f"--plant {opts.plant!r}: allowed: mujoco, fmu:PATH")
+        overrides.update(PLANTS.overrides(opts.plant, "--plant"))
     if opts.root is not None:
-        if opts.root not in ("boom", "planar"):
-            raise _usage(f"--root {opts.root!r}: allowed: boom, planar")
         overrides["plant.root"] = opts.root
     if opts.cpg is not None:
-        if opts.cpg not in ("ifa", "matsuoka"):
-            raise _usage(f"--cpg {opts.cpg!r}: allowed: ifa, matsuoka")
+        CPGS.entry(opts.cpg, "--cpg")
         overrides["controller.cpg"] = opts.cpg
-    cfg = load_config(opts.config, overrides)          # ConfigError names the key
-    if cfg.controller.cpg == "matsuoka" and opts.params is not None:
-        raise _usage(f"--params {opts.params!r}: an IFA parameter file; --cpg matsuoka trains its own CMACs")
     if opts.params is not None:
-        if not Path(opts.params).is_file():
-            raise _usage(f"--params {opts.params!r}: file does not exist")
-        from controller.spiking.params import ParamsError, load_params
+        overrides["controller.params"] = opts.params
+    cfg = load_config(opts.config, overrides)          # ConfigError names the key
+    implied = dict(CPGS.entry(cfg.controller.cpg).implies)
+    if implied:
+        cfg = load_config(opts.config, {**overrides, **implied})
+    TRANSPORTS.preflight(cfg.transport.kind, cfg)
+    PLANTS.preflight(cfg.plant.kind, cfg)
+    CPGS.preflight(cfg.controller.cpg, cfg)
+    return cfg
 
-        try:
-            load_params(opts.params)
-        except ParamsError as e:
-            raise _usage(f"--params {opts.params!r}: {e}") from None
+
+def _check_ports(ports: tuple[int, int, int]) -> list[int]:
+    if len(set(ports)) != 3:
+        raise UsageError(f"--ports {ports}: need three different ports (supervisor, plant, controller)")
+    for p in ports:
+        if not 1 <= p <= 65535:
+            raise UsageError(f"--ports: {p} is not a TCP port (1..65535)")
+        if not port_free(p):
+            raise UsageError(f"--ports: port {p} on 127.0.0.1 is in use")
+    return list(ports)
+
+
+def _check_outputs(opts: RunOptions) -> str | None:
+    """--plot, --video, --trajectory, --viewer; returns the offscreen GL backend --video needs."""
     if opts.plot is not None:
         try:
             Path(opts.plot).mkdir(parents=True, exist_ok=True)
         except OSError as e:
-            raise _usage(f"--plot {opts.plot!r}: cannot create the directory ({e.strerror})") from None
+            raise UsageError(f"--plot {opts.plot!r}: cannot create the directory ({e.strerror})") from None
     if opts.viewer:
         if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-            raise _usage("--viewer: no display here (DISPLAY and WAYLAND_DISPLAY are unset); "
-                         "use --video FILE.gif to render offscreen")
-        raise _usage("--viewer: the plant process has no viewer window yet; use --video FILE.gif")
-    trajectory = gl = None
-    if opts.video is not None:
-        if not opts.video.lower().endswith(".gif"):
-            raise _usage(f"--video {opts.video!r}: only .gif can be written here (no ffmpeg); name it FILE.gif")
-        if not Path(opts.video).resolve().parent.is_dir():
-            raise _usage(f"--video {opts.video!r}: directory does not exist")
-        gl = gl_backend()
-        if gl is None:
-            raise _usage("--video: no offscreen GL backend (EGL or OSMesa) works on this host")
-    if cfg.transport.kind == "can":
-        c = cfg.transport.can
-        if c.interface == "virtual":
-            raise _usage("--transport can: python-can's 'virtual' interface is in-process only; "
-                         "separate processes need transport.can.interface = socketcan")
-        if not Path(f"/sys/class/net/{c.channel}").exists():
-            raise _usage(f"--transport can: CAN channel {c.channel!r} does not exist on this host "
-                         f"(no vcan/can interface; see docs/vcan.md)")
-    if opts.ports is not None:
-        if len(set(opts.ports)) != 3:
-            raise _usage(f"--ports {opts.ports}: need three different ports (supervisor, plant, controller)")
-        for p in opts.ports:
-            if not 1 <= p <= 65535:
-                raise _usage(f"--ports: {p} is not a TCP port (1..65535)")
-            if not port_free(p):
-                raise _usage(f"--ports: port {p} on 127.0.0.1 is in use")
-        ports = list(opts.ports)
-    else:
-        ports = free_ports(3)
+            raise UsageError("--viewer: no display here (DISPLAY and WAYLAND_DISPLAY are unset); "
+                             "use --video FILE.gif to render offscreen")
+        raise UsageError("--viewer: the plant process has no viewer window yet; use --video FILE.gif")
+    if opts.trajectory is not None and not Path(opts.trajectory).resolve().parent.is_dir():
+        raise UsageError(f"--trajectory {opts.trajectory!r}: directory does not exist")
+    if opts.video is None:
+        return None
+    if not opts.video.lower().endswith(".gif"):
+        raise UsageError(f"--video {opts.video!r}: only .gif can be written here (no ffmpeg); name it FILE.gif")
+    if not Path(opts.video).resolve().parent.is_dir():
+        raise UsageError(f"--video {opts.video!r}: directory does not exist")
+    gl = gl_backend()
+    if gl is None:
+        raise UsageError("--video: no offscreen GL backend (EGL or OSMesa) works on this host")
+    return gl
+
+
+def prepare(opts: RunOptions) -> Plan:
+    """Check the request (one clear UsageError/ConfigError each), compose the roles' config, plan ports and files."""
+    if not (isinstance(opts.seconds, (int, float)) and math.isfinite(opts.seconds) and opts.seconds > 0):
+        raise UsageError(f"--seconds {opts.seconds!r}: must be a number > 0")
     if not (math.isfinite(opts.ready_timeout_s) and opts.ready_timeout_s > 0):
-        raise _usage(f"ready timeout {opts.ready_timeout_s!r}: must be > 0")
+        raise UsageError(f"ready timeout {opts.ready_timeout_s!r}: must be > 0")
+    cfg = compose(opts)
+    gl = _check_outputs(opts)
+    ports = _check_ports(opts.ports) if opts.ports is not None else free_ports(3)
+    ports_by_role = dict(zip(ROLES, ports))
+    if cfg.transport.kind == "zenoh":
+        peers = {r: f"tcp/127.0.0.1:{p}" for r, p in ports_by_role.items()}
+        cfg = cfg.model_copy(update={"transport": cfg.transport.model_copy(
+            update={"zenoh": cfg.transport.zenoh.model_copy(update={"peers": peers})})})
     workdir = Path(tempfile.mkdtemp(prefix="redbot-run-"))
-    if opts.video is not None:
-        trajectory = workdir / "trajectory.npz"
+    trajectory = None
     if opts.trajectory is not None:
-        if not Path(opts.trajectory).resolve().parent.is_dir():
-            shutil.rmtree(workdir, ignore_errors=True)
-            raise _usage(f"--trajectory {opts.trajectory!r}: directory does not exist")
         trajectory = Path(opts.trajectory).resolve()
-    return Plan(opts, cfg, dict(zip(ROLES, ports)), workdir, workdir / "supervisor_report.json", trajectory, gl)
+    elif opts.video is not None:
+        trajectory = workdir / "trajectory.npz"
+    config_path = workdir / "run.toml"
+    write_config(cfg, config_path)
+    return Plan(opts, cfg, ports_by_role, workdir, config_path, trajectory, gl)
 
 
 def _die_with_parent() -> None:
@@ -319,7 +299,7 @@ class RoleProcess:
                 tail = self.stderr_tail()
                 if code == 2:   # the role refused its input (port in use, bad file, config out of range)
                     line = re.sub(r"^(redbot-hil |python -m )?\w+: error: ", "", self.stderr_tail(1))
-                    raise _usage(f"{self.role}: {line or 'exit code 2'}")
+                    raise UsageError(f"{self.role}: {line or 'exit code 2'}")
                 raise RoleError(f"{self.role} exited with code {code} before READY: {tail}")
             if time.monotonic() > deadline:
                 raise RoleError(f"{self.role} not READY after {timeout_s:g} s: {self.stderr_tail() or 'no stderr'}")
@@ -346,16 +326,6 @@ class RoleProcess:
         self._reader.join(2.0)
         self._err.close()
         return code
-
-    def json_lines(self) -> list[dict]:
-        out = []
-        for ln in self.lines:
-            if ln.startswith("{"):
-                try:
-                    out.append(json.loads(ln))
-                except ValueError:
-                    pass
-        return out
 
 
 class Loop:
@@ -426,33 +396,21 @@ class Loop:
                 p.signal(signal.SIGKILL)
                 p.proc.wait()
 
-    def report(self) -> dict:
-        """The supervisor's report (read after it stopped) plus what each role said about itself."""
+    def role_report(self, role: str) -> dict | None:
+        """What `role` wrote to its --report file at exit (the last process of that role), or None."""
         try:
-            rep = json.loads(self.plan.report_path.read_text())
-        except (OSError, ValueError) as e:
+            return json.loads(self.plan.report_path(role).read_text())
+        except (OSError, ValueError):
+            return None
+
+    def report(self) -> dict:
+        """The supervisor's report (read after it stopped) plus each role's own report."""
+        rep = self.role_report("supervisor")
+        if rep is None:
             sup = self.procs.get("supervisor")
-            raise RoleError(f"supervisor wrote no report ({e}): {sup.stderr_tail() if sup else ''}") from None
-        roles = {}
-        for role in ROLES:
-            p = self.procs.get(role)
-            if p is None:
-                continue
-            own = None
-            if role == "controller":
-                js = p.json_lines()
-                own = js[-1] if js else None
-            elif role == "plant":
-                text = p.stderr_path.read_text(errors="replace") if p.stderr_path.exists() else ""
-                for ln in reversed(text.splitlines()):
-                    if ln.startswith("plant: stopped "):
-                        try:
-                            own = json.loads(ln[len("plant: stopped "):])
-                        except ValueError:
-                            pass
-                        break
-            roles[role] = {"pid": p.pid, "exit_codes": self.exit_codes[role], "report": own}
-        rep["roles"] = roles
+            raise RoleError(f"supervisor wrote no report: {sup.stderr_tail() if sup else ''}")
+        rep["roles"] = {role: {"pid": p.pid, "exit_codes": self.exit_codes[role], "report": self.role_report(role)}
+                        for role in ROLES if (p := self.procs.get(role)) is not None}
         rep["ports"] = self.plan.ports if self.plan.config.transport.kind == "zenoh" else None
         return rep
 

@@ -1,6 +1,6 @@
 """Closed-loop metrics from decoded frames and their arrival times (pure: no sockets, no clock reads).
 
-    LoopMetrics(tick_hz=1000, command_hz=50, fall_height_m=0.08)
+    LoopMetrics(timing=ControllerConfig(), fall_height_m=0.08)
         .feed(frame)            one decoded frame (bus.frames.*) whose rx_ns is its arrival (common.clock ns)
         .rejected(kind)         one frame the decoder refused (counted, by kind)
         .report() -> dict       the figures below, JSON-ready (NaN -> None)
@@ -37,27 +37,15 @@ from bus.frames import (
     SEQ_BITS, TIMING_LATENESS_MAX_US, TIMING_SEQ_BITS, TIMING_TICKS, BodyStateFrame, ControllerStatusFrame,
     FeedbackFrame, GaitSetFrame, PlantStatusFrame, ServoCommandFrame, TickTimingFrame, WatchdogState, latency_ns,
 )
-from common.stats import Recorder
+from common.config import ControllerConfig
+from common.lifecycle import json_safe
+from common.stats import Recorder, summary_us
 
 REORDER_WINDOW = 64          # a seq this far behind the last one is late/duplicate, further: the sender restarted
 OUTAGE_PERIODS = 10          # an arrival gap longer than this many stream periods is reported as an outage
 OUTAGE_MIN_S = 0.1
 LOOP_MATCH_WINDOW = 1024     # commands remembered for loop-latency matching
 EARLY_FEEDBACK_NS = 1_000_000_000   # a feedback that arrives before its command is matched within 1 s
-
-
-def _clean(v):
-    """JSON-ready: NaN/inf -> None, numpy scalars -> Python."""
-    if isinstance(v, dict):
-        return {k: _clean(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_clean(x) for x in v]
-    if isinstance(v, (np.integer,)):
-        return int(v)
-    if isinstance(v, (float, np.floating)):
-        f = float(v)
-        return f if math.isfinite(f) else None
-    return v
 
 
 class SeqStream:
@@ -117,19 +105,15 @@ class SeqStream:
                 "restarts": self.restarts, "first_seq": self.first_seq}
 
 
-def _summary(rec: Recorder) -> dict:
-    d = rec.summary().as_dict()
-    if rec.negative:
-        d["negative"] = rec.negative
-    return d
 
 
 class LoopMetrics:
     """Accumulates the supervisor's figures; see the module docstring."""
 
-    def __init__(self, tick_hz: float = 1000.0, command_hz: float = 50.0, fall_height_m: float = 0.08):
-        self.tick_period_ns = int(round(NS_PER_S / tick_hz))
-        self.command_period_ns = int(round(NS_PER_S / command_hz))
+    def __init__(self, timing: ControllerConfig | None = None, fall_height_m: float = 0.08):
+        timing = timing or ControllerConfig()     # the tick and command periods the controller runs at
+        self.tick_period_ns = timing.tick_period_ns
+        self.command_period_ns = timing.command_period_ns
         self.fall_height_mm = fall_height_m * 1000.0
         self.streams: dict[str, SeqStream] = {}
         self.frames_received = 0
@@ -414,15 +398,15 @@ class LoopMetrics:
             "missed_ticks_controller_saturated": ctrl_missed is not None and (self._ctrl_missed_last or 0) >= 4095,
             "ticks_controller": ctrl_ticks,
             "saturated_ticks": self.saturated_ticks,
-            "tick_lateness_us": _summary(self.tick_lateness),
+            "tick_lateness_us": summary_us(self.tick_lateness),
             "controller_lateness_max_us": self.controller_lateness_max_us if self.controller_status else None,
-            "command_jitter_us": _summary(self.command_jitter),
+            "command_jitter_us": summary_us(self.command_jitter),
             "late_commands": self.late_commands,
             "deadline_misses": {"ticks": missed, "commands": self.late_commands, "total": missed + self.late_commands},
-            "latency_us": _summary(both),
-            "command_latency_us": _summary(self.command_latency),
-            "feedback_latency_us": _summary(self.feedback_latency),
-            "loop_latency_us": _summary(self.loop_latency),
+            "latency_us": summary_us(both),
+            "command_latency_us": summary_us(self.command_latency),
+            "feedback_latency_us": summary_us(self.feedback_latency),
+            "loop_latency_us": summary_us(self.loop_latency),
             "latency_clock": "sender stamps and arrivals on common.clock (CLOCK_MONOTONIC): "
                              "one-way and loop latency are valid only when every role runs on this host",
             "frames_received": self.frames_received,
@@ -442,4 +426,4 @@ class LoopMetrics:
             "first_rx_ns": self.first_rx_ns,
             "last_rx_ns": self.last_rx_ns,
         }
-        return _clean(out)
+        return json_safe(out)

@@ -1,14 +1,15 @@
-"""The supervisor process: every frame of the robot in, timestamped by the transport, into LoopMetrics.
+"""The supervisor role: every frame of the robot in, timestamped by the transport, into LoopMetrics.
 
-    SupervisorProcess(config, transport, baseline=None, plot_dir=None, report_path=None, clocks=None)
-        .run(stop, seconds=None)   receive until stop is set (SIGTERM) or `seconds` of wall time passed;
+    SupervisorRole(config, seconds=None, baseline=False, baseline_priority=None, plot_dir=None, record=None)
+        a bus role (bus.role.BusRole): run by common.lifecycle.run_role
+        .loop(stop)                receive until stop is set (SIGTERM) or `seconds` of wall time passed;
                                    STATUS_SUPERVISOR once a second; then what is queued, bounded
-        .finish() -> dict          stop the baseline, build the report, write JSON and plots
+        .report() -> dict          stop the baseline, build the report, write the plots
     apply_latency_validity(report, validity)   null (with a reason) every latency figure whose
                                    sender's clock is not the supervisor's (bus.hosts.latency_validity)
 
-Clocks (bus/hosts.py): `clocks` is a bus.hosts.ClockWatcher (Zenoh: every role announces its clock) or
-None (CAN: no announcements, the figures are "assumed: CAN, single host"). A one-way or loop figure
+Clocks (bus/hosts.py): the transport's clock watcher (Zenoh: every role announces its clock) or None
+(CAN: no announcements, the figures are "assumed: CAN, single host"). A one-way or loop figure
 whose sender runs on another clock (host or time namespace) is null in the report, its reason in
 `latency_na`; `latency_valid` says per figure, `latency_clock` in words.
 
@@ -23,13 +24,13 @@ servo limits: a frame with an out-of-range pulse is still seen (the plant is the
 """
 from __future__ import annotations
 
-import threading
 import time
 
-from common.clock import NS_PER_S, now_ns
 from bus.codec import Decoder, encode
 from bus.frames import ProcessState, SupervisorStatusFrame, TickTimingFrame
-from bus.transport import Transport, TransportError
+from bus.role import BusRole
+from bus.transport import TransportError
+from common.clock import NS_PER_S, now_ns
 from supervisor.metrics import LoopMetrics
 
 STATUS_PERIOD_S = 1.0
@@ -58,18 +59,27 @@ def apply_latency_validity(report: dict, validity: dict) -> dict:
     return report
 
 
-class SupervisorProcess:
-    def __init__(self, config, transport: Transport, baseline=None, plot_dir=None, report_path=None, clocks=None):
-        self.config = config
-        self.clocks = clocks
-        self.transport = transport
-        self.baseline = baseline
+class SupervisorRole(BusRole):
+    name = "supervisor"
+
+    def __init__(self, config, *, seconds: float | None = None, baseline: bool = False,
+                 baseline_priority: int | None = None, plot_dir: str | None = None, record: str | None = None):
+        super().__init__(config, record=record)
+        self.seconds = seconds
         self.plot_dir = plot_dir
-        self.report_path = report_path or config.supervisor.report
+        self.baseline = None
+        if baseline or config.supervisor.baseline:
+            from supervisor.baseline import Cyclictest
+
+            self.baseline = Cyclictest(interval_us=round(config.controller.tick_period_s * 1e6),
+                                       priority=baseline_priority)
+        self.clocks = None
         self.decoder = Decoder(robot_id=config.robot_id)
-        c = config.controller
-        self.metrics = LoopMetrics(c.tick_hz, c.command_hz, config.supervisor.fall_height_m)
+        self.metrics = LoopMetrics(config.controller, config.supervisor.fall_height_m)
         self.window_ns = (0, 0)
+
+    def setup(self) -> None:
+        self.clocks = self.transport.watch_clocks()   # None on CAN: "assumed: CAN, single host"
 
     def _status(self) -> None:
         m = self.metrics
@@ -80,7 +90,8 @@ class SupervisorProcess:
         except (TransportError, ValueError):
             pass
 
-    def run(self, stop: threading.Event, seconds: float | None = None) -> None:
+    def loop(self, stop) -> None:
+        seconds = self.seconds
         start = now_ns()
         base = self.baseline
         if base is not None:
@@ -123,7 +134,11 @@ class SupervisorProcess:
             return hosts.assumed_single_host(self.transport.kind)
         return hosts.latency_validity(hosts.clock_id(), self.clocks.clocks())
 
-    def finish(self) -> dict:
+    def summary(self, report: dict) -> str:
+        return (f"stopped: {report.get('frames_received', 0)} frames, {report.get('frames_lost', 0)} lost, "
+                f"{report.get('window_s', 0):.1f} s")
+
+    def report(self) -> dict:
         from supervisor import report as rep
 
         baseline = self.baseline.stop() if self.baseline is not None else None
@@ -143,6 +158,4 @@ class SupervisorProcess:
                 r["tick_lateness_p99_vs_cyclictest"] = p99 / baseline["p99_us"]
         if self.plot_dir:
             r["plots"] = rep.write_plots(self.metrics, self.plot_dir, baseline, valid=r["latency_valid"])
-        if self.report_path:
-            rep.write_json(r, self.report_path)
         return r

@@ -100,7 +100,7 @@ def test_both_directions_at_once_and_other_robots_stay_on_their_bus(rig):
 
 
 def test_bridge_command_with_missing_can_interface_exits_2_with_one_line():
-    p = subprocess.run([sys.executable, "-m", "bus.bridge", "--interface", "socketcan", "--channel", "vcanh4none",
+    p = subprocess.run([sys.executable, "-m", "bus", "bridge", "--interface", "socketcan", "--channel", "vcanh4none",
                         "--listen", "tcp/127.0.0.1:1"], capture_output=True, text=True, timeout=60)
     assert p.returncode == 2
     assert "Traceback" not in p.stderr
@@ -110,7 +110,7 @@ def test_bridge_command_with_missing_can_interface_exits_2_with_one_line():
 def test_bridge_process_copies_and_stops_cleanly_on_sigterm(free_port):
     """`redbot-hil bridge` as its own process (virtual CAN inside it): counts what it copied, exits 0 on SIGTERM."""
     ep = f"tcp/127.0.0.1:{free_port}"
-    p = subprocess.Popen([sys.executable, "-m", "bus.bridge", "--interface", "virtual", "--channel", "solo",
+    p = subprocess.Popen([sys.executable, "-m", "bus", "bridge", "--interface", "virtual", "--channel", "solo",
                           "--listen", ep], stderr=subprocess.PIPE, text=True)
     try:
         assert "bridge: robot 1" in p.stderr.readline()

@@ -30,7 +30,6 @@ def test_toml_file_and_overrides(tmp_path):
     [
         ("robot_id=99", "robot_id"),
         ("controller.tick_hz=-1", "controller.tick_hz"),
-        ('transport.kind="serial"', "transport.kind"),
         ("plant.physics_dt_s=0.5", "plant.physics_dt_s"),
         ('transport.zenoh.connect=["127.0.0.1:7447"]', "transport.zenoh.connect"),
         ("controller.bogus=1", "controller.bogus"),
@@ -40,6 +39,23 @@ def test_bad_value_names_the_key(override, key):
     with pytest.raises(ConfigError) as e:
         load_config(None, [override])
     assert f"'{key}" in str(e.value)
+
+
+@pytest.mark.parametrize("override, registry", [('transport.kind="serial"', "bus.transports:TRANSPORTS"),
+                                                ('plant.kind="bullet"', "plant.plants:PLANTS"),
+                                                ('controller.cpg="hopf"', "controller.cpgs:CPGS")])
+def test_a_name_no_registry_has_is_refused_naming_the_key_and_the_names(override, registry):
+    """The registries own the names of transports, plants and CPGs: an unknown one is a ConfigError there."""
+    from common.registry import resolve
+
+    reg = resolve(registry)
+    cfg = load_config(None, [override])
+    name = override.split("=")[1].strip('"')
+    with pytest.raises(ConfigError) as e:
+        reg.entry(name)
+    assert f"'{reg.key}' = '{name}'" in str(e.value) and all(n in str(e.value) for n in reg.names())
+    assert getattr(cfg.transport if reg.kind == "transport" else cfg.plant if reg.kind == "plant" else cfg.controller,
+                   reg.key.rsplit(".", 1)[1]) == name
 
 
 def test_tick_must_be_multiple_of_command_rate():

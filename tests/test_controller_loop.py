@@ -12,7 +12,8 @@ from bus.frames import (
     SEQ_MOD, CommandAssembler, ControllerStatusFrame, GaitSetFrame, GaitSetState, ServoCommandFrame,
     TickTimingFrame,
 )
-from controller.runtime.core import ControllerCore, ServoMapper, status_every_ticks, ticks_per_command
+from common.config import ControllerConfig
+from controller.runtime.core import ControllerCore, ServoMapper, status_every_ticks
 from controller.spiking.params import ServoMap, bundled_params_path, load_params
 from controller.spiking.stepper import NetworkStepper
 
@@ -45,7 +46,7 @@ class Clock:
 def make_core(source=None, tpc=20, servo_map=None, servos=CFG.servos, clock=None, on_gait_set=None):
     sent = []
     core = ControllerCore(source or NetworkStepper(PARAMS), servo_map or PARAMS.servo_map, servos, 1, tpc,
-                          sent.append, 1e-3, clock_ns=clock or Clock(), on_gait_set=on_gait_set)
+                          sent.append, 1_000_000, clock_ns=clock or Clock(), on_gait_set=on_gait_set)
     return core, sent
 
 
@@ -155,9 +156,9 @@ def test_lateness_gives_timing_frames_missed_ticks_and_status():
     core.count_missed(5)
     st2 = decode(encode(core.status_frame()))
     assert (st2.missed_ticks, st2.lateness_max_us) == (2 + 5, 40)   # the max restarts at each status
-    assert status_every_ticks(1000.0) == 100 and ticks_per_command(1000.0, 50.0) == 20
+    assert status_every_ticks(1000.0) == 100 and ControllerConfig(tick_hz=1000.0, command_hz=50.0).ticks_per_command == 20
     with pytest.raises(ValueError):
-        ticks_per_command(1000.0, 300.0)
+        ControllerConfig(tick_hz=1000.0, command_hz=300.0)
 
 
 def test_feedback_is_assembled_and_gives_loop_latency():
@@ -192,7 +193,7 @@ def test_a_failing_transport_does_not_stop_the_ticks():
     def broken(raw):
         raise OSError("bus down")
 
-    core = ControllerCore(NetworkStepper(PARAMS), PARAMS.servo_map, CFG.servos, 1, 2, broken, 1e-3)
+    core = ControllerCore(NetworkStepper(PARAMS), PARAMS.servo_map, CFG.servos, 1, 2, broken, 1_000_000)
     for _ in range(10):
         core.tick()
     assert core.counters.commands == 5 and core.counters.send_errors == 10
@@ -235,7 +236,7 @@ class FakeTime:
 def test_wakeups_are_told_from_catch_up_ticks_with_a_fake_clock(monkeypatch):
     import common.clock
     from common.clock import Deadlines
-    from controller.runtime.core import WakeupStats
+    from controller.runtime.instrumentation import WakeupStats
 
     ft = FakeTime()
     monkeypatch.setattr(common.clock, "now_ns", ft.now_ns)
@@ -264,7 +265,7 @@ def test_wakeups_are_told_from_catch_up_ticks_with_a_fake_clock(monkeypatch):
 
 
 def test_a_wakeup_is_late_above_1000_whole_us_as_cyclictest_bins_it():
-    from controller.runtime.core import WakeupStats
+    from controller.runtime.instrumentation import WakeupStats
 
     wake = WakeupStats()
     assert wake.record(0, 1_000_999) and wake.late == 0                  # bin 1000 us: not later than 1 ms

@@ -73,8 +73,8 @@ def start_plant(listen, connect, drop_first=0):
 
 
 def start_controller(listen, connect, *extra):
-    p = start([PY, "-m", "controller", "--listen", ep(listen), *[a for c in connect for a in ("--connect", ep(c))],
-               *extra])
+    p = start([PY, "-m", "controller", "--json", "--listen", ep(listen),
+               *[a for c in connect for a in ("--connect", ep(c))], *extra])
     line = p.stdout.readline().strip()
     assert line == "READY controller", p.stderr.read()
     return p
@@ -151,7 +151,7 @@ def test_realtime_commands_status_and_timing_on_the_bus_then_sigterm_exits_0(pro
     assert status[-1].state == ProcessState.STOPPING and status[-2].state == ProcessState.RUNNING, status[-3:]
     rep = report_of(out)
     assert rep["commands"] + rep["commands_skipped"] == rep["ticks"] // 20
-    assert rep["tick_lateness_us"]["n"] == rep["ticks"] == rep["timing_frames"] * 4 + rep["ticks"] % 4
+    assert rep["tick_lateness_us"]["count"] == rep["ticks"] == rep["timing_frames"] * 4 + rep["ticks"] % 4
     # cyclictest's measure beside it: every tick is either a wake-up or ran without sleeping (caught up)
     w = rep["wakeup_lateness_us"]
     assert w["count"] + rep["ticks_caught_up"] == rep["ticks"] and w["count"] > 0.5 * rep["ticks"], (w, rep)

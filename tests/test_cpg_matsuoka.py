@@ -9,6 +9,7 @@ import sys
 import numpy as np
 import pytest
 
+from controller.cpgs import CPGS
 from common.config import ConfigError, ServoCalibration, load_config
 from controller.matsuoka import seedb as sb
 from controller.matsuoka.gaitplan import JOINTS
@@ -115,8 +116,8 @@ def test_mapping_constants_match_the_mujoco_model_and_the_plant_servo_order():
 def test_cpg_config_key_and_bad_flags_are_refused():
     assert load_config().controller.cpg == "ifa"
     assert load_config(overrides={"controller.cpg": "matsuoka"}).controller.cpg == "matsuoka"
-    with pytest.raises(ConfigError, match="controller.cpg"):
-        load_config(overrides={"controller.cpg": "hopf"})
+    with pytest.raises(ConfigError, match="controller.cpg"):      # the CPG registry owns the names
+        CPGS.entry(load_config(overrides={"controller.cpg": "hopf"}).controller.cpg)
     for argv in (["controller", "--cpg", "matsuoka", "--params", "x.json"], ["run", "--cpg", "hopf"],
                  ["run", "--cpg", "matsuoka", "--params", "pyproject.toml"]):
         p = subprocess.run([sys.executable, "-m", "redbot_hil", *argv], capture_output=True, text=True, timeout=60)

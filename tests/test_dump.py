@@ -49,7 +49,7 @@ def test_run_dump_counts_decoded_and_rejected_frames():
 
 def test_dump_process_prints_live_and_stops_cleanly_on_sigterm(free_port):
     ep = f"tcp/127.0.0.1:{free_port}"
-    p = subprocess.Popen([sys.executable, "-m", "bus.dump", "--listen", ep], stdout=subprocess.PIPE,
+    p = subprocess.Popen([sys.executable, "-m", "bus", "dump", "--listen", ep], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
     try:
         with ZenohTransport(1, connect=[ep], subscribe=()) as z:

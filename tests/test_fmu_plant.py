@@ -75,7 +75,7 @@ def test_python_m_plant_with_a_broken_fmu_exits_2_with_one_line(spec, tmp_path) 
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "fmu" in lines[0] and "Traceback" not in proc.stderr
-    assert ("no such file" in lines[0]) or ("not a zip" in lines[0])
+    assert ("does not exist" in lines[0]) or ("not a zip" in lines[0])
 
 
 # --- bad input through the FMI API, with the logger captured --------------------------------------------------------

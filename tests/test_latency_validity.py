@@ -144,10 +144,10 @@ def test_supervisor_on_another_clock_reports_no_one_way_latency_but_the_controll
     ports = {r: _port() for r in ("supervisor", "plant", "controller")}
 
     def argv(role: str) -> list[str]:
-        a = [sys.executable, "-m", role, "--listen", f"tcp/127.0.0.1:{ports[role]}"]
+        a = [sys.executable, "-m", role, "--json", "--listen", f"tcp/127.0.0.1:{ports[role]}"]
         return a + [x for o in ports if o != role for x in ("--connect", f"tcp/127.0.0.1:{ports[o]}")]
 
-    sup = Role(["unshare", "--time", "--monotonic", "1000", "--fork", *argv("supervisor"), "--json"])
+    sup = Role(["unshare", "--time", "--monotonic", "1000", "--fork", *argv("supervisor")])
     roles.append(sup)
     sup.wait_ready()
     plant = Role(argv("plant"))
@@ -165,4 +165,4 @@ def test_supervisor_on_another_clock_reports_no_one_way_latency_but_the_controll
         assert "another clock" in r["latency_na"][key], key
     assert r["streams"]["FEEDBACK_0"]["received"] > 50       # the frames did arrive: only the clocks differ
     assert r["tick_lateness_us"]["count"] > 0 and r["command_jitter_us"]["count"] > 0   # clock-free figures stay
-    assert c["loop_latency_us"]["n"] > 50 and c["loop_latency_us"]["p50"] > 0  # the controller's own round trip
+    assert c["loop_latency_us"]["count"] > 50 and c["loop_latency_us"]["p50"] > 0  # the controller's own round trip

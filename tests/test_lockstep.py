@@ -20,7 +20,7 @@ from common.config import load_config
 from bus.frames import FeedbackAssembler, FeedbackFrame, PlantStatusFrame
 from bus.ids import Function, make_id
 from bus.recording import read_log
-from bus.transport import open_transport
+from bus.transports import open_transport
 
 ROBOT = 1
 N_COMMANDS = 60          # 1.2 s of plant time at 50 commands/s

@@ -8,6 +8,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from controller.matsuoka import oscillator as mk
+from controller.matsuoka import stability as st
 from controller.matsuoka.stability import find_limit_cycle, section_crossings
 
 
@@ -94,7 +95,7 @@ def test_simulate_batches_independent_oscillators():
 
 @pytest.mark.parametrize("output", ["rectified_sin", "relu"])
 def test_ablation_variants_run_at_the_gait_period(output):
-    p = mk.default_params(output)
+    p = st.default_params(output)
     lc = find_limit_cycle(p)
     assert lc.period_s == pytest.approx(mk.DEFAULT_PERIOD_S, rel=1e-3)
     assert lc.stable and lc.amplitude > 0.1
@@ -113,7 +114,7 @@ def test_sine_output_is_bounded_and_reaches_the_caps():
 
 
 def test_relu_without_tonic_input_decays_to_rest():
-    p = replace(mk.default_params("relu"), u0=0.0)
+    p = replace(st.default_params("relu"), u0=0.0)
     x = mk.advance(p, mk.random_states(3, seed=0), 20.0)
     assert np.max(np.abs(x)) < 1e-3
     with pytest.raises(ValueError, match="not differentiable"):

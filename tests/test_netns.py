@@ -145,10 +145,7 @@ class Proc:
         raise AssertionError(f"{self.name}: no JSON line in stdout {self.lines[-5:]} stderr {self.err[-5:]}")
 
     def plant_summary(self) -> dict:
-        for line in reversed(self.err):
-            if line.startswith("plant: stopped "):
-                return json.loads(line.removeprefix("plant: stopped "))
-        raise AssertionError(f"plant summary missing: {self.err[-5:]}")
+        return self.json_line('{"role": "plant"')
 
 
 class Loop:
@@ -182,7 +179,7 @@ class Loop:
         return self.procs["router"].wait_ready()
 
     def start(self, role: str, *extra: str) -> int:
-        argv = [PY, "-m", role, *self._role_args(role), *extra]
+        argv = [PY, "-m", role, "--json", *self._role_args(role), *extra]
         self.procs[role] = Proc(role, argv, self.ns[role])
         return self.procs[role].wait_ready()
 

@@ -22,7 +22,7 @@ from bus.frames import (
     BodyStateFrame, EStopFrame, FeedbackAssembler, FeedbackFrame, PlantStatusFrame, ProcessState, WatchdogState,
 )
 from bus.ids import Function, make_id
-from bus.transport import open_transport
+from bus.transports import open_transport
 
 ROBOT = 1
 COMMAND_PERIOD_S = 0.02                       # controller.command_hz = 50 (default config)
@@ -257,7 +257,7 @@ def test_sigterm_before_any_command_exits_0_with_a_summary() -> None:
         assert p.ready_line == "READY plant"
         rc, err = p.stop()
         assert rc == 0
-        assert err.strip().splitlines()[-1].startswith("plant: stopped {")
+        assert err.strip().splitlines()[-1].startswith("plant: stopped: ")
         assert "Traceback" not in err
     finally:
         p.kill()
@@ -265,7 +265,7 @@ def test_sigterm_before_any_command_exits_0_with_a_summary() -> None:
 
 @pytest.mark.parametrize("args,names", [
     (["--plant", "foo"], "--plant"),
-    (["--plant", "fmu:/nonexistent/redbot.fmu"], "no such file"),
+    (["--plant", "fmu:/nonexistent/redbot.fmu"], "does not exist"),
     (["--root", "sideways"], "--root"),
     (["-o", "plant.physics_dt_s=5"], "plant.physics_dt_s"),
     (["-o", 'plant.safe_state="floppy"'], "plant.safe_state"),

@@ -10,9 +10,10 @@ import pytest
 
 from bus.frames import GaitSetFrame, GaitSetState
 from controller.spiking.params import bundled_params_path, load_params
-from controller.runtime.reconfig import (
-    BlendedSource, Reconfigurator, RisingCrossing, check_request, evolve_stepper, mark_joint, period_of,
-)
+from controller.runtime.blend import BlendedSource, RisingCrossing, mark_joint
+from controller.runtime.reconfigurator import Reconfigurator, check_request
+from controller.runtime.worker import evolve_stepper
+from controller.spiking.params import period_of
 from controller.spiking.stepper import NetworkStepper
 
 PARAMS = load_params(bundled_params_path())
@@ -111,7 +112,7 @@ def test_reconfigurator_worker_rejects_evolves_and_swaps():
     The worker runs SCHED_IDLE, is raised to SCHED_BATCH once an evolution has run ESCALATE_S, and is idle
     again for the next one (the controller's clock is shifted to get past ESCALATE_S without waiting)."""
     from common.clock import now_ns
-    from controller.runtime.reconfig import ESCALATE_S
+    from controller.runtime.reconfigurator import ESCALATE_S
 
     shift_ns = [0]
     answers = []

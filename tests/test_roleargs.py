@@ -6,12 +6,13 @@ import argparse
 import pytest
 
 from common.config import ConfigError
-from common.roleargs import add_common_args, config_from_args
+from bus.args import add_bus_args
+from common.roleargs import config_from_args
 
 
 def _parse(argv):
     p = argparse.ArgumentParser()
-    add_common_args(p)
+    add_bus_args(p)
     return config_from_args(p.parse_args(argv))
 
 

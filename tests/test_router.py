@@ -123,7 +123,7 @@ def _health(*args: str) -> subprocess.CompletedProcess:
 def test_health_answers_on_the_status_key_of_the_role(procs, free_port):
     from bus.codec import encode
     from bus.frames import PlantStatusFrame, ProcessState, WatchdogState
-    from bus.transport import open_transport
+    from bus.transports import open_transport
 
     ep = f"tcp/127.0.0.1:{free_port}"
     client = ["--zenoh-mode", "client", "--connect", ep]

@@ -92,7 +92,7 @@ def test_a_short_realtime_run_reports_every_figure(run_proc):
     # every tick the controller timed reached the supervisor (but the last partial batch of < 4), and
     # a tick late by more than a period for the supervisor (whole us) is one for the controller (ns)
     ctrl = r["roles"]["controller"]["report"]
-    assert 0 <= ctrl["tick_lateness_us"]["n"] - r["ticks"] < 4
+    assert 0 <= ctrl["tick_lateness_us"]["count"] - r["ticks"] < 4
     assert r["missed_ticks_timing"] <= ctrl["missed_ticks"]
     # the controller's wake-up figures (cyclictest's measure) reach the report: wake-ups + caught-up ticks = ticks
     assert ctrl["wakeup_lateness_us"]["count"] + ctrl["ticks_caught_up"] == ctrl["ticks"]

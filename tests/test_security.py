@@ -15,7 +15,8 @@ from cryptography import x509
 from common.config import load_config
 from deploy.router import Router
 from deploy.certs import ROLES, access_control, subject_name, write_security_profile
-from bus.transport import TransportError, open_transport
+from bus.transport import TransportError
+from bus.transports import open_transport
 from bus.transports.zenoh import session_config
 
 

@@ -86,7 +86,7 @@ def test_strong_mutual_inhibition_is_a_saddle_and_one_neuron_wins():
 
 
 def test_relu_without_tonic_input_is_degenerate():
-    v = st.check_oscillation(replace(mk.default_params("relu"), u0=0.0))
+    v = st.check_oscillation(replace(st.default_params("relu"), u0=0.0))
     assert not v.ok and v.kind == "centre/degenerate" and "not differentiable" in v.why
 
 

@@ -11,6 +11,7 @@ from bus.frames import (
     ServoCommandFrame, TickTimingFrame, WatchdogState,
 )
 from bus.raw import RawFrame
+from common.config import ControllerConfig
 from supervisor.metrics import LoopMetrics, SeqStream
 
 MS = 1_000_000
@@ -41,7 +42,7 @@ def plant_status(watchdog: WatchdogState, events: int, sim_ms: int) -> PlantStat
 
 
 def test_command_jitter_is_the_arrival_gap_minus_the_period():
-    m = LoopMetrics(command_hz=50)
+    m = LoopMetrics(ControllerConfig(command_hz=50))
     offsets_us = [0, 300, -200, 0, 1500, 100]
     for k, off in enumerate(offsets_us):
         t = T0 + k * CMD_NS + off * 1000
@@ -57,7 +58,7 @@ def test_command_jitter_is_the_arrival_gap_minus_the_period():
 
 
 def test_a_command_more_than_one_period_overdue_is_a_deadline_miss():
-    m = LoopMetrics(command_hz=50)
+    m = LoopMetrics(ControllerConfig(command_hz=50))
     arrivals = [0, 20, 40, 78, 98, 150, 170]     # ms: 78 is 18 ms overdue (not a miss), 150 is 32 ms overdue
     for k, t_ms in enumerate(arrivals):
         m.feed(arrive(cmd(k, T0 + t_ms * MS), T0 + t_ms * MS))
@@ -67,7 +68,7 @@ def test_a_command_more_than_one_period_overdue_is_a_deadline_miss():
 
 
 def test_sequence_gaps_across_the_14_bit_wrap():
-    m = LoopMetrics(command_hz=50)
+    m = LoopMetrics(ControllerConfig(command_hz=50))
     seqs = [16380, 16381, 16382, 0, 2, 3]          # 16383 and 1 lost; the wrap itself is no gap
     for i, s in enumerate(seqs):
         k = i + (1 if i >= 3 else 0) + (1 if i >= 4 else 0)
@@ -91,7 +92,7 @@ def test_a_sender_restart_is_not_counted_as_loss():
 
 
 def test_tick_timing_seq_wraps_every_256_frames_and_time_resolves_it():
-    m = LoopMetrics(tick_hz=1000)
+    m = LoopMetrics(ControllerConfig(tick_hz=1000))
     batch_ns = 4 * MS
     for b in range(10):
         m.feed(arrive(TickTimingFrame(1, (10, 20, 30, 40), b % 256), T0 + b * batch_ns))
@@ -105,7 +106,7 @@ def test_tick_timing_seq_wraps_every_256_frames_and_time_resolves_it():
 
 
 def test_tick_lateness_and_missed_ticks_from_tick_timing():
-    m = LoopMetrics(tick_hz=1000)
+    m = LoopMetrics(ControllerConfig(tick_hz=1000))
     lat = [(5, 7, 9, 11), (3, 1500, 2, 16383), (1000, 1001, 0, 4)]
     for b, v in enumerate(lat):
         m.feed(arrive(TickTimingFrame(1, v, b), T0 + b * 4 * MS))
@@ -122,7 +123,7 @@ def test_tick_lateness_and_missed_ticks_from_tick_timing():
 
 
 def test_deadlines_skipped_after_a_stall_are_missed_ticks():
-    m = LoopMetrics(tick_hz=1000)
+    m = LoopMetrics(ControllerConfig(tick_hz=1000))
     for b in range(5):
         m.feed(arrive(TickTimingFrame(1, (1, 2, 3, 4), b), T0 + b * 4 * MS))
     # the controller stalled and skipped 46 deadlines: the next frame (seq 5, nothing lost) comes 50 ms later
@@ -134,7 +135,7 @@ def test_deadlines_skipped_after_a_stall_are_missed_ticks():
 
 
 def test_a_stall_before_the_first_timing_frame_is_seen_through_the_controller_tick_counter():
-    m = LoopMetrics(tick_hz=1000)
+    m = LoopMetrics(ControllerConfig(tick_hz=1000))
     for b in range(5):
         m.feed(arrive(TickTimingFrame(1, (16383, 2, 3, 4) if b == 0 else (1, 2, 3, 4), b), T0 + b * 4 * MS))
     # its status says 100 deadlines have passed; 20 ticks were timed: the first tick's stall skipped 80 - 3
@@ -145,7 +146,7 @@ def test_a_stall_before_the_first_timing_frame_is_seen_through_the_controller_ti
 
 
 def test_controller_status_counts_are_reported_beside_ours():
-    m = LoopMetrics(tick_hz=1000)
+    m = LoopMetrics(ControllerConfig(tick_hz=1000))
     m.feed(arrive(TickTimingFrame(1, (1, 2, 3, 4), 0), T0))
     m.feed(arrive(ControllerStatusFrame(1, ProcessState.RUNNING, 0, 50, 100), T0 + MS))
     m.feed(arrive(ControllerStatusFrame(1, ProcessState.RUNNING, 40, 900, 200), T0 + 100 * MS))
@@ -157,7 +158,7 @@ def test_controller_status_counts_are_reported_beside_ours():
 
 
 def test_loop_latency_matches_feedback_to_the_command_it_answers():
-    m = LoopMetrics(command_hz=50)
+    m = LoopMetrics(ControllerConfig(command_hz=50))
     for k in range(4):
         t = T0 + k * CMD_NS
         m.feed(arrive(cmd(k, t), t + 200_000))
@@ -189,7 +190,7 @@ def test_distance_and_fell_from_body_state():
 
 
 def test_distance_and_watchdog_events_sum_over_a_plant_restart():
-    m = LoopMetrics(command_hz=50)
+    m = LoopMetrics(ControllerConfig(command_hz=50))
     m.feed(arrive(plant_status(WatchdogState.OK, 2, 5000), T0))
     m.feed(arrive(body(0, 0), T0 + MS))
     m.feed(arrive(body(1, 500), T0 + 2 * MS))
@@ -204,7 +205,7 @@ def test_distance_and_watchdog_events_sum_over_a_plant_restart():
 
 
 def test_watchdog_trip_is_timed_from_the_last_command_seen():
-    m = LoopMetrics(command_hz=50)
+    m = LoopMetrics(ControllerConfig(command_hz=50))
     m.feed(arrive(plant_status(WatchdogState.OK, 0, 100), T0))
     for k in range(3):
         m.feed(arrive(cmd(k, T0 + k * CMD_NS), T0 + k * CMD_NS))

@@ -19,7 +19,8 @@ import zenoh
 from common.config import load_config
 from bus.ids import Function, make_id
 from bus.raw import RawFrame
-from bus.transport import TransportError, open_transport
+from bus.transport import TransportError
+from bus.transports import open_transport
 from bus.transports.zenoh import (
     ZenohTransport,
     frame_key,
@@ -162,7 +163,7 @@ def test_peer_that_disappears_mid_stream_gives_timeouts_not_errors(endpoint, pee
 
 def test_stuck_peer_neither_blocks_the_sender_for_long_nor_delays_close(endpoint, peer):
     """A receiver that stops reading (SIGSTOP: the TCP buffers fill) stalls sends at most about 1 s."""
-    rx = subprocess.Popen([sys.executable, "-m", "bus.dump", "--listen", endpoint], stdout=subprocess.DEVNULL,
+    rx = subprocess.Popen([sys.executable, "-m", "bus", "dump", "--listen", endpoint], stdout=subprocess.DEVNULL,
                           stderr=subprocess.DEVNULL)
     try:
         with ZenohTransport(1, connect=[endpoint], subscribe=()) as tx:
@@ -183,7 +184,7 @@ def test_stuck_peer_neither_blocks_the_sender_for_long_nor_delays_close(endpoint
 
 def test_sender_survives_receiver_process_killed(endpoint):
     # the receiver is a separate process (a dump tool) that we kill while we stream to it
-    rx = subprocess.Popen([sys.executable, "-m", "bus.dump", "--listen", endpoint], stdout=subprocess.DEVNULL,
+    rx = subprocess.Popen([sys.executable, "-m", "bus", "dump", "--listen", endpoint], stdout=subprocess.DEVNULL,
                           stderr=subprocess.DEVNULL)
     try:
         with ZenohTransport(1, connect=[endpoint], subscribe=()) as tx:

@@ -19,8 +19,11 @@ import errno
 import time
 from typing import Iterable
 
+from pathlib import Path
+
 import can
 
+from common.errors import UsageError
 from common.clock import now_ns
 from bus.ids import ROBOT_ID_BITS, make_id
 from bus.raw import MAX_DLC, MAX_STD_ID, RawFrame
@@ -153,8 +156,25 @@ class CanTransport(Transport):
                 return None
         return None
 
+    @classmethod
+    def from_config(cls, cfg, role, topics, *, any_robot=False, queue_size=4096, record_to=None) -> "CanTransport":
+        c = cfg.transport.can
+        return cls(robot_id=cfg.robot_id, channel=c.channel, interface=c.interface, subscribe=topics,
+                   any_robot=any_robot, record_to=record_to)
+
     def _close(self) -> None:
         try:
             self.bus.shutdown()
         except (OSError, can.CanError):
             pass
+
+
+def preflight(cfg) -> None:
+    """A role process needs a real CAN channel: python-can's 'virtual' bus reaches only its own process."""
+    c = cfg.transport.can
+    if c.interface == "virtual":
+        raise UsageError("--transport can: python-can's 'virtual' interface is in-process only; "
+                         "separate processes need transport.can.interface = socketcan")
+    if not Path(f"/sys/class/net/{c.channel}").exists():
+        raise UsageError(f"--transport can: CAN channel {c.channel!r} does not exist on this host "
+                         f"(no vcan/can interface; see docs/vcan.md)")

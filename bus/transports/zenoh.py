@@ -58,6 +58,7 @@ from typing import Iterable
 
 import zenoh
 
+from common import lifecycle
 from common.clock import now_ns
 from bus.ids import Function, key_expr, split_id
 from bus.raw import RawFrame, from_wire, to_wire
@@ -308,6 +309,26 @@ class ZenohTransport(Transport):
         info = self.session.info
         return len(info.peers_zid()) + len(info.routers_zid())
 
+    @classmethod
+    def from_config(cls, cfg, role, topics, *, any_robot=False, queue_size=4096, record_to=None) -> "ZenohTransport":
+        """transport.zenoh of the config; a role named in `peers` listens on its own endpoint there and
+        connects to the others (one config file for all roles of a run)."""
+        z = cfg.transport.zenoh
+        listen, connect = endpoints(z, role)
+        return cls(robot_id=cfg.robot_id, mode=z.mode, connect=connect, listen=listen,
+                   multicast_scouting=z.multicast_scouting, low_latency=z.low_latency, zenoh_config=z.zenoh_config,
+                   subscribe=topics, any_robot=any_robot, queue_size=queue_size, record_to=record_to)
+
+    def announce_clock(self, role: str):
+        from bus import hosts
+
+        return hosts.announce(self.session, self.robot_id, role)
+
+    def watch_clocks(self):
+        from bus import hosts
+
+        return hosts.ClockWatcher(self.session, self.robot_id)
+
     # -- close -----------------------------------------------------------------------------
     def _close(self) -> None:
         self._queue.put(_STOP)
@@ -330,11 +351,27 @@ _closing: set[threading.Thread] = set()  # sessions still closing after close() 
 
 def wait_all_closed(timeout_s: float) -> bool:
     """Wait until every session given to close() has finished closing; False on timeout
-    (a command-line tool then exits anyway, see bus/cli.py)."""
+    (a role then exits anyway: common.lifecycle.leave)."""
     deadline = now_ns() + int(timeout_s * 1e9)
     for t in list(_closing):
         t.join(max(0.0, (deadline - now_ns()) / 1e9))
     return not any(t.is_alive() for t in list(_closing))
+
+
+lifecycle.on_exit(wait_all_closed)
+
+
+def endpoints(z, role: str) -> tuple[list[str], list[str]]:
+    """(listen, connect) of `role` from a ZenohConfig: its own endpoints plus, where `peers` names the
+    roles of a run, its own peer endpoint to listen on and every other one to connect to."""
+    listen, connect = list(z.listen), list(z.connect)
+    for r, ep in z.peers.items():
+        (listen if r == role else connect).append(ep)
+    return list(dict.fromkeys(listen)), list(dict.fromkeys(connect))
+
+
+def preflight(cfg) -> None:
+    """Zenoh needs nothing of the host beyond what the config model checks (endpoint syntax)."""
 
 
 def multicast_scouting_enabled(transport: ZenohTransport) -> bool:

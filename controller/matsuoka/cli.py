@@ -7,15 +7,14 @@ import math
 from dataclasses import fields, replace
 from pathlib import Path
 
-from controller.matsuoka.zmp import CONVENTIONS
+from common.errors import UsageError
+from controller.matsuoka.choices import CMAC_INPUTS, CONVENTIONS
 
 OSC_KEYS = ("tau_s", "tau_prime_s", "beta", "w", "u0", "output")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the `seedb` subcommand."""
-    from controller.matsuoka.seedb import CMAC_INPUTS
-
     p = sub.add_parser("seedb", help="seed B: sine-output Matsuoka ring, CA-CMAC and the seven-link biped ZMP",
                        description="Oscillator analysis, six-CPG ring, Huang gait plan with xed/xsd grid search, "
                                    "six CA-CMACs (301 train / 301 test ring samples), and the ZMP of the planned "
@@ -41,8 +40,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _pairs(items: list[str], allowed: tuple[str, ...], flag: str) -> dict:
-    from redbot_hil.cli import UsageError
-
     out = {}
     for item in items:
         key, sep, value = item.partition("=")
@@ -68,8 +65,6 @@ def build_config(args: argparse.Namespace):
     from controller.matsuoka import ring as rg
     from controller.matsuoka.gaitplan import GaitParams
     from controller.matsuoka.seedb import SeedBConfig, SeedBError
-    from redbot_hil.cli import UsageError
-
     osc = _pairs(args.osc, OSC_KEYS, "--osc")
     gait_keys = tuple(f.name for f in fields(GaitParams))
     gait_kw = _pairs(args.gait, gait_keys, "--gait")
@@ -94,8 +89,6 @@ def build_config(args: argparse.Namespace):
 def run_seedb(args: argparse.Namespace) -> int:
     from controller.matsuoka.gaitplan import InfeasiblePlan
     from controller.matsuoka.seedb import SeedBError, run
-    from redbot_hil.cli import UsageError
-
     config = build_config(args)
     try:
         result = run(config)

@@ -16,7 +16,6 @@ Public API (all NumPy, vectorised over any leading axes of x):
     OUTPUTS                                  ("sin", "rectified_sin", "relu")
     MatsuokaParams(...)                      frozen; every default carries its reason (`choices()`)
     MatsuokaParamsError                      bad parameter, names the field
-    default_params(output="sin", period_s=DEFAULT_PERIOD_S) -> MatsuokaParams   per-output u0, rescaled to period_s
     output_fn(output) -> (f, f_prime)        elementwise functions
     derivatives(x, p, feed=0.0) -> dx/dt     same shape as x
     jacobian(x, p) -> (..., 4, 4)            analytic d(dx/dt)/dx (uncoupled)
@@ -32,7 +31,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields, replace
-from functools import lru_cache
 from typing import Callable
 
 import numpy as np
@@ -326,26 +324,3 @@ def advance(p: MatsuokaParams, x0: np.ndarray, duration_s: float, dt_s: float = 
 def random_states(n: int, seed: int, scale: float = 1.0) -> np.ndarray:
     """n seeded random initial states, each component uniform in [-scale, scale] (not all near the origin)."""
     return np.random.default_rng(seed).uniform(-scale, scale, size=(n, 4))
-
-
-@lru_cache(maxsize=16)
-def _base_period_s(p_unit: MatsuokaParams) -> float:
-    from controller.matsuoka.stability import find_limit_cycle  # local: stability imports this module
-    return find_limit_cycle(p_unit).period_s
-
-
-def with_period(p: MatsuokaParams, period_s: float) -> MatsuokaParams:
-    """p with time_scale chosen so its limit-cycle period is period_s (measured once at time_scale 1, cached)."""
-    if not (period_s > 0 and math.isfinite(period_s)):
-        raise MatsuokaParamsError(f"period_s: {period_s!r} must be a finite number > 0")
-    return replace(p, time_scale=period_s / _base_period_s(replace(p, time_scale=1.0)))
-
-
-def default_params(output: str = "sin", period_s: float = DEFAULT_PERIOD_S) -> MatsuokaParams:
-    """Defaults for an output function (u0 from ABLATION_U0), time-scaled so the period is period_s."""
-    if output not in OUTPUTS:
-        raise MatsuokaParamsError(f"output: {output!r} is not one of {', '.join(OUTPUTS)}")
-    p = MatsuokaParams(output=output, u0=ABLATION_U0[output])
-    if output == "sin" and period_s == DEFAULT_PERIOD_S:
-        return p
-    return with_period(p, period_s)

@@ -24,19 +24,13 @@ from controller.matsuoka import oscillator as mk
 from controller.matsuoka import ring as rg
 from controller.matsuoka import stability as st
 from controller.matsuoka.gaitplan import JOINTS, Gait, GaitParams, cycle_times, gait_from_angles, plan_gait
-from controller.matsuoka.zmp import CONVENTIONS, ZmpReport, grid_search, zmp_report
+from controller.matsuoka.choices import CMAC_INPUTS, CONVENTIONS
+from controller.matsuoka.zmp import ZmpReport, grid_search, zmp_report
 
 N_CYCLE = 301
 """Samples per gait cycle: the seed's 301 planned angles (and 602 = 2 x 301 ring samples)."""
 
 
-CMAC_INPUTS = {
-    "state": ("(u_f - u_e, its derivative) of each joint's oscillator. Default [C]: with f = sin the output "
-              "y = sin u_f - sin u_e has caps (|u| > pi/2) where y returns to +-2 with dy/dt = 0 twice per cap, "
-              "so (y, dy/dt) names two phases ~12 deg of plan apart and no CMAC can map it (the seed's input gives "
-              "5-9 deg test RMSE at Q = 100); the inner-state difference is the same oscillation without caps"),
-    "output": "(y, dy/dt), the seed's literal input; reported beside the default in every run",
-}
 LEARNED_HARMONICS_WHY = (
     "The CMAC output is piecewise constant in its input, so second differences at 301 samples per cycle turn its "
     "steps into accelerations of tens of m/s^2 and the ZMP moves by metres. Servo commands are band-limited anyway: "

@@ -191,3 +191,32 @@ def train_source(dt_s: float, config: sb.SeedBConfig = sb.SeedBConfig()) -> Mats
     src = MatsuokaSource(model, dt_s)
     src.train_s = time.perf_counter() - t0
     return src
+
+
+def preflight(config) -> None:
+    """--cpg matsuoka trains its own CMACs: a parameter file is an IFA network's and is refused."""
+    from common.errors import UsageError
+
+    if config.controller.params is not None:
+        raise UsageError(f"--params {config.controller.params}: an IFA parameter file; "
+                         "--cpg matsuoka trains its own CMACs")
+
+
+def build(config):
+    """--cpg matsuoka (controller.cpgs): train seed B's CMACs now (timed, logged) into a Cpg of six servos."""
+    import logging
+
+    from common.errors import UsageError
+    from controller.cpgs import Cpg
+
+    preflight(config)
+    try:
+        source = train_source(config.controller.tick_period_s)
+    except (sb.SeedBError, ValueError) as e:
+        raise UsageError(f"--cpg matsuoka: {e}") from None
+    smap, servos = servo_map(config.plant.root), six_servos(config.servos)
+    source.limits_report = source.limits(smap, servos)
+    logging.getLogger(__name__).info(
+        "seed B CA-CMACs trained in %.2f s (ring period %.3f s, servos %s)", source.train_s,
+        source.model.ring_period_s, ", ".join(s.name for s in servos))
+    return Cpg(source=source, servo_map=smap, servos=servos, report=source.report)

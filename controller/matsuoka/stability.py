@@ -25,9 +25,13 @@ Public API:
     summary(p=None) -> dict                        JSON-ready class, eigenvalues, period, amplitude, Floquet, params
     section_crossings(t_s, x) -> crossing times of u_f - u_e = 0 upwards (linear interpolation)
     poincare_map(p, x, dt_s=None) -> (x_next, return_time_s)   next rising crossing of u_f = u_e, located exactly
+    with_period(p, period_s) -> MatsuokaParams     p time-scaled so its limit cycle's period is period_s
+    default_params(output="sin", period_s=2.0)     per-output u0, rescaled to period_s
 """
 from __future__ import annotations
 
+import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 
@@ -413,3 +417,25 @@ def summary(p: mk.MatsuokaParams | None = None) -> dict:
                    floquet_multipliers=[[float(z.real), float(z.imag)] for z in lc.floquet_multipliers],
                    limit_cycle_stable=lc.stable)
     return out
+
+
+@functools.lru_cache(maxsize=16)
+def _base_period_s(p_unit: mk.MatsuokaParams) -> float:
+    return find_limit_cycle(p_unit).period_s
+
+
+def with_period(p: mk.MatsuokaParams, period_s: float) -> mk.MatsuokaParams:
+    """p with time_scale chosen so its limit-cycle period is period_s (measured once at time_scale 1, cached)."""
+    if not (period_s > 0 and math.isfinite(period_s)):
+        raise mk.MatsuokaParamsError(f"period_s: {period_s!r} must be a finite number > 0")
+    return dataclasses.replace(p, time_scale=period_s / _base_period_s(dataclasses.replace(p, time_scale=1.0)))
+
+
+def default_params(output: str = "sin", period_s: float = mk.DEFAULT_PERIOD_S) -> mk.MatsuokaParams:
+    """Defaults for an output function (u0 from ABLATION_U0), time-scaled so the period is period_s."""
+    if output not in mk.OUTPUTS:
+        raise mk.MatsuokaParamsError(f"output: {output!r} is not one of {', '.join(mk.OUTPUTS)}")
+    p = mk.MatsuokaParams(output=output, u0=mk.ABLATION_U0[output])
+    if output == "sin" and period_s == mk.DEFAULT_PERIOD_S:
+        return p
+    return with_period(p, period_s)

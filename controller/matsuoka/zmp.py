@@ -19,10 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from controller.matsuoka.choices import CONVENTIONS
 from controller.matsuoka.gaitplan import Gait, GaitParams, InfeasiblePlan, cycle_times, foot_points, plan_gait
 
 G_MPS2 = 9.81
-CONVENTIONS = ("guarded", "ds_hull_toe")
 GUARD_FRAC_TC = 0.03
 LINKS = ("trunk", "left_thigh", "left_shank", "left_foot", "right_thigh", "right_shank", "right_foot")
 

@@ -1,7 +1,7 @@
 """The controller's tick logic without sockets or clocks of its own: angles -> pulses -> frames.
 
 `ControllerCore` is everything the controller does in one tick, given an angle source (a
-`controller.spiking.stepper.NetworkStepper`, or `controller.runtime.reconfig.BlendedSource` that swaps networks),
+`controller.spiking.stepper.NetworkStepper`, or `controller.runtime.blend.BlendedSource` that swaps networks),
 the servo calibrations and a frame sink (`send(RawFrame)`):
 
     tick() -> int | None            step the source once; every ticks_per_command-th tick (the last
@@ -25,43 +25,29 @@ the servo calibrations and a frame sink (`send(RawFrame)`):
 Nothing here sleeps or reads the wall clock except through `clock_ns` (default common.clock.now_ns),
 so tests drive it tick by tick. `ServoMapper` is the joint -> servo path alone.
 
-`WakeupStats` measures what cyclictest measures: one lateness per wake-up. cyclictest sleeps to its
-next deadline, reads the clock (a sample), then skips every deadline already past at that reading.
-Here a tick is a wake-up if its deadline was not yet past at the previous wake-up (whether its wait
-slept or began late because the work overran); a tick whose deadline was already past then is
-`ticks_caught_up` (run without sleeping after a stall, or stepped by catch_up), a period cyclictest
-skips. One 50 ms stall is then one late wake-up, as in cyclictest, where the per-tick figures
-(record_lateness, TICK_TIMING) show ~50 late ticks.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable, Protocol, Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
 from common.clock import now_ns
 from bus.codec import Decoder, encode, encode_command
 from common.config import ServoCalibration
+from controller.cpgs import AngleSource
 from bus.frames import (
     SEQ_MOD, ControllerStatusFrame, Feedback, FeedbackAssembler, FeedbackFrame, GaitSetFrame, GaitSetState,
     ProcessState, TickTimingBatcher, seq_wrap, stamp_us_from_ns,
 )
 from bus.raw import RawFrame
-from common.stats import Recorder
 
 STATUS_HZ = 10.0
 MISSED_MAX = 4095
 LATENESS_MAX_US = 65535
-LATE_WAKEUP_US = 1000       # a wake-up later than this counts late (whole us, as cyclictest's histogram bins)
 MAX_STALLS = 2000           # runs of missed ticks kept with their time (the report stays bounded)
-
-
-class AngleSource(Protocol):
-    joint_names: list[str]
-
-    def step(self) -> np.ndarray: ...
 
 
 class ServoMapper:
@@ -127,7 +113,7 @@ class ControllerCore:
     """One controller's per-tick work; see the module docstring."""
 
     def __init__(self, source: AngleSource, servo_map: dict, servos: Sequence[ServoCalibration], robot_id: int,
-                 ticks_per_command: int, send: Callable[[RawFrame], None], tick_period_s: float,
+                 ticks_per_command: int, send: Callable[[RawFrame], None], tick_period_ns: int,
                  clock_ns: Callable[[], int] = now_ns,
                  on_gait_set: Callable[[GaitSetFrame], None] | None = None):
         if ticks_per_command < 1:
@@ -136,7 +122,7 @@ class ControllerCore:
         self.mapper = ServoMapper(source.joint_names, servo_map, servos)
         self.robot_id = robot_id
         self.ticks_per_command = int(ticks_per_command)
-        self.period_ns = int(round(tick_period_s * 1e9))
+        self.period_ns = int(tick_period_ns)
         self._send = send
         self.clock_ns = clock_ns
         self.on_gait_set = on_gait_set
@@ -292,55 +278,6 @@ class ControllerCore:
             return False
         d = (fb.seq - seq_wrap(seq) + SEQ_MOD // 2) % SEQ_MOD - SEQ_MOD // 2
         return d >= 0
-
-
-class WakeupStats:
-    """Wake-up lateness (exact percentiles), late wake-ups and ticks caught up without sleeping; see the module docstring."""
-
-    def __init__(self, late_us: int = LATE_WAKEUP_US):
-        self.lateness = Recorder(capacity=1 << 16)
-        self.late_us = int(late_us)
-        self.late = 0               # wake-ups later than late_us (lateness in whole us > late_us)
-        self.caught_up = 0          # ticks whose deadline was past at the previous wake-up
-        self.dropped = 0            # deadlines past after a stall and never stepped (beyond the catch-up limit)
-        self.last_wake_ns: int | None = None
-
-    def record(self, deadline_ns: int, lateness_ns: int) -> bool:
-        """One tick, due at deadline_ns, begun lateness_ns after it; True if it counts as a wake-up."""
-        if self.last_wake_ns is not None and deadline_ns < self.last_wake_ns:
-            self.caught_up += 1
-            return False
-        self.last_wake_ns = deadline_ns + lateness_ns
-        self.lateness.record_ns(lateness_ns)
-        if lateness_ns // 1000 > self.late_us:
-            self.late += 1
-        return True
-
-    def wait(self, deadlines) -> int:
-        """deadlines.wait() (common.clock.Deadlines: it does the sleeping), classified; returns its lateness in ns."""
-        deadline = deadlines.deadline_ns
-        late = deadlines.wait()
-        self.record(deadline, late)
-        return late
-
-    def add_caught_up(self, stepped: int, dropped: int = 0) -> None:
-        """Deadlines past after a stall: `stepped` run at once without sleeping, `dropped` never run."""
-        self.caught_up += stepped
-        self.dropped += dropped
-
-    def report(self) -> dict:
-        s = self.lateness.summary().as_dict()
-        return {"wakeup_lateness_us": {k: (v if s["count"] else None) for k, v in s.items()},
-                "wakeups_late_1ms": self.late, "ticks_caught_up": self.caught_up,
-                "deadlines_dropped": self.dropped}
-
-
-def ticks_per_command(tick_hz: float, command_hz: float) -> int:
-    """Whole ticks per command period (config guarantees tick_hz is a multiple of command_hz)."""
-    n = tick_hz / command_hz
-    if n < 1 or abs(n - round(n)) > 1e-9:
-        raise ValueError(f"tick_hz ({tick_hz}) must be a whole multiple of command_hz ({command_hz})")
-    return int(round(n))
 
 
 def status_every_ticks(tick_hz: float) -> int:

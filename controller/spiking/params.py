@@ -180,6 +180,15 @@ def save_params(params: NetworkParams, path: str | Path) -> None:
     Path(path).write_text(json.dumps(d, indent=1) + "\n")
 
 
+def period_of(params: NetworkParams) -> float:
+    """Walking period (s) the params were evolved for (achieved frequency, else target, else 1 Hz)."""
+    for d in (params.achieved or {}, params.target or {}):
+        f = d.get("frequency_hz")
+        if f:
+            return 1.0 / float(f)
+    return 1.0
+
+
 def bundled_params_path(name: str = "gait_1p5hz_human.json") -> Path:
     """Path of a parameter file shipped in controller/data/."""
     from importlib import resources
@@ -188,4 +197,4 @@ def bundled_params_path(name: str = "gait_1p5hz_human.json") -> Path:
 
 
 __all__ = ["GENE_PARAMS", "NetworkParams", "ParamsError", "ServoMap", "load_params", "save_params",
-           "params_from_dict", "default_servo_map", "bundled_params_path"]
+           "params_from_dict", "default_servo_map", "bundled_params_path", "period_of"]

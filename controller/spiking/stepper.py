@@ -64,12 +64,17 @@ def angle_to_pulse_us(angle_deg, cal: ServoCalibration):
 class NetworkStepper:
     """One evolved network stepped one tick at a time: spikes -> LPF -> joint angles (rad).
 
-    Produces the same spikes as ifa.simulate() for that network (same arithmetic, same order)."""
+    The network integrates at its own dt_s (the parameter file's, or `dt_s`); a controller tick of
+    `substeps` integration steps returns the angles at the tick's end. Produces the same spikes as
+    ifa.simulate() for that network (same arithmetic, same order)."""
 
-    def __init__(self, params, dt_s: float | None = None) -> None:
+    def __init__(self, params, dt_s: float | None = None, substeps: int = 1) -> None:
         from controller.spiking import ifa
 
+        if not (isinstance(substeps, int) and substeps >= 1):
+            raise ValueError(f"substeps {substeps!r}: must be a whole number >= 1")
         self.params = params
+        self.substeps = substeps
         self.dt_s = float(params.dt_s if dt_s is None else dt_s)
         net = params.network
         self._net = net
@@ -87,8 +92,23 @@ class NetworkStepper:
     def t_s(self) -> float:
         return self._core.t_s
 
+    @property
+    def tick_s(self) -> float:
+        """One step() of this stepper: substeps integration steps."""
+        return self.dt_s * self.substeps
+
     def step(self) -> np.ndarray:
-        """Advance one tick; return the joint angles (rad, topology joint order) at the end of the tick."""
+        """Advance one tick (substeps integration steps); the joint angles (rad, topology joint order) at its end."""
+        if self.substeps == 1:
+            return self._step()
+        spikes = []
+        for _ in range(self.substeps):
+            out = self._step()
+            spikes += self.spikes
+        self.spikes = spikes
+        return out
+
+    def _step(self) -> np.ndarray:
         self.spikes = self._core.step()
         t_end = self._core.t_s
         by_neuron: dict[int, list[float]] = {}

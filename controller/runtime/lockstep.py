@@ -1,0 +1,50 @@
+"""The controller's lock-step loop: one command period of ticks, one command, then wait for the plant.
+
+Step ticks_per_command ticks, send command k, wait (wall clock) for the feedback answering k, resending
+k after each LOCKSTEP_TIMEOUT_S without it (counted); no deadlines and no TICK_TIMING. `seconds` is plant
+time (commands x command period), so a run is deterministic and as fast as the bus allows.
+"""
+from __future__ import annotations
+
+from common.clock import NS_PER_S, now_ns
+from controller.runtime.core import ControllerCore
+
+LOCKSTEP_TIMEOUT_S = 1.0    # resend a command whose feedback has not come in this long
+STATUS_PERIOD_S = 0.1       # STATUS_CONTROLLER at 10 Hz of wall time
+
+
+class LockstepLoop:
+    def __init__(self, core: ControllerCore, transport, timing, *, reconf=None, seconds: float | None = None):
+        self.core, self.transport, self.reconf = core, transport, reconf
+        self.n_commands = None if seconds is None else int(round(seconds * NS_PER_S / timing.command_period_ns))
+
+    def run(self, stop) -> None:
+        core, reconf, tr = self.core, self.reconf, self.transport
+        status_ns = int(STATUS_PERIOD_S * NS_PER_S)
+        next_status = now_ns()
+        timeout_ns = int(LOCKSTEP_TIMEOUT_S * NS_PER_S)
+        while not stop:
+            seq = None
+            while seq is None:
+                seq = core.tick()
+            sent = now_ns()
+            while not core.feedback_answers(seq) and not stop:
+                raw = tr.recv(0.05)
+                if raw is not None:
+                    core.on_raw(raw)
+                    continue
+                if now_ns() - sent >= timeout_ns:
+                    core.resend()
+                    sent = now_ns()
+            if reconf is not None:
+                reconf.poll()
+            t = now_ns()
+            if t >= next_status:
+                core.send_status()
+                next_status = t + status_ns
+            if self.n_commands is not None and core.counters.commands >= self.n_commands:
+                break
+
+    def report(self) -> dict:
+        return dict.fromkeys(("tick_lateness_us", "wakeup_lateness_us", "wakeups_late_1ms", "ticks_caught_up",
+                              "deadlines_dropped", "tick0_ns", "missed_stalls"))
