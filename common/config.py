@@ -14,34 +14,16 @@ from typing import Any, Literal
 from common.errors import ConfigError
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from common import robot
+from common.robot import ServoCalibration, with_defaults
+
 
 class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
 
 
-class ServoCalibration(_Model):
-    """Maps a joint angle to a hobby-servo pulse width: pulse_us = centre_us + sign * us_per_deg * angle_deg."""
-
-    name: str
-    centre_us: float = Field(1500.0, ge=500.0, le=2500.0)
-    us_per_deg: float = Field(10.0, gt=0.0, le=50.0)
-    sign: Literal[-1, 1] = 1
-    min_us: float = Field(700.0, ge=500.0, le=2500.0)
-    max_us: float = Field(2300.0, ge=500.0, le=2500.0)
-
-    @model_validator(mode="after")
-    def _limits_ordered(self) -> "ServoCalibration":
-        if not self.min_us < self.max_us:
-            raise ValueError(f"min_us ({self.min_us}) must be < max_us ({self.max_us})")
-        if not self.min_us <= self.centre_us <= self.max_us:
-            raise ValueError(f"centre_us ({self.centre_us}) must lie in [min_us, max_us] = [{self.min_us}, {self.max_us}]")
-        return self
-
-
 def _default_servos() -> tuple[ServoCalibration, ...]:
-    # RedBot: hips and knees. 700-2300 us = +-80 deg about the straight leg at 10 us/deg, so the
-    # human knee profile (0..68 deg flexion) and hip profile (-1..39 deg) fit with margin.
-    return tuple(ServoCalibration(name=n) for n in ("left_hip", "right_hip", "left_knee", "right_knee"))
+    return with_defaults((), robot.FIVE_LINK_SERVOS)   # RedBot: hips and knees
 
 
 class ZenohConfig(_Model):
@@ -137,7 +119,7 @@ class PlantConfig(_Model):
     root: Literal["boom", "planar"] = "boom"
     ankles_driven: bool = False                 # seven-link model: the ankles have servos too (six servos)
     physics_dt_s: float = Field(0.001, gt=0.0, le=0.01)
-    pwm_hz: float = Field(50.0, ge=20.0, le=333.0)
+    pwm_hz: float = Field(robot.DEFAULT_PWM_HZ, ge=robot.PWM_HZ_MIN, le=robot.PWM_HZ_MAX)
     watchdog_periods: int = Field(3, ge=1, le=1000)
     safe_state: Literal["limp", "hold"] = "limp"
 
@@ -159,7 +141,8 @@ class Config(_Model):
     controller: ControllerConfig = ControllerConfig()
     plant: PlantConfig = PlantConfig()
     supervisor: SupervisorConfig = SupervisorConfig()
-    servos: tuple[ServoCalibration, ...] = Field(default_factory=_default_servos, min_length=1, max_length=6)
+    servos: tuple[ServoCalibration, ...] = Field(default_factory=_default_servos, min_length=1,
+                                             max_length=len(robot.SERVOS))
 
     @field_validator("servos")
     @classmethod
