@@ -14,9 +14,8 @@ from common.config import ConfigError, ServoCalibration, load_config
 from controller.matsuoka import seedb as sb
 from controller.matsuoka.gaitplan import JOINTS
 from controller.runtime.core import ServoMapper
-from controller.matsuoka.source import (
-    BOOM_PITCH_DEG, JOINT_RANGE_DEG, ROBOT_SERVOS, MatsuokaSource, servo_map, six_servos, train_source,
-)
+from common.robot import BOOM_PITCH_DEG, SEVEN_LINK_SERVOS
+from controller.matsuoka.source import MatsuokaSource, servo_map, six_servos, train_source
 
 DT_S = 1e-3
 
@@ -64,7 +63,7 @@ def test_untrained_cells_are_counted_as_the_cmac_itself_counts_them(source):
 
 def test_pulses_go_through_the_servo_calibration_in_codec_order_and_are_clamped(source):
     servos = six_servos(load_config().servos)
-    assert [s.name for s in servos] == list(ROBOT_SERVOS)
+    assert [s.name for s in servos] == list(SEVEN_LINK_SERVOS)
     smap = servo_map("boom")
     mapper = ServoMapper(JOINTS, smap, servos)
     src = MatsuokaSource(source.model, DT_S)
@@ -89,19 +88,11 @@ def test_pulses_go_through_the_servo_calibration_in_codec_order_and_are_clamped(
     assert all(v["outside_joint_range_samples"] == 0 for v in source.limits(smap, servos).values())
 
 
-def test_mapping_constants_match_the_mujoco_model_and_the_plant_servo_order():
-    import mujoco
-
-    from plant.model import LEG_JOINTS_SEVEN_LINK, Variant, boom_pitch_rad, build_spec, load_model
+def test_mapping_follows_the_root_and_the_plant_servo_order():
+    """(The robot constants themselves are checked against the MJCF in tests/test_robot.py.)"""
     from plant.mujoco_plant import MujocoPlant
 
-    assert ROBOT_SERVOS == LEG_JOINTS_SEVEN_LINK
-    spec = build_spec(Variant())
-    assert math.radians(BOOM_PITCH_DEG) == pytest.approx(boom_pitch_rad(spec), abs=1e-4)
-    m = load_model(Variant(ankles_driven=True))
-    for name in ROBOT_SERVOS:
-        a = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, name)
-        assert np.degrees(m.actuator_ctrlrange[a]) == pytest.approx(JOINT_RANGE_DEG[name.split("_")[1]], abs=0.01)
+    assert servo_map("boom")["left_hip"].offset_deg == BOOM_PITCH_DEG
     assert servo_map("planar")["left_hip"].offset_deg == 0.0
     # the controller's six servos are the plant's, in the plant's order, for a config naming some of them
     cfg = load_config(overrides={"servos": [{"name": "right_knee", "centre_us": 1450.0}, {"name": "left_hip"}]})

@@ -10,7 +10,7 @@ from common.config import ServoCalibration
 from controller.spiking import ifa
 from controller.spiking.network import Network, load_topology
 from controller.spiking.params import NetworkParams
-from controller.spiking.stepper import LowPass, NetworkStepper, angle_to_pulse_us, lpf_sample, servo_pulses_us
+from controller.spiking.stepper import LowPass, NetworkStepper, angle_to_pulse_us, lpf_sample
 
 
 def test_lpf_has_unit_area_and_settles_at_the_rate():
@@ -68,17 +68,3 @@ def test_network_stepper_reproduces_simulate_spikes_and_angles():
     np.testing.assert_allclose(np.degrees(np.array(angles)[:, k]), ref["left_hip"], atol=1e-6)
     assert np.ptp(ref["left_hip"]) > 1.0
 
-
-def test_servo_pulses_map_joints_through_gain_offset_and_calibration():
-    from common.config import Config
-    from controller.spiking.params import ServoMap
-
-    cals = Config().servos
-    smap = {"left_hip": ServoMap("left_hip", gain=2.0, offset_deg=5.0), "left_knee": ServoMap("left_knee")}
-    out = servo_pulses_us(np.radians([10.0, 500.0]), ["left_hip", "left_knee"], smap, cals)
-    hip_cal = next(c for c in cals if c.name == "left_hip")
-    knee_cal = next(c for c in cals if c.name == "left_knee")
-    assert out["left_hip"] == pytest.approx(hip_cal.centre_us + hip_cal.sign * hip_cal.us_per_deg * 25.0)
-    assert out["left_knee"] in (knee_cal.min_us, knee_cal.max_us)   # 500 deg: clamped
-    with pytest.raises(KeyError, match="ankle"):
-        servo_pulses_us(np.radians([1.0]), ["left_hip"], {"left_hip": ServoMap("ankle")}, cals)

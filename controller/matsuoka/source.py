@@ -6,8 +6,8 @@
                                     CMAC joint angles (rad) one tick later, .report() -> dict for the run report
     SERVO_MAP / servo_map(root)     joint -> RedBot servo (gain, offset_deg), for controller.runtime.core.ServoMapper
     six_servos(servos)              the config's servos plus default calibrations for any of the six RedBot
-                                    servos it does not name, appended in the plant's order (plant/mujoco_plant.py
-                                    does the same), so both ends agree on the six-servo codec group order
+                                    servos it does not name, appended in the plant's order (common.robot.with_defaults,
+                                    as the plants do), so both ends agree on the six-servo codec group order
 
 Per tick the source does what `controller.matsuoka.seedb.CmacGaitStepper` does (same RK4 of the ring from the same start
 state, same CMAC inputs) but reads each CMAC from a table of its outputs at all Q x Q quantisation levels, built once
@@ -32,7 +32,7 @@ import time
 
 import numpy as np
 
-from common.config import ServoCalibration
+from common.robot import BOOM_PITCH_DEG, SEVEN_LINK_SERVOS, Calibrations, ServoCalibration, joint_range_deg, with_defaults
 from controller.matsuoka import oscillator as mk
 from controller.matsuoka import ring as rg
 from controller.matsuoka import seedb as sb
@@ -40,15 +40,6 @@ from controller.matsuoka import stability as st
 from controller.matsuoka.gaitplan import JOINTS, cycle_times, plan_gait
 from controller.spiking.params import ServoMap
 from controller.matsuoka.zmp import grid_search
-
-ROBOT_SERVOS = ("left_hip", "right_hip", "left_knee", "right_knee", "left_ankle", "right_ankle")
-"""The seven-link RedBot's servos in the plant's default order (plant.model.LEG_JOINTS_SEVEN_LINK)."""
-
-BOOM_PITCH_DEG = 15.0
-"""Torso pitch the boom holds (plant/models/redbot.xml `boom_pitch_rad` = 0.2618; tests check they agree)."""
-
-JOINT_RANGE_DEG = {"hip": (-80.0, 80.0), "knee": (-10.0, 80.0), "ankle": (-45.0, 45.0)}
-"""The RedBot's mechanical joint ranges (redbot.xml ctrlrange, rounded; tests check them): the plant's limits."""
 
 _GAIN = {"hip": 1.0, "knee": 1.0, "ankle": -1.0}
 
@@ -68,8 +59,7 @@ SERVO_MAP = servo_map("boom")
 
 def six_servos(servos) -> tuple[ServoCalibration, ...]:
     """The configured calibrations plus a default one for each RedBot servo not named (ankles driven)."""
-    given = {s.name for s in servos}
-    return tuple(servos) + tuple(ServoCalibration(name=n) for n in ROBOT_SERVOS if n not in given)
+    return with_defaults(servos, SEVEN_LINK_SERVOS)
 
 
 class _CmacTable:
@@ -144,21 +134,20 @@ class MatsuokaSource:
         probe = MatsuokaSource(self.model, self.dt_s)
         n = int(round(self.model.ring_period_s / self.dt_s))
         angles = np.degrees(np.stack([probe.step() for _ in range(n)], axis=1))
-        cals = {s.name: s for s in servos}
+        cal = Calibrations(servos)
+        lo_deg, hi_deg = cal.angle_range_deg()
         out = {}
         for j, name in enumerate(self.joint_names):
             m = servo_map_[name]
-            cal = cals.get(m.servo)
-            if cal is None:
+            if m.servo not in cal.names:
                 continue
+            k = cal.names.index(m.servo)
             a = m.gain * angles[j] + m.offset_deg
-            lo_deg = sorted(((cal.min_us - cal.centre_us) / (cal.sign * cal.us_per_deg),
-                             (cal.max_us - cal.centre_us) / (cal.sign * cal.us_per_deg)))
-            jr = JOINT_RANGE_DEG[name.split("_")[1]]
+            jr = joint_range_deg(name)
             out[m.servo] = {"commanded_deg": [round(float(a.min()), 2), round(float(a.max()), 2)],
-                            "servo_limits_deg": [round(lo_deg[0], 2), round(lo_deg[1], 2)],
+                            "servo_limits_deg": [round(float(lo_deg[k]), 2), round(float(hi_deg[k]), 2)],
                             "joint_range_deg": list(jr),
-                            "clamped_samples": int(np.sum((a < lo_deg[0]) | (a > lo_deg[1]))),
+                            "clamped_samples": int(np.sum((a < lo_deg[k]) | (a > hi_deg[k]))),
                             "outside_joint_range_samples": int(np.sum((a < jr[0]) | (a > jr[1])))}
         return out
 

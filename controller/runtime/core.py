@@ -36,7 +36,7 @@ import numpy as np
 
 from common.clock import now_ns
 from bus.codec import Decoder, encode, encode_command
-from common.config import ServoCalibration
+from common.robot import Calibrations, ServoCalibration
 from controller.cpgs import AngleSource
 from bus.frames import (
     SEQ_MOD, ControllerStatusFrame, Feedback, FeedbackAssembler, FeedbackFrame, GaitSetFrame, GaitSetState,
@@ -53,11 +53,11 @@ MAX_STALLS = 2000           # runs of missed ticks kept with their time (the rep
 class ServoMapper:
     """Joint angles (rad, source joint order) -> servo angles (deg) and pulses (us) in config servo order.
 
-    servo angle = gain * joint angle + offset_deg (params.servo_map); pulse = centre_us + sign *
-    us_per_deg * angle, rounded to 1 us and clamped to [min_us, max_us] (NaN gives centre_us). A configured
-    servo that no joint drives is held at centre_us (enabled): e.g. locked ankles of a 6-servo
+    servo angle = gain * joint angle + offset_deg (params.servo_map); pulse = common.robot.Calibrations.pulse_us,
+    rounded to 1 us: centre_us + sign * us_per_deg * angle, clamped to [min_us, max_us] (NaN gives centre_us).
+    A configured servo that no joint drives is held at centre_us (enabled): e.g. locked ankles of a 6-servo
     config driven by the 4-joint RedBot network. A joint mapped to a servo the config lacks is a
-    ValueError naming both.
+    ValueError naming both. C twin: fmu/cpg/cpg_core.c compute_outputs.
     """
 
     def __init__(self, joint_names: Sequence[str], servo_map: dict, servos: Sequence[ServoCalibration]):
@@ -78,10 +78,7 @@ class ServoMapper:
             self._src[k], self._gain[k], self._offset_deg[k] = j, m.gain, m.offset_deg
         self._driven = self._src >= 0
         self._src_idx = np.where(self._driven, self._src, 0)
-        self._centre = np.array([s.centre_us for s in servos])
-        self._scale = np.array([s.sign * s.us_per_deg for s in servos])
-        self._lo = np.array([s.min_us for s in servos])
-        self._hi = np.array([s.max_us for s in servos])
+        self._cal = Calibrations(servos)
         self.enabled = (True,) * n
 
     def angles_deg(self, joint_angles_rad: np.ndarray) -> np.ndarray:
@@ -89,10 +86,7 @@ class ServoMapper:
         return np.where(self._driven, self._gain * deg + self._offset_deg, 0.0)
 
     def pulses_us(self, servo_angles_deg: np.ndarray) -> np.ndarray:
-        with np.errstate(invalid="ignore", over="ignore"):
-            pulse = self._centre + self._scale * np.asarray(servo_angles_deg, dtype=np.float64)
-        pulse = np.where(np.isnan(pulse), self._centre, pulse)   # as servo_out.angle_to_pulse_us
-        return np.clip(np.rint(pulse), self._lo, self._hi)
+        return self._cal.pulse_us(servo_angles_deg, round_us=True)
 
 
 @dataclass

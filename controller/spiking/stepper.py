@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from common.config import ServoCalibration
+from common.robot import ServoCalibration
 
 
 def lpf_sample(spike_times_s: np.ndarray, sample_times_s: np.ndarray, tau_s: float) -> np.ndarray:
@@ -54,11 +54,8 @@ class LowPass:
 
 
 def angle_to_pulse_us(angle_deg, cal: ServoCalibration):
-    """Pulse width for a joint angle through the calibration, clamped to [min_us, max_us]."""
-    pulse = cal.centre_us + cal.sign * cal.us_per_deg * np.asarray(angle_deg, dtype=np.float64)
-    pulse = np.nan_to_num(pulse, nan=cal.centre_us)
-    out = np.clip(pulse, cal.min_us, cal.max_us)
-    return float(out) if out.ndim == 0 else out
+    """Pulse width for a servo angle [deg] through the calibration, clamped (common.robot's conversion)."""
+    return cal.pulse_us(angle_deg)
 
 
 class NetworkStepper:
@@ -122,18 +119,3 @@ class NetworkStepper:
             out[k] = math.radians(angle)
         return out
 
-
-def servo_pulses_us(angles_rad: np.ndarray, joint_names: list[str], servo_map: dict, calibrations) -> dict[str, float]:
-    """Pulse width per servo for one tick of joint angles (NetworkStepper.step() output).
-
-    servo_map: {joint: params.ServoMap(servo, gain, offset_deg)}; calibrations: iterable of ServoCalibration.
-    The servo angle is gain * joint angle + offset_deg; every pulse is clamped to its servo's limits.
-    A joint whose servo has no calibration is a KeyError naming both."""
-    cals = {c.name: c for c in calibrations}
-    out = {}
-    for name, angle in zip(joint_names, np.degrees(np.asarray(angles_rad, dtype=np.float64))):
-        m = servo_map[name]
-        if m.servo not in cals:
-            raise KeyError(f"joint {name!r} maps to servo {m.servo!r}, which has no calibration; known: {sorted(cals)}")
-        out[m.servo] = angle_to_pulse_us(m.gain * angle + m.offset_deg, cals[m.servo])
-    return out

@@ -1,9 +1,9 @@
 """Parity: cpg_core.c (SpikingCPG.fmu through fmpy, FMI 2.0 and 3.0) vs the Python controller it re-implements
-(controller/spiking/ifa.py via controller.spiking.stepper.NetworkStepper, controller/runtime/core.py ServoMapper, servo_pulses_us).
+(controller/spiking/ifa.py via controller.spiking.stepper.NetworkStepper, controller/runtime/core.py ServoMapper, common/robot.py).
 
 The FMU's spike counters and last-spike times (one output each per neuron) give every spike when read after each
 internal step; they are compared with NetworkStepper step by step, and the pulses with the controller's ServoMapper
-(the command it sends) and with servo_pulses_us (unrounded).
+(the command it sends) and with common.robot.Calibrations.pulse_us (unrounded).
 """
 from __future__ import annotations
 
@@ -12,10 +12,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from common.config import ServoCalibration
+from common.robot import Calibrations, ServoCalibration
 from controller.runtime.core import ServoMapper
 from controller.spiking.params import bundled_params_path, load_params
-from controller.spiking.stepper import NetworkStepper, servo_pulses_us
+from controller.spiking.stepper import NetworkStepper
 from fmu.cpg.build import build_cpg_fmu
 from test_fmu_cpg import Slave
 
@@ -26,7 +26,7 @@ def _run_both(slave: Slave, params, seconds=SECONDS, comm_steps=1, cals=None):
     """Step the FMU (communication step = comm_steps internal steps) and NetworkStepper side by side.
 
     Returns (max |spike time difference| s, spikes compared, max |pulse - ServoMapper| us,
-    max |pulse - servo_pulses_us| us, max |angle difference| rad)."""
+    max |pulse - unrounded pulse| us, max |angle difference| rad)."""
     st = NetworkStepper(params)
     dt = params.dt_s
     names = st.neuron_names
@@ -38,6 +38,7 @@ def _run_both(slave: Slave, params, seconds=SECONDS, comm_steps=1, cals=None):
     given = {c.name: c for c in (cals or ())}
     cals = [given.get(s, ServoCalibration(name=s)) for s in servos]
     mapper = ServoMapper(st.joint_names, params.servo_map, cals)
+    unrounded = Calibrations(cals)
     prev = np.zeros(len(names), dtype=np.int64)
     worst_t = worst_map = worst_raw = worst_angle = 0.0
     n_spikes = 0
@@ -62,8 +63,7 @@ def _run_both(slave: Slave, params, seconds=SECONDS, comm_steps=1, cals=None):
         worst_angle = max(worst_angle, float(np.max(np.abs(fa - a))))
         fp = slave.real(pulses)
         worst_map = max(worst_map, float(np.max(np.abs(fp - mapper.pulses_us(mapper.angles_deg(a))))))
-        raw = servo_pulses_us(a, st.joint_names, params.servo_map, cals)
-        worst_raw = max(worst_raw, float(np.max(np.abs(fp - np.array([raw[s] for s in servos])))))
+        worst_raw = max(worst_raw, float(np.max(np.abs(fp - unrounded.pulse_us(mapper.angles_deg(a))))))
     return worst_t, n_spikes, worst_map, worst_raw, worst_angle
 
 
