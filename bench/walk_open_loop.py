@@ -15,8 +15,8 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from common.robot import FIVE_LINK_SERVOS
 from plant.mujoco_plant import MujocoPlant
-from plant.servo import angle_to_pulse_us
 
 
 @dataclass(frozen=True)
@@ -71,7 +71,7 @@ class ProfileGait:
         return out
 
 
-GAIT_JOINTS = ("left_hip", "right_hip", "left_knee", "right_knee")
+GAIT_JOINTS = FIVE_LINK_SERVOS   # the order of angles_deg
 
 
 def walk(root: str = "boom", seconds: float = 20.0, gait: Gait = Gait(), fall_height_m: float = 0.12,
@@ -83,7 +83,7 @@ def walk(root: str = "boom", seconds: float = 20.0, gait: Gait = Gait(), fall_he
     """
     plant = plant or MujocoPlant(root=root)
     st = plant.reset()
-    sv = plant.servos
+    cal = plant.servos.cal
     order = [GAIT_JOINTS.index(n) if n in GAIT_JOINTS else -1 for n in plant.servo_names]
     frame_s = 1.0 / command_hz
     n_frames = int(round(seconds / frame_s))
@@ -95,7 +95,7 @@ def walk(root: str = "boom", seconds: float = 20.0, gait: Gait = Gait(), fall_he
         g = np.radians(gait.angles_deg(k * frame_s))
         for i, j in enumerate(order):
             angles_rad[i] = g[j] if j >= 0 else 0.0  # joints the gait does not drive (ankles) stay at 0
-        plant.apply_pulses(angle_to_pulse_us(angles_rad, sv.centre_us, sv.us_per_deg, sv.sign))
+        plant.apply_pulses(cal.pulse_us(np.degrees(angles_rad)))
         st = plant.advance(frame_s)
         min_h = min(min_h, st.torso_height_m)
         pitch_lo, pitch_hi = min(pitch_lo, st.torso_pitch_rad), max(pitch_hi, st.torso_pitch_rad)

@@ -24,13 +24,12 @@ from typing import Sequence
 
 import numpy as np
 
+from common.config import Config
 from common.errors import UsageError
-from common.config import Config, ServoCalibration
+from common.robot import Calibrations, ServoCalibration, servos_for, with_defaults
 from plant.base import Plant, PlantState, steps_for
 from plant.servo import STATUS_NAMES, ServoParams
 
-FIVE_LINK_SERVOS = ("left_hip", "right_hip", "left_knee", "right_knee")   # = plant.model.LEG_JOINTS_FIVE_LINK
-ANKLE_SERVOS = ("left_ankle", "right_ankle")                              # seven-link adds these (ankles driven)
 ROOT_CODES = {"boom": 0, "planar": 1}
 
 
@@ -76,17 +75,15 @@ class FmuPlant(Plant):
         self._root, self._ankles, self._servo_params = root, bool(ankles_driven), servo_params
         self._vr = {v.name: v.valueReference for v in md.modelVariables}
 
-        model_servos = FIVE_LINK_SERVOS + (ANKLE_SERVOS if ankles_driven else ())
+        model_servos = servos_for(ankles_driven)
         unknown = [c.name for c in calibrations if c.name not in model_servos]
         if unknown:
             raise FmuError(f"servos {unknown} are not in the model (root {root}, ankles_driven={ankles_driven}); "
                            f"it has {list(model_servos)}")
-        given = {c.name for c in calibrations}
-        self._cals = list(calibrations) + [ServoCalibration(name=n) for n in model_servos if n not in given]
+        self._cals = with_defaults(calibrations, model_servos)
         self.servo_names = tuple(c.name for c in self._cals)
         self.n = n = len(self.servo_names)
-        self._min_us = np.array([c.min_us for c in self._cals])
-        self._max_us = np.array([c.max_us for c in self._cals])
+        self._cal = Calibrations(self._cals)
         needed = [f"{s}_{k}" for s in self.servo_names for k in ("pulse_us", "enabled", "angle_rad", "velocity_rad_s", "status")]
         needed += ["command_seq", "force_safe", "command_mode", "left_foot_contact", "right_foot_contact",
                    "torso_height_m", "torso_pitch_rad", "x_m", "pulses_rejected"]
@@ -258,7 +255,7 @@ class FmuPlant(Plant):
                 if e.shape != (self.n,):
                     raise ValueError(f"enabled: expected shape ({self.n},) for servos {list(self.servo_names)}, got {e.shape}")
                 send = e != 0.0
-            valid = send & np.isfinite(pulses) & (pulses >= self._min_us) & (pulses <= self._max_us)
+            valid = send & self._cal.accepts(pulses)
         if now_s is not None:
             t = float(now_s)
             if not math.isfinite(t):
@@ -284,7 +281,7 @@ class FmuPlant(Plant):
         n = self.n
         if self._pending:
             for i in range(n):
-                self._pulse_in[i] = self._pending_pulses[i] if self._pending_valid[i] else self._min_us[i]
+                self._pulse_in[i] = self._pending_pulses[i] if self._pending_valid[i] else self._cal.min_us[i]
                 self._enabled_in[i] = bool(self._pending_valid[i])
             self._seq += 1
             self._call("set pulses", self._set_real, c, self._pulse_vr, n, self._pulse_in, *self._nv(n))

@@ -11,9 +11,10 @@ from typing import Sequence
 import mujoco
 import numpy as np
 
-from common.config import Config, ServoCalibration
+from common.config import Config
+from common.robot import FOOT_GEOMS, ServoCalibration, with_defaults
 from plant.base import Plant, PlantState, steps_for
-from plant.model import FOOT_GEOMS, MODEL_PATH, Root, Variant, load_model
+from plant.model import MODEL_PATH, Root, Variant, load_model
 from plant.servo import LIMP, ServoArray, ServoParams
 
 
@@ -46,8 +47,7 @@ class MujocoPlant(Plant):
         unknown = [c.name for c in calibrations if c.name not in model_servos]
         if unknown:
             raise ValueError(f"servos {unknown} are not in the model (variant {root}, ankles_driven={ankles_driven}); it has {list(model_servos)}")
-        given = {c.name for c in calibrations}
-        cals = list(calibrations) + [ServoCalibration(name=n) for n in model_servos if n not in given]
+        cals = with_defaults(calibrations, model_servos)
         self.servo_names = tuple(c.name for c in cals)
         self.servos = ServoArray(cals, servo_params)
         self._act = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in self.servo_names])

@@ -7,8 +7,8 @@ Pure and stateful, written so that it ports line by line to C (fixed-size arrays
                                        speed limit; returns (set-point [rad], powered mask)
 
 What is modelled, and why (sources in docs/plant.md):
-- calibration: angle_deg = (pulse_us - centre_us) / (sign * us_per_deg), the inverse of common.config.ServoCalibration;
-- a pulse that is not finite or lies outside [min_us, max_us] is rejected and counted, never applied;
+- calibration: the target angle is common.robot.Calibrations.angle_rad(pulse), the inverse of the controller's map;
+- a pulse that Calibrations.accepts refuses (not finite, outside [min_us, max_us]) is counted, never applied;
 - transport delay, then the PWM frame: a pulse takes effect at the first frame boundary k / pwm_hz at or after
   arrival + delay (the pulse generator latches new widths only at a frame start); the latest pulse wins;
 - dead band: a pulse within deadband_us of the pulse in effect does not move the target;
@@ -19,6 +19,8 @@ What is modelled, and why (sources in docs/plant.md):
   ACTIVE again when the next valid pulse takes effect. Before its first pulse a servo is in the safe state.
 - force_safe(limp): the plant's command watchdog or an ESTOP puts every servo in the safe state at once (pending
   and in-effect pulses forgotten); limp=True makes it LIMP whatever safe_state says (ESTOP), until a new pulse.
+
+C twin: fmu/plant/servo.c (tests/parity/test_servo_c_vs_servo_py.py).
 """
 from __future__ import annotations
 
@@ -28,7 +30,8 @@ from typing import Literal, Sequence
 
 import numpy as np
 
-from common.config import ServoCalibration
+from common import robot
+from common.robot import Calibrations, ServoCalibration
 
 ACTIVE, LIMP, HOLD = 0, 1, 2
 STATUS_NAMES = ("active", "limp", "hold")
@@ -39,7 +42,7 @@ _TIME_EPS_S = 1e-9  # float tolerance on frame boundaries and due times
 class ServoParams:
     """Servo-model parameters shared by all servos of an array (defaults: a standard-size metal-gear hobby servo)."""
 
-    pwm_hz: float = 50.0          # PWM frame rate; up to 333 Hz for digital servos
+    pwm_hz: float = robot.DEFAULT_PWM_HZ   # PWM frame rate, in [robot.PWM_HZ_MIN, robot.PWM_HZ_MAX]
     speed_rad_s: float = 6.2      # no-load speed 0.17 s / 60 deg
     deadband_us: float = 4.0      # typical datasheet dead-band width 3-5 us
     delay_s: float = 0.001        # transport delay from command arrival to the pulse generator
@@ -49,7 +52,7 @@ class ServoParams:
 
     def __post_init__(self) -> None:
         checks = (
-            ("pwm_hz", 20.0 <= self.pwm_hz <= 333.0, "in [20, 333]"),
+            ("pwm_hz", robot.PWM_HZ_MIN <= self.pwm_hz <= robot.PWM_HZ_MAX, f"in [{robot.PWM_HZ_MIN:g}, {robot.PWM_HZ_MAX:g}]"),
             ("speed_rad_s", self.speed_rad_s > 0 and math.isfinite(self.speed_rad_s), "> 0"),
             ("deadband_us", 0.0 <= self.deadband_us <= 50.0, "in [0, 50]"),
             ("delay_s", 0.0 <= self.delay_s <= 1.0, "in [0, 1]"),
@@ -62,16 +65,6 @@ class ServoParams:
                 raise ValueError(f"servo parameter {name} = {getattr(self, name)!r}: must be {allowed}")
 
 
-def pulse_to_angle_rad(pulse_us: np.ndarray, centre_us: np.ndarray, us_per_deg: np.ndarray, sign: np.ndarray) -> np.ndarray:
-    """Inverse calibration: joint angle [rad] for a pulse width [us]."""
-    return np.radians((np.asarray(pulse_us, dtype=float) - centre_us) / (sign * us_per_deg))
-
-
-def angle_to_pulse_us(angle_rad: np.ndarray, centre_us: np.ndarray, us_per_deg: np.ndarray, sign: np.ndarray) -> np.ndarray:
-    """Forward calibration (the controller's side): pulse width [us] for a joint angle [rad]."""
-    return centre_us + sign * us_per_deg * np.degrees(np.asarray(angle_rad, dtype=float))
-
-
 class ServoArray:
     """N hobby servos with one calibration each and shared ServoParams."""
 
@@ -81,11 +74,7 @@ class ServoArray:
         self.names = tuple(c.name for c in calibrations)
         self.params = params
         self.n = n = len(calibrations)
-        self.centre_us = np.array([c.centre_us for c in calibrations], dtype=float)
-        self.us_per_deg = np.array([c.us_per_deg for c in calibrations], dtype=float)
-        self.sign = np.array([c.sign for c in calibrations], dtype=float)
-        self.min_us = np.array([c.min_us for c in calibrations], dtype=float)
-        self.max_us = np.array([c.max_us for c in calibrations], dtype=float)
+        self.cal = Calibrations(calibrations)
         k = params.queue_len
         self._q_t = np.zeros(k)                    # due time of each pending command [s]
         self._q_pulse = np.zeros((k, n))
@@ -133,7 +122,7 @@ class ServoArray:
         with np.errstate(invalid="ignore"):
             pulses = self._vector(pulses_us, "pulses_us")
             send = np.ones(self.n, dtype=bool) if enabled is None else self._vector(enabled, "enabled") != 0.0
-            valid = send & np.isfinite(pulses) & (pulses >= self.min_us) & (pulses <= self.max_us)
+            valid = send & self.cal.accepts(pulses)
         self.rejected += send & ~valid
         self.accepted += valid
         if valid.any():
@@ -180,7 +169,7 @@ class ServoArray:
         with np.errstate(invalid="ignore"):
             moved = valid & ~(np.abs(pulses - self.target_us) < self.params.deadband_us)  # NaN target -> moved
         self.target_us = np.where(moved, pulses, self.target_us)
-        self.target_rad = np.where(moved, pulse_to_angle_rad(pulses, self.centre_us, self.us_per_deg, self.sign), self.target_rad)
+        self.target_rad = np.where(moved, self.cal.angle_rad(pulses), self.target_rad)
         self.last_pulse_s = np.where(valid, t_s, self.last_pulse_s)
         self.forced_limp &= ~valid
 

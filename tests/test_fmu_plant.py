@@ -20,17 +20,13 @@ import pytest
 
 from common.config import load_config
 from parity.test_plant_fmu_vs_mujoco import gait
-from plant.fmu_plant import ANKLE_SERVOS, FIVE_LINK_SERVOS, FmuError, FmuPlant, servo_params_for
+from plant.fmu_plant import FmuError, FmuPlant, servo_params_for
 from plant.mujoco_plant import servo_params_from_config
 
 VR_PULSE0, VR_TORSO_HEIGHT, VR_INPUTS_REJECTED, VR_PHYSICS_DT, VR_ROOT = 10, 140, 144, 200, 201
 
 
 def test_fmu_plant_from_config_and_its_constants_match_the_native_ones(fmu2) -> None:
-    from plant import model
-
-    assert FIVE_LINK_SERVOS == model.LEG_JOINTS_FIVE_LINK
-    assert FIVE_LINK_SERVOS + ANKLE_SERVOS == model.LEG_JOINTS_SEVEN_LINK
     cfg = load_config(overrides=['plant.kind="fmu"', f"plant.fmu_path={json.dumps(str(fmu2))}", "plant.pwm_hz=200.0",
                                  'plant.safe_state="hold"', "plant.physics_dt_s=0.002"])
     assert servo_params_for(cfg) == servo_params_from_config(cfg)

@@ -11,16 +11,14 @@ from common.config import ServoCalibration, load_config
 from plant.base import PlantState, steps_for
 from plant.model import Variant, load_model
 from plant.mujoco_plant import MujocoPlant
-from plant.servo import ServoParams, angle_to_pulse_us
+from plant.servo import ServoParams
 
 FRAME_S = 0.02
 
 
 def pulses_for(plant: MujocoPlant, **angles_deg: float) -> np.ndarray:
     """Pulses for the given joint angles [deg] (others 0), in the plant's servo order."""
-    sv = plant.servos
-    a = np.radians([angles_deg.get(n, 0.0) for n in plant.servo_names])
-    return angle_to_pulse_us(a, sv.centre_us, sv.us_per_deg, sv.sign)
+    return plant.servos.cal.pulse_us(np.array([angles_deg.get(n, 0.0) for n in plant.servo_names]))
 
 
 def drive(plant: MujocoPlant, seconds: float, **angles_deg: float) -> PlantState:

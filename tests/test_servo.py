@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from common.config import ServoCalibration
-from plant.servo import ACTIVE, HOLD, LIMP, ServoArray, ServoParams, angle_to_pulse_us, pulse_to_angle_rad
+from plant.servo import ACTIVE, HOLD, LIMP, ServoArray, ServoParams
 
 CALS = (
     ServoCalibration(name="a", centre_us=1500, us_per_deg=10, sign=1),
@@ -30,9 +30,9 @@ def run(sv: ServoArray, t0: float, t1: float, measured=None) -> tuple[np.ndarray
 def test_calibration_inverse_round_trips_each_servo() -> None:
     sv = ServoArray(CALS)
     angles = np.radians([23.0, -31.0])
-    pulses = angle_to_pulse_us(angles, sv.centre_us, sv.us_per_deg, sv.sign)
+    pulses = sv.cal.pulse_us(np.degrees(angles))
     assert pulses == pytest.approx([1500 + 230, 1450 + 12.5 * 31])  # sign -1 flips servo b
-    assert pulse_to_angle_rad(pulses, sv.centre_us, sv.us_per_deg, sv.sign) == pytest.approx(angles)
+    assert sv.cal.angle_rad(pulses) == pytest.approx(angles)
 
 
 def test_pulse_sets_target_through_calibration() -> None:

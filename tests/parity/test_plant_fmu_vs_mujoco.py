@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from common.config import ServoCalibration
-from plant.fmu_plant import FIVE_LINK_SERVOS, FmuPlant
+from common.robot import FIVE_LINK_SERVOS
+from plant.fmu_plant import FmuPlant
 from plant.mujoco_plant import MujocoPlant
 from plant.servo import ServoParams
 
