@@ -1,7 +1,8 @@
 """Load the RedBot MJCF (plant/models/redbot.xml) in one of its variants.
 
 One file holds all the model data; a variant only deletes elements from it (MjSpec editing), so the
-C FMU can build the same variants with mjs_findElement + mjs_delete. The recipes are the tables below.
+C FMU can build the same variants with mjs_findElement + mjs_delete. The recipes are the tables below; servo
+(= joint = actuator) names and their order come from common.robot.
 """
 from __future__ import annotations
 
@@ -11,6 +12,8 @@ from pathlib import Path
 from typing import Literal
 
 import mujoco
+
+from common.robot import ANKLE_SERVOS, servos_for
 
 MODEL_PATH = Path(__file__).with_name("models") / "redbot.xml"
 
@@ -23,13 +26,7 @@ DELETE_FOR_ROOT: dict[str, tuple[tuple[str, str], ...]] = {
     "planar": (),
 }
 DELETE_FOR_LOCKED_ANKLES: tuple[tuple[str, str], ...] = (
-    ("actuator", "left_ankle"), ("actuator", "right_ankle"),
-    ("joint", "left_ankle"), ("joint", "right_ankle"),
-)
-
-LEG_JOINTS_FIVE_LINK = ("left_hip", "right_hip", "left_knee", "right_knee")
-LEG_JOINTS_SEVEN_LINK = LEG_JOINTS_FIVE_LINK + ("left_ankle", "right_ankle")
-FOOT_GEOMS = ("left_foot", "right_foot")
+    tuple(("actuator", n) for n in ANKLE_SERVOS) + tuple(("joint", n) for n in ANKLE_SERVOS))
 
 
 @dataclass(frozen=True)
@@ -48,7 +45,7 @@ class Variant:
 
     @property
     def servo_joints(self) -> tuple[str, ...]:
-        return LEG_JOINTS_SEVEN_LINK if self.ankles_driven else LEG_JOINTS_FIVE_LINK
+        return servos_for(self.ankles_driven)
 
 
 def build_spec(variant: Variant = Variant(), path: Path = MODEL_PATH) -> mujoco.MjSpec:

@@ -13,7 +13,7 @@ import pytest
 
 from common.config import load_config
 from fmu.build import BuildError, Variable, build_fmu, model_description_xml, unresolved_libraries, validate
-from fmu.plant.build import plant_variables, servo_slots, vr_table
+from fmu.plant.build import plant_variables, vr_table
 from plant import model
 
 PLATFORM = {2: "linux64", 3: "x86_64-linux"}
@@ -50,7 +50,6 @@ def test_archive_carries_the_same_mjcf_and_mujoco_beside_the_binary_with_origin_
 
 def test_variables_follow_vr_h_and_config_start_values() -> None:
     vr = vr_table()
-    assert servo_slots() == model.LEG_JOINTS_SEVEN_LINK
     cfg = load_config(overrides=['servos=[{name="left_knee", centre_us=1400.0, sign=-1}]', "plant.pwm_hz=100.0"])
     v = {x.name: x for x in plant_variables(2, cfg)}
     assert v["left_knee_centre_us"].start == 1400.0 and v["left_knee_sign"].start == -1

@@ -6,7 +6,7 @@ The parameter file (controller/spiking/params.py; default: the bundled controlle
 the network's shape, which is compiled into a generated header (cpg_model.h: neurons, edges in the CSR order
 of controller/spiking/ifa.py, joints, value references, start values); its values become the FMU's parameters, so an
 importer may change any gene, the simulation constants, the servo map and the servo calibrations (default
-common.config.ServoCalibration per servo) before initialisation without rebuilding. The model (cpg_core.c, a C twin of
+common.robot.ServoCalibration per servo) before initialisation without rebuilding. The model (cpg_core.c, a C twin of
 controller/spiking/ifa.py's per-network step and of the controller's servo mapping) implements fmu/include/model.h and is
 compiled with the shared FMI layer; fmu.build.build_fmu compiles and zips (docs/fmu-cpg.md lists the variables).
 """
@@ -20,7 +20,8 @@ from typing import Sequence
 
 import numpy as np
 
-from common.config import ServoCalibration
+from common import robot
+from common.robot import ServoCalibration
 from controller.spiking import ifa
 from controller.spiking.network import GENE_PARAMS
 from controller.spiking.params import NetworkParams, bundled_params_path, load_params
@@ -106,12 +107,13 @@ def cpg_variables(params: NetworkParams, calibrations: Sequence[ServoCalibration
         m = params.servo_map[j]
         V.append(Variable(f"joint.{j}.servo_offset_deg", vr["JOFFSET0"] + k, "parameter", "fixed",
                           start=m.offset_deg, unit="deg", description=f"servo {m.servo} angle offset"))
-    for key, field, unit, lo, hi in (("CENTRE0", "centre_us", "us", 500.0, 2500.0),
-                                     ("USPERDEG0", "us_per_deg", "us/deg", None, 50.0),
-                                     ("MIN0", "min_us", "us", 500.0, 2500.0), ("MAX0", "max_us", "us", 500.0, 2500.0)):
+    env = (robot.PULSE_MIN_US, robot.PULSE_MAX_US)
+    for key, field, unit, (lo, hi) in (("CENTRE0", "centre_us", "us", env),
+                                       ("USPERDEG0", "us_per_deg", "us/deg", (None, robot.US_PER_DEG_MAX)),
+                                       ("MIN0", "min_us", "us", env), ("MAX0", "max_us", "us", env)):
         for k, s in enumerate(servos):
             V.append(Variable(f"servo.{s}.{field}", vr[key] + k, "parameter", "fixed", start=getattr(cal[k], field),
-                              unit=unit, min=lo, max=hi, description="servo calibration (common.config.ServoCalibration)"))
+                              unit=unit, min=lo, max=hi, description="servo calibration (common.robot.ServoCalibration)"))
     for k, s in enumerate(servos):
         V.append(Variable(f"servo.{s}.pulse_us", vr["PULSE0"] + k, "output", "discrete", unit="us",
                           description="commanded pulse width, 1 us resolution, clamped to [min_us, max_us]"))

@@ -17,7 +17,7 @@
 #include "model.h"
 #include "servo.h"
 #include "variants.h" /* generated at build time from plant/model.py (fmu/plant/build.py) */
-#include "vr.h"
+#include "vr.h"       /* includes robot.h, generated from common/robot.py */
 
 struct Model {
     /* parameters */
@@ -48,7 +48,7 @@ struct Model {
     const ModelLogger *log;
 };
 
-static const char *const SLOT_NAMES[N_SERVO_VARS] = {SERVO_NAMES};
+static const char *const SLOT_NAMES[N_SERVO_VARS] = {ROBOT_SERVO_NAMES};
 
 #define ERR(c, ...) model_error((c)->log, __VA_ARGS__)
 
@@ -56,11 +56,11 @@ static void set_defaults(Model *c) {
     c->physics_dt_s = 0.001;
     c->root = 0;
     c->ankles_driven = 0;
-    c->sp = (ServoParams){.pwm_hz = 50.0, .speed_rad_s = 6.2, .deadband_us = 4.0, .delay_s = 0.001,
+    c->sp = (ServoParams){.pwm_hz = ROBOT_DEFAULT_PWM_HZ, .speed_rad_s = 6.2, .deadband_us = 4.0, .delay_s = 0.001,
                           .timeout_s = 0.06, .safe_state = SERVO_LIMP, .queue_len = 16};
     for (int i = 0; i < N_SERVO_VARS; i++) {
-        c->cal[i] = (ServoCal){.centre_us = 1500.0, .us_per_deg = 10.0, .sign = 1.0, .min_us = 700.0, .max_us = 2300.0};
-        c->pulse_us[i] = 1500.0;
+        c->cal[i] = SERVO_CAL_DEFAULT;
+        c->pulse_us[i] = ROBOT_DEFAULT_CENTRE_US;
         c->enabled[i] = 1;
     }
     c->command_mode = 0;
@@ -149,7 +149,7 @@ static ModelStatus load(Model *c) {
     if (!(c->physics_dt_s > 0.0 && c->physics_dt_s <= 0.01))
         return ERR(c, "physics_dt_s = %g: must be in (0, 0.01]", c->physics_dt_s);
     if (c->root != 0 && c->root != 1) return ERR(c, "root = %d: allowed 0 (boom), 1 (planar)", c->root);
-    int n = c->ankles_driven ? N_SERVO_VARS : 4;
+    int n = c->ankles_driven ? N_SERVO_VARS : ROBOT_N_FIVE_LINK;
     if (!servo_check(&c->sp, c->cal, n, reason, sizeof reason)) return ERR(c, "%s", reason);
     size_t len = strlen(c->resource_dir);
     snprintf(path, sizeof path, "%s%s%s", c->resource_dir, (len && c->resource_dir[len - 1] == '/') ? "" : "/", MODEL_RESOURCE);
@@ -194,7 +194,7 @@ static ModelStatus load(Model *c) {
         free_model(c);
         return ERR(c, "out of memory building the model");
     }
-    /* model servos in slot order (plant/model.py LEG_JOINTS_*), each with its actuator and joint */
+    /* model servos in slot order (common/robot.py SERVOS), each with its actuator and joint */
     const char *cat = "actuator";
     c->n_servo = n;
     for (int j = 0; j < N_SERVO_VARS; j++) c->servo_of[j] = -1;
@@ -363,7 +363,7 @@ static void params_changed(Model *c) {
 ModelStatus model_set_float64(Model *c, ValueReference vr, double v, ModelPhase phase) {
     if (IN_SLOT(vr, VR_PULSE_US)) {
         int j = vr - VR_PULSE_US;
-        if (!isfinite(v) || v < c->cal[j].min_us || v > c->cal[j].max_us) {
+        if (!servo_cal_accepts(&c->cal[j], v)) {
             c->inputs_rejected++;
             return ERR(c, "%s_pulse_us = %g rejected (not applied): must be finite and in [min_us, max_us] = [%g, %g]",
                        SLOT_NAMES[j], v, c->cal[j].min_us, c->cal[j].max_us);

@@ -1,4 +1,5 @@
-/* Hobby-servo array model: C twin of plant/servo.py (same names, same order of operations); see servo.h. */
+/* Hobby-servo array model: C twin of plant/servo.py (same names, same order of operations), with common/robot.py's
+ * calibration limits and conversion; see servo.h. */
 #include "servo.h"
 
 #include <math.h>
@@ -14,7 +15,8 @@ SERVO_API int servo_sizeof(void) { return (int)sizeof(ServoArray); }
 SERVO_API int servo_check(const ServoParams *p, const ServoCal *cal, int n, char *err, int err_sz) {
 #define FAIL(...) do { snprintf(err, (size_t)err_sz, __VA_ARGS__); return 0; } while (0)
     if (n < 1 || n > SERVO_MAX) FAIL("servo count %d: must be in [1, %d]", n, SERVO_MAX);
-    if (!(p->pwm_hz >= 20.0 && p->pwm_hz <= 333.0)) FAIL("servo parameter pwm_hz = %g: must be in [20, 333]", p->pwm_hz);
+    if (!(p->pwm_hz >= ROBOT_PWM_HZ_MIN && p->pwm_hz <= ROBOT_PWM_HZ_MAX))
+        FAIL("servo parameter pwm_hz = %g: must be in [%g, %g]", p->pwm_hz, ROBOT_PWM_HZ_MIN, ROBOT_PWM_HZ_MAX);
     if (!(p->speed_rad_s > 0.0 && isfinite(p->speed_rad_s))) FAIL("servo parameter speed_rad_s = %g: must be > 0", p->speed_rad_s);
     if (!(p->deadband_us >= 0.0 && p->deadband_us <= 50.0)) FAIL("servo parameter deadband_us = %g: must be in [0, 50]", p->deadband_us);
     if (!(p->delay_s >= 0.0 && p->delay_s <= 1.0)) FAIL("servo parameter delay_s = %g: must be in [0, 1]", p->delay_s);
@@ -23,16 +25,27 @@ SERVO_API int servo_check(const ServoParams *p, const ServoCal *cal, int n, char
     if (p->queue_len < 1 || p->queue_len > SERVO_QUEUE_MAX) FAIL("servo parameter queue_len = %d: must be in [1, %d]", p->queue_len, SERVO_QUEUE_MAX);
     for (int i = 0; i < n; i++) {
         const ServoCal *c = &cal[i];
-        if (!(c->centre_us >= 500.0 && c->centre_us <= 2500.0)) FAIL("servo %d centre_us = %g: must be in [500, 2500]", i, c->centre_us);
-        if (!(c->us_per_deg > 0.0 && c->us_per_deg <= 50.0)) FAIL("servo %d us_per_deg = %g: must be in (0, 50]", i, c->us_per_deg);
+        if (!(c->centre_us >= ROBOT_PULSE_MIN_US && c->centre_us <= ROBOT_PULSE_MAX_US))
+            FAIL("servo %d centre_us = %g: must be in [%g, %g]", i, c->centre_us, ROBOT_PULSE_MIN_US, ROBOT_PULSE_MAX_US);
+        if (!(c->us_per_deg > 0.0 && c->us_per_deg <= ROBOT_US_PER_DEG_MAX))
+            FAIL("servo %d us_per_deg = %g: must be in (0, %g]", i, c->us_per_deg, ROBOT_US_PER_DEG_MAX);
         if (c->sign != 1.0 && c->sign != -1.0) FAIL("servo %d sign = %g: must be 1 or -1", i, c->sign);
-        if (!(c->min_us >= 500.0 && c->max_us <= 2500.0 && c->min_us < c->max_us))
-            FAIL("servo %d min_us = %g, max_us = %g: need 500 <= min_us < max_us <= 2500", i, c->min_us, c->max_us);
+        if (!(c->min_us >= ROBOT_PULSE_MIN_US && c->max_us <= ROBOT_PULSE_MAX_US && c->min_us < c->max_us))
+            FAIL("servo %d min_us = %g, max_us = %g: need %g <= min_us < max_us <= %g", i, c->min_us, c->max_us,
+                 ROBOT_PULSE_MIN_US, ROBOT_PULSE_MAX_US);
         if (!(c->centre_us >= c->min_us && c->centre_us <= c->max_us))
             FAIL("servo %d centre_us = %g: must lie in [min_us, max_us] = [%g, %g]", i, c->centre_us, c->min_us, c->max_us);
     }
     return 1;
 #undef FAIL
+}
+
+SERVO_API int servo_cal_accepts(const ServoCal *c, double pulse_us) {
+    return isfinite(pulse_us) && pulse_us >= c->min_us && pulse_us <= c->max_us;
+}
+
+SERVO_API double servo_cal_angle_rad(const ServoCal *c, double pulse_us) {
+    return ((pulse_us - c->centre_us) / (c->sign * c->us_per_deg)) * DEG_TO_RAD;
 }
 
 SERVO_API void servo_init(ServoArray *s, const ServoParams *p, const ServoCal *cal, int n, const double *measured_rad) {
@@ -70,7 +83,7 @@ SERVO_API int servo_apply(ServoArray *s, const double *pulses_us, const unsigned
     for (int i = 0; i < s->n; i++) {
         int send = enabled == NULL || enabled[i];
         double p = pulses_us[i];
-        valid[i] = (unsigned char)(send && isfinite(p) && p >= s->cal[i].min_us && p <= s->cal[i].max_us);
+        valid[i] = (unsigned char)(send && servo_cal_accepts(&s->cal[i], p));
         if (send && !valid[i]) s->rejected[i]++;
         if (valid[i]) { s->accepted[i]++; nvalid++; }
         if (accepted) accepted[i] = valid[i];
@@ -99,9 +112,8 @@ static void latch(ServoArray *s, const double *pulses, const unsigned char *vali
         if (!valid[i]) continue;
         int inside = fabs(pulses[i] - s->target_us[i]) < s->p.deadband_us; /* NaN target -> 0 -> moved */
         if (!inside) {
-            const ServoCal *c = &s->cal[i];
             s->target_us[i] = pulses[i];
-            s->target_rad[i] = ((pulses[i] - c->centre_us) / (c->sign * c->us_per_deg)) * DEG_TO_RAD;
+            s->target_rad[i] = servo_cal_angle_rad(&s->cal[i], pulses[i]);
         }
         s->last_pulse_s[i] = t_s;
         s->forced_limp[i] = 0;

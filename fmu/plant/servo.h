@@ -1,5 +1,7 @@
 /* Hobby-servo array model: C twin of plant/servo.py (ServoArray), line by line, checked against it step by step by
- * tests/parity/test_servo_c_vs_servo_py.py. Fixed-size arrays, no allocation per step.
+ * tests/parity/test_servo_c_vs_servo_py.py. Fixed-size arrays, no allocation per step. The calibration's limits and
+ * its pulse -> angle conversion are common/robot.py's (numbers in the generated robot.h), checked against it by
+ * tests/parity/test_servo_c_vs_robot_py.py.
  *
  *   servo_apply(s, pulses_us, enabled, now_s, accepted)   a command arrives: validate, queue for the next PWM frame
  *   servo_step(s, dt_s, now_s, measured_rad)              once per physics step: latch due pulses, dead band,
@@ -12,7 +14,9 @@
 #define SERVO_API
 #endif
 
-#define SERVO_MAX 6
+#include "robot.h"
+
+#define SERVO_MAX ROBOT_N_SERVOS
 #define SERVO_QUEUE_MAX 1024
 enum { SERVO_ACTIVE = 0, SERVO_LIMP = 1, SERVO_HOLD = 2 };
 
@@ -30,6 +34,9 @@ typedef struct {
     double centre_us, us_per_deg, sign, min_us, max_us;
 } ServoCal;
 
+#define SERVO_CAL_DEFAULT ((ServoCal){.centre_us = ROBOT_DEFAULT_CENTRE_US, .us_per_deg = ROBOT_DEFAULT_US_PER_DEG, \
+                                      .sign = ROBOT_DEFAULT_SIGN, .min_us = ROBOT_DEFAULT_MIN_US, .max_us = ROBOT_DEFAULT_MAX_US})
+
 typedef struct {
     int n;
     ServoParams p;
@@ -46,6 +53,10 @@ typedef struct {
 
 /* Checks parameters and calibrations; on failure writes a reason naming the field into err and returns 0. */
 SERVO_API int servo_check(const ServoParams *p, const ServoCal *cal, int n, char *err, int err_sz);
+/* common.robot.Calibrations.accepts: the pulse is finite and inside [min_us, max_us]. */
+SERVO_API int servo_cal_accepts(const ServoCal *c, double pulse_us);
+/* common.robot.Calibrations.angle_rad: (pulse_us - centre_us) / (sign * us_per_deg), in rad. */
+SERVO_API double servo_cal_angle_rad(const ServoCal *c, double pulse_us);
 /* Sets n, params and calibrations, then servo_reset(measured). Call servo_check first. */
 SERVO_API void servo_init(ServoArray *s, const ServoParams *p, const ServoCal *cal, int n, const double *measured_rad);
 SERVO_API void servo_reset(ServoArray *s, const double *measured_rad);

@@ -1,10 +1,15 @@
 /* Value references of RedBotPlant.fmu: the ONE table both the C code and fmu/plant/build.py (which parses the
- * #defines below) use. Per-servo variables are BASE + servo index, servos in the order of SERVO_NAMES. */
+ * #defines below) use. Per-servo variables are BASE + servo slot, slots in the order of ROBOT_SERVO_NAMES
+ * (common/robot.py SERVOS, in robot.h, which fmu/plant/build.py generates). */
 #ifndef REDBOT_VR_H
 #define REDBOT_VR_H
 
-#define N_SERVO_VARS 6
-#define SERVO_NAMES "left_hip", "right_hip", "left_knee", "right_knee", "left_ankle", "right_ankle"
+#include "robot.h"
+
+#define N_SERVO_VARS ROBOT_N_SERVOS
+#if N_SERVO_VARS > 10
+#error "per-servo value references are 10 apart: at most 10 servo slots"
+#endif
 
 #define VR_TIME 0                 /* FMI 3 independent variable (s) */
 

@@ -1,5 +1,6 @@
 """Parity: fmu/plant/servo.c vs the Python servo model it re-implements (plant/servo.py), through ctypes on servo.c
-compiled alone."""
+compiled alone (parity.servo_c). Its calibration conversion and limits against common/robot.py:
+test_servo_c_vs_robot_py.py."""
 from __future__ import annotations
 
 import ctypes
@@ -8,60 +9,20 @@ import numpy as np
 import pytest
 
 from common.config import ServoCalibration
-from fmu.build import compile_shared
-from fmu.plant.build import HERE
+from parity.servo_c import N_MAX, CalC, ParamsC, ServoC, cal_c, params_c
 from plant.servo import ServoArray, ServoParams
-
-
-class _ParamsC(ctypes.Structure):
-    _fields_ = [("pwm_hz", ctypes.c_double), ("speed_rad_s", ctypes.c_double), ("deadband_us", ctypes.c_double),
-                ("delay_s", ctypes.c_double), ("timeout_s", ctypes.c_double), ("safe_state", ctypes.c_int),
-                ("queue_len", ctypes.c_int)]
-
-
-class _CalC(ctypes.Structure):
-    _fields_ = [(n, ctypes.c_double) for n in ("centre_us", "us_per_deg", "sign", "min_us", "max_us")]
-
-
-N_MAX, Q_MAX = 6, 1024
-D6, I6, U6, L6 = ctypes.c_double * N_MAX, ctypes.c_int * N_MAX, ctypes.c_ubyte * N_MAX, ctypes.c_longlong * N_MAX
-
-
-class _ServoC(ctypes.Structure):
-    _fields_ = [("n", ctypes.c_int), ("p", _ParamsC), ("cal", _CalC * N_MAX), ("q_t", ctypes.c_double * Q_MAX),
-                ("q_pulse", D6 * Q_MAX), ("q_valid", U6 * Q_MAX), ("q_head", ctypes.c_int), ("q_count", ctypes.c_int),
-                ("setpoint_rad", D6), ("target_rad", D6), ("target_us", D6), ("last_pulse_s", D6), ("status", I6),
-                ("forced_limp", U6), ("accepted", L6), ("rejected", L6), ("timeouts", L6),
-                ("queue_dropped", ctypes.c_longlong)]
-
-
-@pytest.fixture(scope="module")
-def servo_lib(tmp_path_factory):
-    so = tmp_path_factory.mktemp("servo") / "servo.so"
-    compile_shared([HERE / "servo.c"], so, [HERE], cflags=["-fvisibility=default"])
-    lib = ctypes.CDLL(str(so))
-    assert lib.servo_sizeof() == ctypes.sizeof(_ServoC)   # the ctypes mirror matches servo.h
-    lib.servo_next_frame_s.restype = ctypes.c_double
-    lib.servo_next_frame_s.argtypes = [ctypes.c_void_p, ctypes.c_double]
-    lib.servo_apply.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p]
-    lib.servo_step.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_void_p]
-    lib.servo_force_safe.argtypes = [ctypes.c_void_p, ctypes.c_int]
-    lib.servo_init.argtypes = [ctypes.c_void_p] * 3 + [ctypes.c_int, ctypes.c_void_p]
-    lib.servo_check.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_int]
-    return lib
 
 
 CALS = (ServoCalibration(name="a"), ServoCalibration(name="b", centre_us=1450, us_per_deg=12.5, sign=-1, min_us=800, max_us=2100),
         ServoCalibration(name="c", centre_us=1600, us_per_deg=8.0), ServoCalibration(name="d", sign=-1, min_us=900))
 
 
-def _c_servo(lib, params: ServoParams, cals, measured: np.ndarray) -> _ServoC:
-    p = _ParamsC(params.pwm_hz, params.speed_rad_s, params.deadband_us, params.delay_s, params.timeout_s,
-                 1 if params.safe_state == "limp" else 2, params.queue_len)
-    c = (_CalC * N_MAX)(*[_CalC(x.centre_us, x.us_per_deg, float(x.sign), x.min_us, x.max_us) for x in cals])
+def _c_servo(lib, params: ServoParams, cals, measured: np.ndarray) -> ServoC:
+    p = params_c(params)
+    c = (CalC * N_MAX)(*[cal_c(x) for x in cals])
     err = ctypes.create_string_buffer(256)
     assert lib.servo_check(ctypes.byref(p), c, len(cals), err, 256) == 1, err.value
-    s = _ServoC()
+    s = ServoC()
     lib.servo_init(ctypes.byref(s), ctypes.byref(p), c, len(cals), (ctypes.c_double * N_MAX)(*measured))
     return s
 
@@ -123,8 +84,8 @@ def test_c_servo_matches_python_servo_step_by_step(servo_lib, params: ServoParam
 def test_c_servo_check_names_the_bad_field(servo_lib) -> None:
     """servo.c's servo_check vs plant/servo.py's ServoParams and calibration checks: it refuses what they refuse,
     naming the field."""
-    p = _ParamsC(10.0, 6.2, 4.0, 0.001, 0.06, 1, 16)
-    c = (_CalC * N_MAX)(*[_CalC(1500, 10, 1, 700, 2300)] * N_MAX)
+    p = ParamsC(10.0, 6.2, 4.0, 0.001, 0.06, 1, 16)
+    c = (CalC * N_MAX)(*[CalC(1500, 10, 1, 700, 2300)] * N_MAX)
     err = ctypes.create_string_buffer(256)
     assert servo_lib.servo_check(ctypes.byref(p), c, 4, err, 256) == 0 and b"pwm_hz" in err.value
     p.pwm_hz = 50.0
