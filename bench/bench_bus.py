@@ -39,6 +39,7 @@ import numpy as np
 from common.clock import now_ns
 from bus.ids import Function, make_id
 from bus.raw import RawFrame
+from common.ports import free_port
 
 ROBOT = 1
 CMD_ID = make_id(Function.SERVO_CMD_0, ROBOT)
@@ -50,12 +51,6 @@ STAMP = struct.Struct("<Q")
 CMD_WIRE = [i.to_bytes(2, "little") for i in CMD_IDS]
 FB_WIRE = FB_ID.to_bytes(2, "little")
 IDLE_END_S = 1.0
-
-
-def free_port(kind: int = socket.SOCK_STREAM) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 # ------------------------------------------------------------------ Zenoh (project transport)

@@ -38,7 +38,7 @@ from common.config import load_config  # noqa: E402
 from bus.frames import FeedbackAssembler, FeedbackFrame  # noqa: E402
 from bus.ids import Function, make_id  # noqa: E402
 from bus.transports import open_transport  # noqa: E402
-from redbot_hil.run import free_ports  # noqa: E402
+from common.ports import free_ports  # noqa: E402
 
 ROBOT = 1
 TARGET_STEPS_PER_S = 5000.0

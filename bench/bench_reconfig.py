@@ -52,7 +52,7 @@ from bus.codec import Decoder  # noqa: E402
 from bus.frames import FeedbackFrame, GaitSetFrame, ServoCommandFrame, latency_ns  # noqa: E402
 from bus.transports.zenoh import ZenohTransport  # noqa: E402
 from controller.runtime.reconfigurator import request_gait  # noqa: E402
-from redbot_hil.run import free_ports  # noqa: E402
+from common.ports import free_ports  # noqa: E402
 
 PY = sys.executable
 VERBOSE = False

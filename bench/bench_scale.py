@@ -32,7 +32,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from redbot_hil.run import free_ports  # noqa: E402
+from common.ports import free_ports  # noqa: E402
 
 PY = sys.executable
 

@@ -43,6 +43,7 @@ from pathlib import Path
 from common.clock import NS_PER_S, now_ns
 from common.config import Config, load_config, parse_override, write_config
 from common.errors import UsageError
+from common.ports import free_ports, port_free
 
 ROLES = ("supervisor", "plant", "controller")
 MODES = ("realtime", "lockstep")
@@ -109,30 +110,6 @@ class Plan:
             if self.config.mode == "lockstep":
                 argv += ["--seconds", repr(float(o.seconds))]
         return argv + list(o.extra.get(role, ()))
-
-
-def port_free(port: int) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-    return True
-
-
-def free_ports(n: int) -> list[int]:
-    """n distinct TCP ports on 127.0.0.1 that were free a moment ago (chosen by the kernel)."""
-    socks, ports = [], []
-    try:
-        for _ in range(n):
-            s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-            s.bind(("127.0.0.1", 0))
-            socks.append(s)
-            ports.append(s.getsockname()[1])
-    finally:
-        for s in socks:
-            s.close()
-    return ports
 
 
 def gl_backend() -> str | None:

@@ -24,7 +24,7 @@ from bus.frames import (
     CommandAssembler, ControllerStatusFrame, ProcessState, ServoCommandFrame, TickTimingFrame, seq_diff,
 )
 from bus.transports.zenoh import ZenohTransport
-from redbot_hil.run import free_ports
+from common.ports import free_ports
 
 PY = sys.executable
 ROOT = Path(__file__).resolve().parents[1]

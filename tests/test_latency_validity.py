@@ -25,6 +25,7 @@ import pytest
 from bus import hosts
 from supervisor.process import apply_latency_validity
 from supervisor.report import print_table
+from common.ports import free_port
 
 ROOT = Path(__file__).resolve().parents[1]
 READY_TIMEOUT_S = 90.0
@@ -70,10 +71,6 @@ def test_a_role_that_never_announced_is_not_valid_and_can_is_an_assumption():
 
 
 # -- real processes --------------------------------------------------------------------------------
-def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _children(pid: int) -> list[int]:
@@ -141,7 +138,7 @@ def test_supervisor_on_another_clock_reports_no_one_way_latency_but_the_controll
     missing = _time_ns_missing()
     if missing:
         pytest.skip(missing)
-    ports = {r: _port() for r in ("supervisor", "plant", "controller")}
+    ports = {r: free_port() for r in ("supervisor", "plant", "controller")}
 
     def argv(role: str) -> list[str]:
         a = [sys.executable, "-m", role, "--json", "--listen", f"tcp/127.0.0.1:{ports[role]}"]

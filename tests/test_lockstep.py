@@ -21,6 +21,7 @@ from bus.frames import FeedbackAssembler, FeedbackFrame, PlantStatusFrame
 from bus.ids import Function, make_id
 from bus.recording import read_log
 from bus.transports import open_transport
+from common.ports import free_port
 
 ROBOT = 1
 N_COMMANDS = 60          # 1.2 s of plant time at 50 commands/s
@@ -35,14 +36,10 @@ def gait_pulses(k: int, knee_offset_us: float = 0.0) -> list[float]:
     return [1500 + hip, 1500 - hip, 1500 + knee, 1500 + 250 - 250 * math.sin(ph - 1.2)]
 
 
-def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def start_plant(traj: Path, *extra: str) -> tuple[subprocess.Popen, int]:
-    port = _port()
+    port = free_port()
     proc = subprocess.Popen([sys.executable, "-m", "plant", "--mode", "lockstep", "--listen", f"tcp/127.0.0.1:{port}",
                              "--trajectory", str(traj), *extra],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

@@ -23,6 +23,7 @@ from bus.frames import (
 )
 from bus.ids import Function, make_id
 from bus.transports import open_transport
+from common.ports import free_port
 
 ROBOT = 1
 COMMAND_PERIOD_S = 0.02                       # controller.command_hz = 50 (default config)
@@ -32,17 +33,13 @@ WATCHDOG_PERIODS = 10
 WAIT_S = 10.0                                 # hang guard for waits on the bus, never a speed claim
 
 
-def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class PlantProcess:
     """`python -m plant` listening on its own free port; ended by its PID."""
 
     def __init__(self, *extra: str):
-        self.port = _port()
+        self.port = free_port()
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "plant", "--listen", f"tcp/127.0.0.1:{self.port}", *extra],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

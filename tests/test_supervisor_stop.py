@@ -30,6 +30,7 @@ from bus.codec import encode
 from bus.frames import TickTimingFrame
 from bus.raw import to_wire
 from bus.transports.zenoh import session_config
+from common.ports import free_port
 s = zenoh.open(session_config("peer", connect=[sys.argv[1]]))
 payloads = [to_wire(encode(TickTimingFrame(1, (5, 6, 7, 8), k % 256))) for k in range(256)]
 pub = s.declare_publisher("redbot/1/status")
@@ -43,10 +44,6 @@ sys.stdin.readline()
 """
 
 
-def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture
@@ -60,7 +57,7 @@ def procs():
 
 
 def test_sigterm_ends_a_flooded_supervisor_and_the_report_is_written(procs, tmp_path):
-    port = _port()
+    port = free_port()
     report = tmp_path / "report.json"
     sup = subprocess.Popen([sys.executable, "-m", "supervisor", "--listen", f"tcp/127.0.0.1:{port}",
                             "--report", str(report)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,

@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 import can
+from common.ports import free_port
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
@@ -190,10 +191,6 @@ def cansend_inject(a: argparse.Namespace) -> dict:
     return {"injected": sequence, "cansend_rcs": rcs, "rx_rc": rx_rc, **load(w / "rx.json")}
 
 
-def free_local_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def bridge_command(channel: str, endpoints: list[str]) -> list[str]:
@@ -221,7 +218,7 @@ def bridge_zenoh(a: argparse.Namespace) -> dict:
     import threading
 
     w = Path(a.workdir)
-    ep_sub, ep_pub = (f"tcp/127.0.0.1:{free_local_port()}" for _ in range(2))
+    ep_sub, ep_pub = (f"tcp/127.0.0.1:{free_port()}" for _ in range(2))
     with Procs() as ps:
         sub = ps.start([PY, ROLES, "zenoh-sub", "--listen", ep_sub, "--marker", BRIDGE_START, "--marker", BRIDGE_END,
                         "--out", str(w / "zenoh_rx.json")], stdout=subprocess.PIPE, text=True)
