@@ -36,9 +36,9 @@ import time
 
 import numpy as np
 
-from common.clock import now_ns
 from bus.ids import Function, make_id
 from bus.raw import RawFrame
+from common.clock import now_ns
 from common.ports import free_port
 
 ROBOT = 1
@@ -56,6 +56,7 @@ IDLE_END_S = 1.0
 # ------------------------------------------------------------------ Zenoh (project transport)
 def _zenoh(endpoint: str, listen: bool, subscribe, variant: dict):
     import zenoh
+
     from bus.transports.zenoh import ZenohTransport
 
     kw = dict(express=variant["express"], receive_path=variant["path"], low_latency=variant.get("ll", False),
@@ -154,6 +155,7 @@ def zenoh_throughput(n: int, variant: dict) -> dict:
 # ------------------------------------------------------------------ zenoh-python floor (no project code)
 def _raw_session(endpoint: str, listen: bool):
     import zenoh
+
     from bus.transports.zenoh import session_config
 
     s = zenoh.open(session_config(listen=[endpoint] if listen else [], connect=[] if listen else [endpoint]))
@@ -421,7 +423,9 @@ VARIANTS = {
 
 def _merge(rounds: list[dict], base: list[dict]) -> dict:
     """Median over rounds of each figure (max: the largest); ratio: median of per-round ratios to UDP."""
-    med = lambda k: float(np.median([r[k] for r in rounds]))
+    def med(k):
+        return float(np.median([r[k] for r in rounds]))
+
     return {"n": sum(r["n"] for r in rounds), "lost": sum(r["lost"] for r in rounds), "p50": med("p50"),
             "p99": med("p99"), "max": max(r["max"] for r in rounds), "half_rtt_p50": med("half_rtt_p50"),
             "send_p50": med("send_p50"),

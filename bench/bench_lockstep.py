@@ -34,10 +34,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from bus.codec import Decoder, encode_command  # noqa: E402
-from common.config import load_config  # noqa: E402
 from bus.frames import FeedbackAssembler, FeedbackFrame  # noqa: E402
 from bus.ids import Function, make_id  # noqa: E402
 from bus.transports import open_transport  # noqa: E402
+from common.config import load_config  # noqa: E402
 from common.ports import free_ports  # noqa: E402
 
 ROBOT = 1

@@ -47,12 +47,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from common.clock import now_ns  # noqa: E402
 from bus.codec import Decoder  # noqa: E402
 from bus.frames import FeedbackFrame, GaitSetFrame, ServoCommandFrame, latency_ns  # noqa: E402
 from bus.transports.zenoh import ZenohTransport  # noqa: E402
-from controller.runtime.reconfigurator import request_gait  # noqa: E402
+from common.clock import now_ns  # noqa: E402
 from common.ports import free_ports  # noqa: E402
+from controller.runtime.reconfigurator import request_gait  # noqa: E402
 
 PY = sys.executable
 VERBOSE = False
@@ -388,7 +388,9 @@ def print_pair(i, w, b):
     acc, offered, blend, done = swap_times(rep, t_req / 1e9)
     (wb, wr, wa), (bb, br, ba) = pair_windows(w, b)
     mw, mb = rep["missed_ticks"], b[3]["missed_ticks"]
-    fmt = (lambda t: "-" if t is None else f"{t - acc:.2f}")
+    def fmt(t):
+        return "-" if t is None else f"{t - acc:.2f}"
+
     print(f"pair {i}: missed with the change {mw} (before {wb} | request..swap {wr} | after {wa}), "
           f"without {mb} (same windows {bb} | {br} | {ba}); ratio {mw / mb if mb else float('inf'):.2f}; "
           f"offered +{fmt(offered)} s, blend +{fmt(blend)} s, swap done +{fmt(done)} s; "
@@ -412,7 +414,7 @@ def print_pair(i, w, b):
 
 def spin_bench(seconds=8.0, spins=(0, 50, 200), repeats=2):
     print(f"controller alone, 1 kHz, {seconds:g} s per run, no re-configuration worker")
-    for r in range(repeats):
+    for _ in range(repeats):
         for spin in spins:
             (pc,) = free_ports(1)
             out = subprocess.run([PY, "-m", "controller", "--listen", ep(pc), "--seconds", str(seconds), "--no-reconfig",

@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from common.roleargs import add_config_args
-
 from bus.transports import TRANSPORTS
+from common.roleargs import add_config_args
 
 
 def add_bus_args(parser: argparse.ArgumentParser) -> None:

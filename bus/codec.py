@@ -51,9 +51,26 @@ from importlib import resources
 from typing import Iterable, Sequence
 
 from .frames import (
-    SEQ_MOD, STAMP_MOD, TIMING_LATENESS_MAX_US, TIMING_SEQ_MOD, BodyStateFrame, BridgeStatusFrame,
-    ControllerStatusFrame, EStopFrame, EStopReason, FeedbackFrame, Frame, GaitSetFrame, PlantStatusFrame,
-    GaitSetState, ProcessState, ServoCommandFrame, SupervisorStatusFrame, TickTimingFrame, WatchdogState, command_frames,
+    SEQ_MOD,
+    STAMP_MOD,
+    TIMING_LATENESS_MAX_US,
+    TIMING_SEQ_MOD,
+    BodyStateFrame,
+    BridgeStatusFrame,
+    ControllerStatusFrame,
+    EStopFrame,
+    EStopReason,
+    FeedbackFrame,
+    Frame,
+    GaitSetFrame,
+    GaitSetState,
+    PlantStatusFrame,
+    ProcessState,
+    ServoCommandFrame,
+    SupervisorStatusFrame,
+    TickTimingFrame,
+    WatchdogState,
+    command_frames,
     feedback_frames,
 )
 from .ids import MAX_ROBOT_ID, Function

@@ -16,9 +16,9 @@ from dataclasses import dataclass, field
 from typing import TextIO
 
 from bus import codec
-from common.clock import NS_PER_S, now_ns
 from bus.raw import RawFrame
 from bus.transport import Transport
+from common.clock import NS_PER_S, now_ns
 
 _POLL_S = 0.1
 

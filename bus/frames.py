@@ -31,6 +31,7 @@ from enum import IntEnum
 from typing import Sequence, Union
 
 from common.clock import NS_PER_US, now_ns
+
 from .ids import Function
 
 SEQ_BITS = 14

@@ -24,9 +24,9 @@ from typing import Iterable
 
 import can
 
-from common.clock import NS_PER_S, now_ns
 from bus.raw import MAX_DLC, MAX_STD_ID, RawFrame
 from bus.transport import Transport
+from common.clock import NS_PER_S, now_ns
 
 WRITE_FORMATS = (".log", ".blf", ".asc", ".csv", ".trc")
 _SPIN_NS = 200_000  # busy-wait the last 0.2 ms before a replay deadline (time.sleep overshoots)

@@ -9,11 +9,10 @@ announcement, opened in start() and closed in close(), so every bus role does th
 """
 from __future__ import annotations
 
+from bus.transport import Transport, TransportError
 from common.config import Config
 from common.errors import UsageError
 from common.lifecycle import Role
-
-from bus.transport import Transport, TransportError
 
 
 class BusRole(Role):

@@ -21,9 +21,9 @@ from abc import ABC, abstractmethod
 from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Any, Iterable, Protocol
 
-from common.clock import now_ns
 from bus.ids import MAX_ROBOT_ID, TOPIC, Function, split_id
 from bus.raw import MAX_DLC, MAX_STD_ID, RawFrame
+from common.clock import now_ns
 
 if TYPE_CHECKING:
     from common.config import Config

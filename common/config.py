@@ -11,10 +11,10 @@ import tomllib
 from pathlib import Path
 from typing import Any, Literal
 
-from common.errors import ConfigError
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from common import robot
+from common.errors import ConfigError
 from common.robot import ServoCalibration, with_defaults
 
 

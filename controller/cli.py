@@ -1,12 +1,13 @@
 """Subcommands of this package for `redbot-hil` (see redbot_hil/cli.py): `evolve`, `controller`, `set`."""
 from __future__ import annotations
 
-from common.errors import UsageError
-from common.roleargs import seconds
 import argparse
 import json
 import sys
 from pathlib import Path
+
+from common.errors import UsageError
+from common.roleargs import seconds
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -196,10 +197,11 @@ def run_controller(args: argparse.Namespace) -> int:
 
 def run_set(args: argparse.Namespace) -> int:
     import random
+
     from bus.codec import FrameError
-    from common.roleargs import config_from_args
     from bus.transport import TransportError
     from bus.transports import open_transport
+    from common.roleargs import config_from_args
     from controller.runtime.reconfigurator import request_gait
 
     cfg = config_from_args(args)

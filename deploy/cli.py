@@ -58,9 +58,9 @@ def run_certs(args: argparse.Namespace) -> int:
 
 
 def run_health(args: argparse.Namespace) -> int:
+    from bus.transport import TransportError
     from common.roleargs import config_from_args
     from deploy.router import wait_status
-    from bus.transport import TransportError
 
     if not (math.isfinite(args.timeout) and args.timeout > 0):
         raise UsageError(f"--timeout {args.timeout!r}: must be a number > 0")

@@ -9,13 +9,14 @@ Exit code 0 when every FMU was built and passed its checks, 1 when a build or a 
 """
 from __future__ import annotations
 
-from common.errors import UsageError
 import argparse
 import importlib
 import importlib.util
 import json
 import sys
 from pathlib import Path
+
+from common.errors import UsageError
 
 DEFAULT_OUT = "build/fmu"
 

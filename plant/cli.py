@@ -8,7 +8,6 @@ exit: common.lifecycle.run_role. Arguments are checked before MuJoCo and Zenoh a
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from common.errors import UsageError
 from plant.plants import PLANTS

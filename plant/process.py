@@ -37,8 +37,15 @@ import numpy as np
 
 from bus.codec import Decoder, encode, encode_feedback
 from bus.frames import (
-    SEQ_MOD, BodyStateFrame, Command, CommandAssembler, EStopFrame, PlantStatusFrame, ProcessState,
-    ServoCommandFrame, WatchdogState,
+    SEQ_MOD,
+    BodyStateFrame,
+    Command,
+    CommandAssembler,
+    EStopFrame,
+    PlantStatusFrame,
+    ProcessState,
+    ServoCommandFrame,
+    WatchdogState,
 )
 from bus.raw import RawFrame
 from bus.role import BusRole

@@ -26,17 +26,27 @@ What is measured (docs/supervisor.md):
 """
 from __future__ import annotations
 
-import math
 from array import array
 from collections import OrderedDict
 
 import numpy as np
 
-from common.clock import NS_PER_S, NS_PER_US
 from bus.frames import (
-    SEQ_BITS, TIMING_LATENESS_MAX_US, TIMING_SEQ_BITS, TIMING_TICKS, BodyStateFrame, ControllerStatusFrame,
-    FeedbackFrame, GaitSetFrame, PlantStatusFrame, ServoCommandFrame, TickTimingFrame, WatchdogState, latency_ns,
+    SEQ_BITS,
+    TIMING_LATENESS_MAX_US,
+    TIMING_SEQ_BITS,
+    TIMING_TICKS,
+    BodyStateFrame,
+    ControllerStatusFrame,
+    FeedbackFrame,
+    GaitSetFrame,
+    PlantStatusFrame,
+    ServoCommandFrame,
+    TickTimingFrame,
+    WatchdogState,
+    latency_ns,
 )
+from common.clock import NS_PER_S, NS_PER_US
 from common.config import ControllerConfig
 from common.lifecycle import json_safe
 from common.stats import Recorder, summary_us

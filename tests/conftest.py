@@ -1,7 +1,6 @@
 """Shared pytest fixtures."""
 from __future__ import annotations
 
-import socket
 from pathlib import Path
 
 import pytest

@@ -12,9 +12,9 @@ import time
 import pytest
 
 from bus.bridge import Bridge
-from bus.transports.can import CanTransport
 from bus.ids import Function, make_id
 from bus.raw import RawFrame
+from bus.transports.can import CanTransport
 from bus.transports.zenoh import ZenohTransport
 
 _names = itertools.count()

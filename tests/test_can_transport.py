@@ -12,12 +12,12 @@ import time
 import can
 import pytest
 
-from bus.transports.can import CanInterfaceError, CanTransport, can_filters
-from common.config import load_config
 from bus.ids import Function, make_id
 from bus.raw import RawFrame
 from bus.transport import TransportClosed
 from bus.transports import open_transport
+from bus.transports.can import CanInterfaceError, CanTransport, can_filters
+from common.config import load_config
 
 _names = itertools.count()
 

@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import pytest
 
-from common.clock import Deadlines, now_ns
-from bus.raw import RawFrame, from_wire, to_wire
 from bus.ids import Function, key_expr, make_id, split_id
+from bus.raw import RawFrame, from_wire, to_wire
+from common.clock import Deadlines, now_ns
 
 
 def test_deadlines_are_absolute_and_lateness_nonnegative():

@@ -7,17 +7,46 @@ import pytest
 
 from bus import codec
 from bus.codec import (
-    Decoder, ForeignRobotError, FrameError, FrameLengthError, NonFiniteError, PulseLimitError, SignalRangeError,
-    UnknownIdError, decode, encode, encode_command, encode_feedback, limits_from_servos,
+    Decoder,
+    ForeignRobotError,
+    FrameError,
+    FrameLengthError,
+    NonFiniteError,
+    PulseLimitError,
+    SignalRangeError,
+    UnknownIdError,
+    decode,
+    encode,
+    encode_command,
+    encode_feedback,
+    limits_from_servos,
 )
-from common.config import load_config
 from bus.frames import (
-    SEQ_MOD, STAMP_MOD, BodyStateFrame, BridgeStatusFrame, CommandAssembler, ControllerStatusFrame, EStopFrame,
-    EStopReason, FeedbackAssembler, FeedbackFrame, PlantStatusFrame, ProcessState, ServoCommandFrame,
-    SupervisorStatusFrame, WatchdogState, command_frames, latency_ns, seq_diff, seq_gap, stamp_us_from_ns, unwrap,
+    SEQ_MOD,
+    STAMP_MOD,
+    BodyStateFrame,
+    BridgeStatusFrame,
+    CommandAssembler,
+    ControllerStatusFrame,
+    EStopFrame,
+    EStopReason,
+    FeedbackAssembler,
+    FeedbackFrame,
+    PlantStatusFrame,
+    ProcessState,
+    ServoCommandFrame,
+    SupervisorStatusFrame,
+    WatchdogState,
+    command_frames,
+    latency_ns,
+    seq_diff,
+    seq_gap,
+    stamp_us_from_ns,
+    unwrap,
 )
 from bus.ids import Function, make_id
 from bus.raw import RawFrame
+from common.config import load_config
 
 LIMITS = limits_from_servos(load_config().servos)  # RedBot: 4 servos, 700..2300 us
 

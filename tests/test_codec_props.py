@@ -9,11 +9,27 @@ from hypothesis import strategies as st
 from bus import codec
 from bus.codec import Decoder, FrameError, decode, encode
 from bus.frames import (
-    SEQ_MOD, STAMP_MOD, BodyStateFrame, BridgeStatusFrame, CommandAssembler, ControllerStatusFrame, EStopFrame,
-    FeedbackAssembler, FeedbackFrame, PlantStatusFrame, ProcessState, ServoCommandFrame, SupervisorStatusFrame,
-    WatchdogState, command_frames, feedback_frames, seq_diff,
+    SEQ_MOD,
+    STAMP_MOD,
+    BodyStateFrame,
+    BridgeStatusFrame,
+    CommandAssembler,
+    ControllerStatusFrame,
+    EStopFrame,
+    FeedbackAssembler,
+    FeedbackFrame,
+    GaitSetFrame,
+    GaitSetState,
+    PlantStatusFrame,
+    ProcessState,
+    ServoCommandFrame,
+    SupervisorStatusFrame,
+    TickTimingFrame,
+    WatchdogState,
+    command_frames,
+    feedback_frames,
+    seq_diff,
 )
-from bus.frames import GaitSetFrame, GaitSetState, TickTimingFrame
 from bus.raw import RawFrame
 
 robot_ids = st.integers(1, 15)

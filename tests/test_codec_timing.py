@@ -9,8 +9,14 @@ from hypothesis import strategies as st
 from bus import codec
 from bus.codec import Decoder, NonFiniteError, SignalRangeError, UnknownIdError, decode, encode
 from bus.frames import (
-    TIMING_LATENESS_MAX_US, TIMING_TICKS, GaitSetFrame, GaitSetState, TickTimingBatcher, TickTimingFrame,
-    lateness_us_wire, unwrap,
+    TIMING_LATENESS_MAX_US,
+    TIMING_TICKS,
+    GaitSetFrame,
+    GaitSetState,
+    TickTimingBatcher,
+    TickTimingFrame,
+    lateness_us_wire,
+    unwrap,
 )
 from bus.ids import TOPIC, Function, make_id
 from bus.raw import RawFrame

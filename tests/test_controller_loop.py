@@ -7,12 +7,16 @@ import numpy as np
 import pytest
 
 from bus.codec import decode, encode, encode_feedback
-from common.config import ServoCalibration, load_config
 from bus.frames import (
-    SEQ_MOD, CommandAssembler, ControllerStatusFrame, GaitSetFrame, GaitSetState, ServoCommandFrame,
+    SEQ_MOD,
+    CommandAssembler,
+    ControllerStatusFrame,
+    GaitSetFrame,
+    GaitSetState,
+    ServoCommandFrame,
     TickTimingFrame,
 )
-from common.config import ControllerConfig
+from common.config import ControllerConfig, ServoCalibration, load_config
 from controller.runtime.core import ControllerCore, ServoMapper, status_every_ticks
 from controller.spiking.params import ServoMap, bundled_params_path, load_params
 from controller.spiking.stepper import NetworkStepper
@@ -92,7 +96,7 @@ def test_seq_wraps_on_the_wire_and_stamps_come_from_the_clock():
     clock = Clock()
     core, sent = make_core(tpc=1, clock=clock)
     core.seq = SEQ_MOD - 2
-    for k in range(3):
+    for _ in range(3):
         clock.t_ns += 1_000_000
         core.tick()
     frames = [decode(r) for r in sent]

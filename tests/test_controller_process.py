@@ -17,13 +17,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from common.clock import now_ns
 from bus.codec import Decoder, encode_feedback
-from common.config import load_config
 from bus.frames import (
-    CommandAssembler, ControllerStatusFrame, ProcessState, ServoCommandFrame, TickTimingFrame, seq_diff,
+    CommandAssembler,
+    ControllerStatusFrame,
+    ProcessState,
+    ServoCommandFrame,
+    TickTimingFrame,
+    seq_diff,
 )
 from bus.transports.zenoh import ZenohTransport
+from common.clock import now_ns
+from common.config import load_config
 from common.ports import free_ports
 
 PY = sys.executable

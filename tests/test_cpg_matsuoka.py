@@ -9,13 +9,13 @@ import sys
 import numpy as np
 import pytest
 
-from controller.cpgs import CPGS
 from common.config import ConfigError, ServoCalibration, load_config
+from common.robot import BOOM_PITCH_DEG, SEVEN_LINK_SERVOS
+from controller.cpgs import CPGS
 from controller.matsuoka import seedb as sb
 from controller.matsuoka.gaitplan import JOINTS
-from controller.runtime.core import ServoMapper
-from common.robot import BOOM_PITCH_DEG, SEVEN_LINK_SERVOS
 from controller.matsuoka.source import MatsuokaSource, servo_map, six_servos, train_source
+from controller.runtime.core import ServoMapper
 
 DT_S = 1e-3
 
@@ -144,8 +144,9 @@ def test_lockstep_run_drives_the_seven_link_redbot_over_zenoh(source, tmp_path):
             a = src.step()
         cmd_deg.append((mapper.pulses_us(mapper.angles_deg(a)) - 1500.0) / 10.0)
     cmd_deg = np.array(cmd_deg)[seq]
-    from plant.model import Variant, load_model
     import mujoco
+
+    from plant.model import Variant, load_model
 
     m = load_model(Variant(ankles_driven=True))
     for k, name in ((4, "left_ankle"), (5, "right_ankle")):

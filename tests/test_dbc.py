@@ -5,12 +5,12 @@ import cantools
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from test_codec_props import any_frame
 
 from bus import codec
 from bus.codec import FrameError, SignalRangeError, decode, encode
 from bus.ids import Function
 from bus.raw import RawFrame
-from test_codec_props import any_frame
 
 
 @pytest.fixture(scope="module")
@@ -72,6 +72,6 @@ def test_codec_accepts_exactly_the_bytes_whose_values_are_in_the_dbc_ranges(can_
         assert not in_range
         return
     except FrameError as e:  # pragma: no cover - would be a codec bug
-        raise AssertionError(f"unexpected {type(e).__name__}: {e}")
+        raise AssertionError(f"unexpected {type(e).__name__}: {e}") from e
     assert in_range
     assert codec.signals(frame) == values

@@ -44,7 +44,7 @@ def _parses(argv: list[str]) -> None:
     with contextlib.redirect_stderr(err):
         try:
             build_parser().parse_args(argv)
-        except SystemExit as e:
+        except SystemExit:
             raise AssertionError(f"redbot-hil {' '.join(argv)}: {err.getvalue().strip()}") from None
 
 

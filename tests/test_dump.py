@@ -9,10 +9,10 @@ import subprocess
 import sys
 
 from bus import codec
-from bus.transports.can import CanTransport
 from bus.dump import format_frame, run_dump
 from bus.ids import Function, make_id
 from bus.raw import RawFrame
+from bus.transports.can import CanTransport
 from bus.transports.zenoh import ZenohTransport
 
 _names = itertools.count()

@@ -14,8 +14,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE, \
-    fmi2CallbackFreeMemoryTYPE
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
 from fmpy.fmi3 import FMU3Slave
 
 from common.config import ServoCalibration
@@ -117,7 +123,7 @@ def test_build_takes_start_values_from_the_parameter_file(tmp_path):
     s = Slave(fmu)
     s.start()
     s.step(0.0, 5e-4)                    # one internal step
-    with pytest.raises(Exception):
+    with pytest.raises(FMICallException):
         s.step(5e-4, 1e-3 + 1e-4)        # 2.2 internal steps
     s.free()
 
@@ -147,23 +153,23 @@ def test_bad_step_size_is_an_error_with_a_logged_reason(cpg_fmus, version):
 @pytest.mark.parametrize("version", [2, 3])
 def test_calls_out_of_order_and_bad_values_are_errors_with_messages(cpg_fmus, version):
     s = Slave(cpg_fmus[version])
-    with pytest.raises(Exception):
+    with pytest.raises(FMICallException):
         s.step(0.0, 0.001)                 # before initialisation
     assert "not allowed in state instantiated" in s.log.errors()[-1]
     s.init()
-    with pytest.raises(Exception):
+    with pytest.raises(FMICallException):
         s.set_real({"osc.tau": float("nan")})
     assert "'osc.tau'" in s.log.errors()[-1] and "finite" in s.log.errors()[-1]
-    with pytest.raises(Exception):
+    with pytest.raises(FMICallException):
         s.set_real({"servo.left_hip.pulse_us": 1500.0})   # an output
     s.set_real({"dt_s": 0.02, "servo.right_knee.min_us": 2400.0})
-    with pytest.raises(Exception):
+    with pytest.raises(FMICallException):
         s.exit_init()
     errs = " | ".join(s.log.errors())
     assert "'dt_s' = 0.02" in errs and "servo.right_knee.min_us" in errs
     s.set_real({"dt_s": 0.001, "servo.right_knee.min_us": 700.0})
     s.exit_init()                          # fixed, it initialises
-    with pytest.raises(Exception):
+    with pytest.raises(FMICallException):
         s.set_real({"osc.a": 10.0})        # fixed parameter after initialisation
     assert "fixed" in s.log.errors()[-1]
     s.step(0.0, 0.001)
@@ -207,11 +213,11 @@ def _fmi2_lib(path):
     """The FMU's shared object loaded once through ctypes, with the FMI 2 prototypes this file calls."""
     so = next(Path(extract(str(path))).rglob("*.so"))
     lib = ctypes.CDLL(str(so))
-    P, D, I, Z = ctypes.c_void_p, ctypes.c_double, ctypes.c_int, ctypes.c_size_t
-    protos = {"fmi2Instantiate": (P, [ctypes.c_char_p, I, ctypes.c_char_p, ctypes.c_char_p, P, I, I]),
-              "fmi2SetupExperiment": (I, [P, I, D, D, I, D]), "fmi2EnterInitializationMode": (I, [P]),
-              "fmi2ExitInitializationMode": (I, [P]), "fmi2DoStep": (I, [P, D, D, I]), "fmi2Reset": (I, [P]),
-              "fmi2Terminate": (I, [P]), "fmi2FreeInstance": (None, [P]), "fmi2GetReal": (I, [P, P, Z, P])}
+    P, D, Int, Z = ctypes.c_void_p, ctypes.c_double, ctypes.c_int, ctypes.c_size_t
+    protos = {"fmi2Instantiate": (P, [ctypes.c_char_p, Int, ctypes.c_char_p, ctypes.c_char_p, P, Int, Int]),
+              "fmi2SetupExperiment": (Int, [P, Int, D, D, Int, D]), "fmi2EnterInitializationMode": (Int, [P]),
+              "fmi2ExitInitializationMode": (Int, [P]), "fmi2DoStep": (Int, [P, D, D, Int]), "fmi2Reset": (Int, [P]),
+              "fmi2Terminate": (Int, [P]), "fmi2FreeInstance": (None, [P]), "fmi2GetReal": (Int, [P, P, Z, P])}
     for name, (res, args) in protos.items():
         getattr(lib, name).restype = res
         getattr(lib, name).argtypes = args

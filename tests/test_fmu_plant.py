@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from parity.test_plant_fmu_vs_mujoco import gait
 
 from common.config import load_config
-from parity.test_plant_fmu_vs_mujoco import gait
 from plant.fmu_plant import FmuError, FmuPlant, servo_params_for
 from plant.mujoco_plant import servo_params_from_config
 

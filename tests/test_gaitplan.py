@@ -4,8 +4,17 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from controller.matsuoka.gaitplan import (GaitParams, InfeasiblePlan, cycle_times, foot_plan, foot_points, foot_state,
-                                 forward_legs, hip_plan, plan_gait)
+from controller.matsuoka.gaitplan import (
+    GaitParams,
+    InfeasiblePlan,
+    cycle_times,
+    foot_plan,
+    foot_points,
+    foot_state,
+    forward_legs,
+    hip_plan,
+    plan_gait,
+)
 
 P = GaitParams()
 

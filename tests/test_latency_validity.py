@@ -13,7 +13,6 @@ import json
 import os
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -23,9 +22,9 @@ from pathlib import Path
 import pytest
 
 from bus import hosts
+from common.ports import free_port
 from supervisor.process import apply_latency_validity
 from supervisor.report import print_table
-from common.ports import free_port
 
 ROOT = Path(__file__).resolve().parents[1]
 READY_TIMEOUT_S = 90.0

@@ -6,7 +6,6 @@ from __future__ import annotations
 import math
 import select
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -16,11 +15,11 @@ from pathlib import Path
 import numpy as np
 
 from bus.codec import Decoder, encode_command
-from common.config import load_config
 from bus.frames import FeedbackAssembler, FeedbackFrame, PlantStatusFrame
 from bus.ids import Function, make_id
 from bus.recording import read_log
 from bus.transports import open_transport
+from common.config import load_config
 from common.ports import free_port
 
 ROBOT = 1

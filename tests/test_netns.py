@@ -33,9 +33,9 @@ from pathlib import Path
 
 import pytest
 
-from common.clock import NS_PER_S, now_ns
 from bus.ids import Function, split_id
 from bus.recording import read_log
+from common.clock import NS_PER_S, now_ns
 
 PY = sys.executable
 TAG = f"rb{os.getpid() % 100000}"

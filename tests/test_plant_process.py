@@ -15,14 +15,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from common.clock import Deadlines
 from bus.codec import Decoder, encode, encode_command
-from common.config import load_config
 from bus.frames import (
-    BodyStateFrame, EStopFrame, FeedbackAssembler, FeedbackFrame, PlantStatusFrame, ProcessState, WatchdogState,
+    BodyStateFrame,
+    EStopFrame,
+    FeedbackAssembler,
+    FeedbackFrame,
+    PlantStatusFrame,
+    ProcessState,
+    WatchdogState,
 )
 from bus.ids import Function, make_id
 from bus.transports import open_transport
+from common.clock import Deadlines
+from common.config import load_config
 from common.ports import free_port
 
 ROBOT = 1

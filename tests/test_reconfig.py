@@ -9,11 +9,10 @@ import numpy as np
 import pytest
 
 from bus.frames import GaitSetFrame, GaitSetState
-from controller.spiking.params import bundled_params_path, load_params
 from controller.runtime.blend import BlendedSource, RisingCrossing, mark_joint
 from controller.runtime.reconfigurator import Reconfigurator, check_request
 from controller.runtime.worker import evolve_stepper
-from controller.spiking.params import period_of
+from controller.spiking.params import bundled_params_path, load_params, period_of
 from controller.spiking.stepper import NetworkStepper
 
 PARAMS = load_params(bundled_params_path())

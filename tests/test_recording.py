@@ -11,12 +11,12 @@ import time
 import can
 import pytest
 
-from bus.transports.can import CanTransport
-from common.clock import now_ns
 from bus.ids import Function, make_id
 from bus.raw import RawFrame
 from bus.recording import Recorder, RecordingError, read_log, replay
+from bus.transports.can import CanTransport
 from bus.transports.zenoh import ZenohTransport
+from common.clock import now_ns
 
 _names = itertools.count()
 CMD = make_id(Function.SERVO_CMD_0, 1)

@@ -5,8 +5,8 @@ import argparse
 
 import pytest
 
-from common.config import ConfigError
 from bus.args import add_bus_args
+from common.config import ConfigError
 from common.roleargs import config_from_args
 
 

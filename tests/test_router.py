@@ -11,9 +11,9 @@ import tomllib
 import pytest
 import zenoh
 
+from bus.transports.zenoh import session_config
 from common.config import load_config
 from deploy.router import DEFAULT_LISTEN, profile_path, router_config
-from bus.transports.zenoh import session_config
 
 PY = sys.executable
 

@@ -12,12 +12,12 @@ import pytest
 import zenoh
 from cryptography import x509
 
-from common.config import load_config
-from deploy.router import Router
-from deploy.certs import ROLES, access_control, subject_name, write_security_profile
 from bus.transport import TransportError
 from bus.transports import open_transport
 from bus.transports.zenoh import session_config
+from common.config import load_config
+from deploy.certs import ROLES, access_control, subject_name, write_security_profile
+from deploy.router import Router
 
 
 @pytest.fixture

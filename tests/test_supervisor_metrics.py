@@ -7,8 +7,15 @@ import pytest
 
 from bus.codec import Decoder, encode
 from bus.frames import (
-    SEQ_MOD, BodyStateFrame, ControllerStatusFrame, FeedbackFrame, PlantStatusFrame, ProcessState,
-    ServoCommandFrame, TickTimingFrame, WatchdogState,
+    SEQ_MOD,
+    BodyStateFrame,
+    ControllerStatusFrame,
+    FeedbackFrame,
+    PlantStatusFrame,
+    ProcessState,
+    ServoCommandFrame,
+    TickTimingFrame,
+    WatchdogState,
 )
 from bus.raw import RawFrame
 from common.config import ControllerConfig

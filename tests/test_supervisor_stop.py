@@ -1,7 +1,8 @@
 """SIGTERM ends the supervisor promptly even while frames keep coming, and the report is still written.
 
 Three flooder processes publish TICK_TIMING frames on the robot's status key as fast as zenoh-python
-puts them (here ~60,000 frames/s reach the supervisor and its receive queue overflows: `dropped` > 0).
+puts them, so frames are still arriving when SIGTERM comes (whether the supervisor's receive queue
+also overflows depends on how busy the host is: the report counts it in `dropped`, printed here).
 The post-stop drain used to be `while recv(0) is not None`, unbounded while a stream lasts; it is now
 bounded (supervisor.process.DRAIN_MAX_S / DRAIN_MAX_FRAMES) and the exit no longer waits for Zenoh's
 teardown (supervisor.cli.leave). On this host the old code also stopped under this flood (its loop
@@ -12,13 +13,14 @@ from __future__ import annotations
 
 import json
 import signal
-import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 import pytest
+
+from common.ports import free_port
 
 ROOT = Path(__file__).resolve().parents[1]
 STOP_BOUND_S = 20.0
@@ -30,7 +32,6 @@ from bus.codec import encode
 from bus.frames import TickTimingFrame
 from bus.raw import to_wire
 from bus.transports.zenoh import session_config
-from common.ports import free_port
 s = zenoh.open(session_config("peer", connect=[sys.argv[1]]))
 payloads = [to_wire(encode(TickTimingFrame(1, (5, 6, 7, 8), k % 256))) for k in range(256)]
 pub = s.declare_publisher("redbot/1/status")
@@ -69,7 +70,8 @@ def test_sigterm_ends_a_flooded_supervisor_and_the_report_is_written(procs, tmp_
                                  stdout=subprocess.PIPE, text=True, cwd=ROOT)
         procs.append(flood)
         assert flood.stdout.readline().strip() == "FLOODING"
-    time.sleep(3.0)   # the supervisor falls behind: its receive queue overflows (checked below)
+    time.sleep(3.0)
+    t_sig_ns = time.monotonic_ns()
     sup.send_signal(signal.SIGTERM)
     try:
         rc = sup.wait(STOP_BOUND_S)
@@ -78,4 +80,5 @@ def test_sigterm_ends_a_flooded_supervisor_and_the_report_is_written(procs, tmp_
     assert rc == 0, sup.stderr.read()
     r = json.loads(report.read_text())
     assert r["streams"]["TICK_TIMING"]["received"] > 1000
-    assert r["transport"]["dropped"] > 0   # the stream really was faster than the supervisor
+    assert r["last_rx_ns"] > t_sig_ns - 500_000_000   # frames were still coming in when the signal came
+    print(f"flood: {r['streams']['TICK_TIMING']['received']} frames received, {r['transport']['dropped']} dropped")

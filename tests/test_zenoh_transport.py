@@ -16,7 +16,6 @@ import time
 import pytest
 import zenoh
 
-from common.config import load_config
 from bus.ids import Function, make_id
 from bus.raw import RawFrame
 from bus.transport import TransportError
@@ -28,6 +27,7 @@ from bus.transports.zenoh import (
     session_config,
     subscription_keys,
 )
+from common.config import load_config
 
 CMD = make_id(Function.SERVO_CMD_0, 1)
 FB = make_id(Function.FEEDBACK_0, 1)

@@ -3,8 +3,16 @@ import numpy as np
 import pytest
 
 from controller.matsuoka.gaitplan import GaitParams, cycle_times, plan_gait
-from controller.matsuoka.zmp import (G_MPS2, GUARD_FRAC_TC, grid_search, link_coms, link_masses_inertias, support_region,
-                            zmp_report, zmp_x)
+from controller.matsuoka.zmp import (
+    G_MPS2,
+    GUARD_FRAC_TC,
+    grid_search,
+    link_coms,
+    link_masses_inertias,
+    support_region,
+    zmp_report,
+    zmp_x,
+)
 
 P = GaitParams()
 N = 301

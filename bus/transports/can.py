@@ -17,14 +17,11 @@ from __future__ import annotations
 
 import errno
 import time
-from typing import Iterable
-
 from pathlib import Path
+from typing import Iterable
 
 import can
 
-from common.errors import UsageError
-from common.clock import now_ns
 from bus.ids import ROBOT_ID_BITS, make_id
 from bus.raw import MAX_DLC, MAX_STD_ID, RawFrame
 from bus.transport import (
@@ -35,6 +32,8 @@ from bus.transport import (
     check_topics,
     functions_of,
 )
+from common.clock import now_ns
+from common.errors import UsageError
 
 INTERFACES = ("socketcan", "virtual")
 _POLL_S = 0.1

@@ -58,8 +58,6 @@ from typing import Iterable
 
 import zenoh
 
-from common import lifecycle
-from common.clock import now_ns
 from bus.ids import Function, key_expr, split_id
 from bus.raw import RawFrame, from_wire, to_wire
 from bus.transport import (
@@ -71,6 +69,8 @@ from bus.transport import (
     check_topics,
     topic_of,
 )
+from common import lifecycle
+from common.clock import now_ns
 
 KEY_PREFIX = "redbot"
 

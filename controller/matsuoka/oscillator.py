@@ -30,7 +30,7 @@ Public API (all NumPy, vectorised over any leading axes of x):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields
 from typing import Callable
 
 import numpy as np

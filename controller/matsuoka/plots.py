@@ -46,7 +46,7 @@ def fig_stick(path: Path | str, gait: Gait, zmp: ZmpReport, title: str, every: i
     for i in range(0, gait.t_s.size, every):
         a0.plot([hx[i], hx[i]], [hz[i], hz[i] + p.ltr_m], color="0.3", lw=1)
         for j, color in enumerate(("tab:blue", "tab:red")):
-            qh, qk = gait.angles_rad[3 * j, i], gait.angles_rad[3 * j + 1, i]
+            qh = gait.angles_rad[3 * j, i]
             kx, kz = hx[i] + p.lth_m * np.sin(qh), hz[i] - p.lth_m * np.cos(qh)
             ax_, az_ = gait.ankle_xz[j, 0, i], gait.ankle_xz[j, 1, i]
             heel_x, heel_z, toe_x, toe_z = foot_points(p, ax_, az_, gait.foot_pitch_rad[j, i])

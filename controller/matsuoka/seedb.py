@@ -23,8 +23,8 @@ from controller.matsuoka import cmac as cm
 from controller.matsuoka import oscillator as mk
 from controller.matsuoka import ring as rg
 from controller.matsuoka import stability as st
-from controller.matsuoka.gaitplan import JOINTS, Gait, GaitParams, cycle_times, gait_from_angles, plan_gait
 from controller.matsuoka.choices import CMAC_INPUTS, CONVENTIONS
+from controller.matsuoka.gaitplan import JOINTS, Gait, GaitParams, cycle_times, gait_from_angles, plan_gait
 from controller.matsuoka.zmp import ZmpReport, grid_search, zmp_report
 
 N_CYCLE = 301

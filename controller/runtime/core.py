@@ -34,15 +34,24 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from common.clock import now_ns
 from bus.codec import Decoder, encode, encode_command
-from common.robot import Calibrations, ServoCalibration
-from controller.cpgs import AngleSource
 from bus.frames import (
-    SEQ_MOD, ControllerStatusFrame, Feedback, FeedbackAssembler, FeedbackFrame, GaitSetFrame, GaitSetState,
-    ProcessState, TickTimingBatcher, seq_wrap, stamp_us_from_ns,
+    SEQ_MOD,
+    ControllerStatusFrame,
+    Feedback,
+    FeedbackAssembler,
+    FeedbackFrame,
+    GaitSetFrame,
+    GaitSetState,
+    ProcessState,
+    TickTimingBatcher,
+    seq_wrap,
+    stamp_us_from_ns,
 )
 from bus.raw import RawFrame
+from common.clock import now_ns
+from common.robot import Calibrations, ServoCalibration
+from controller.cpgs import AngleSource
 
 STATUS_HZ = 10.0
 MISSED_MAX = 4095

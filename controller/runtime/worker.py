@@ -42,8 +42,8 @@ def evolve_stepper(params, freq_hz: float, phase_deg: float, seed: int = 0, pop_
 
     from controller.spiking import fitness as fit
     from controller.spiking.params import NetworkParams
-    from controller.spiking.stepper import NetworkStepper
     from controller.spiking.stages import EvolutionError, StagedEvolution
+    from controller.spiking.stepper import NetworkStepper
 
     t0 = time.perf_counter()
     ev = StagedEvolution(params.network, freq_hz, phase_deg, seed=seed, pop_size=pop_size, dt_s=params.dt_s)

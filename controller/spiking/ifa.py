@@ -657,7 +657,7 @@ def _simulate_numpy(pop: Population, n_steps: int, dt: float, times: np.ndarray,
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         for stp in range(n_steps):
             t = stp * dt
-            I = np.zeros((P, N))
+            I = np.zeros((P, N))  # noqa: E741 (the input current, as in the model's equations)
             for e in in_order:
                 I[:, pop.post[e]] += pop.w[:, e] * eff[:, pop.pre[e]]
             g = np.where(t - t_last > t_reset, 0.0, g)

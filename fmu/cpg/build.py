@@ -25,8 +25,15 @@ from common.robot import ServoCalibration
 from controller.spiking import ifa
 from controller.spiking.network import GENE_PARAMS
 from controller.spiking.params import NetworkParams, bundled_params_path, load_params
-from fmu.build import (FMI_LAYER_INCLUDE, BuildError, Variable, build_fmu, default_token, fmi_layer_headers,
-                       fmi_layer_sources)
+from fmu.build import (
+    FMI_LAYER_INCLUDE,
+    BuildError,
+    Variable,
+    build_fmu,
+    default_token,
+    fmi_layer_headers,
+    fmi_layer_sources,
+)
 
 MODEL_NAME = "SpikingCPG"
 SRC_DIR = Path(__file__).resolve().parent

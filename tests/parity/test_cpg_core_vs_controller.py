@@ -11,13 +11,13 @@ import dataclasses
 
 import numpy as np
 import pytest
+from test_fmu_cpg import Slave
 
 from common.robot import Calibrations, ServoCalibration
 from controller.runtime.core import ServoMapper
 from controller.spiking.params import bundled_params_path, load_params
 from controller.spiking.stepper import NetworkStepper
 from fmu.cpg.build import build_cpg_fmu
-from test_fmu_cpg import Slave
 
 SECONDS = 4.0
 

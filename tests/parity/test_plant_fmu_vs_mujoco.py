@@ -97,9 +97,9 @@ def test_fmu_variants_match_the_native_variants(fmu2, root: str, ankles: bool) -
 
 def test_plant_process_with_fmu_gives_the_native_trajectory_over_zenoh(fmu2, tmp_path) -> None:
     """plant_core.c vs plant/mujoco_plant.py in the plant process (`--plant fmu:PATH` vs native), over Zenoh."""
+    import mujoco
     from test_lockstep import LockstepSender, gait_pulses, start_plant, wait_ready
 
-    import mujoco
     from plant.model import Variant, load_model
 
     n = 40

@@ -12,7 +12,6 @@ from common.config import ServoCalibration
 from parity.servo_c import N_MAX, CalC, ParamsC, ServoC, cal_c, params_c
 from plant.servo import ServoArray, ServoParams
 
-
 CALS = (ServoCalibration(name="a"), ServoCalibration(name="b", centre_us=1450, us_per_deg=12.5, sign=-1, min_us=800, max_us=2100),
         ServoCalibration(name="c", centre_us=1600, us_per_deg=8.0), ServoCalibration(name="d", sign=-1, min_us=900))
 

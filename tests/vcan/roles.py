@@ -23,11 +23,11 @@ REPO = Path(__file__).resolve().parents[2]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
+from bus.codec import Decoder, encode, frame_id, limits_from_servos, signals  # noqa: E402
+from bus.frames import command_frames  # noqa: E402
 from bus.transports.can import CanTransport  # noqa: E402
 from common.clock import Deadlines  # noqa: E402
-from bus.codec import Decoder, encode, frame_id, limits_from_servos, signals  # noqa: E402
 from common.config import load_config  # noqa: E402
-from bus.frames import command_frames  # noqa: E402
 
 ROBOT_ID = 1
 

@@ -10,13 +10,13 @@ import argparse
 import json
 import re
 import signal
-import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 import can
+
 from common.ports import free_port
 
 HERE = Path(__file__).resolve().parent

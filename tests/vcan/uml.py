@@ -218,7 +218,7 @@ def init_script(scenarios: list[Scenario], workdir: Path, modules_dir: Path, cwd
 def collect(scenarios: list[Scenario], workdir: Path, backend: str, console: Path | None) -> dict[str, ScenarioResult]:
     out = {}
     for s in scenarios:
-        def read(suffix: str) -> str:
+        def read(suffix: str, s: Scenario = s) -> str:
             p = workdir / f"{s.name}{suffix}"
             return p.read_text(errors="replace") if p.exists() else ""
         rc_text = read(".rc").strip()
