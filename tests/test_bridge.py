@@ -99,6 +99,7 @@ def test_both_directions_at_once_and_other_robots_stay_on_their_bus(rig):
     assert bridge.counters.can_to_zenoh == n and bridge.counters.zenoh_to_can == n
 
 
+@pytest.mark.integration
 def test_bridge_command_with_missing_can_interface_exits_2_with_one_line():
     p = subprocess.run([sys.executable, "-m", "bus", "bridge", "--interface", "socketcan", "--channel", "vcanh4none",
                         "--listen", "tcp/127.0.0.1:1"], capture_output=True, text=True, timeout=60)
@@ -107,6 +108,7 @@ def test_bridge_command_with_missing_can_interface_exits_2_with_one_line():
     assert "'vcanh4none'" in p.stderr and "ip link add dev vcanh4none type vcan" in p.stderr
 
 
+@pytest.mark.integration
 def test_bridge_process_copies_and_stops_cleanly_on_sigterm(free_port):
     """`redbot-hil bridge` as its own process (virtual CAN inside it): counts what it copied, exits 0 on SIGTERM."""
     ep = f"tcp/127.0.0.1:{free_port}"

@@ -31,6 +31,8 @@ from common.clock import now_ns
 from common.config import load_config
 from common.ports import free_ports
 
+pytestmark = pytest.mark.integration   # real processes or FMU builds: `pytest -m "not integration"` skips them
+
 PY = sys.executable
 ROOT = Path(__file__).resolve().parents[1]
 CFG = load_config()

@@ -104,6 +104,7 @@ def test_mapping_follows_the_root_and_the_plant_servo_order():
         plant.close()
 
 
+@pytest.mark.integration
 def test_cpg_config_key_and_bad_flags_are_refused():
     assert load_config().controller.cpg == "ifa"
     assert load_config(overrides={"controller.cpg": "matsuoka"}).controller.cpg == "matsuoka"
@@ -116,6 +117,7 @@ def test_cpg_config_key_and_bad_flags_are_refused():
         assert len(p.stderr.strip().splitlines()) == 1 and ("--params" in p.stderr or "--cpg" in p.stderr)
 
 
+@pytest.mark.integration
 def test_lockstep_run_drives_the_seven_link_redbot_over_zenoh(source, tmp_path):
     traj = tmp_path / "traj.npz"
     p = subprocess.run([sys.executable, "-m", "redbot_hil", "run", "--cpg", "matsuoka", "--mode", "lockstep",

@@ -15,6 +15,8 @@ import yaml
 
 from redbot_hil.cli import build_parser
 
+pytestmark = pytest.mark.integration   # real processes or FMU builds: `pytest -m "not integration"` skips them
+
 DOCKER = Path(__file__).resolve().parents[1] / "docker"
 COMPOSE_FILES = ("compose.yaml", "compose.can.yaml", "compose.secure.yaml")
 ROLES = {"router", "controller", "plant", "supervisor"}

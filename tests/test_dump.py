@@ -8,6 +8,8 @@ import signal
 import subprocess
 import sys
 
+import pytest
+
 from bus import codec
 from bus.dump import format_frame, run_dump
 from bus.ids import Function, make_id
@@ -47,6 +49,7 @@ def test_run_dump_counts_decoded_and_rejected_frames():
     assert "2 decoded, 1 rejected (length=1)" in stats.summary()
 
 
+@pytest.mark.integration
 def test_dump_process_prints_live_and_stops_cleanly_on_sigterm(free_port):
     ep = f"tcp/127.0.0.1:{free_port}"
     p = subprocess.Popen([sys.executable, "-m", "bus", "dump", "--listen", ep], stdout=subprocess.PIPE,

@@ -95,6 +95,7 @@ def test_human_profile_resamples_to_67_periodic_points():
     assert h.tolist() == [0.0, 5.0, 10.0, 5.0] and k.tolist() == [0.0, 10.0, 20.0, 10.0]
 
 
+@pytest.mark.integration   # the whole pipeline and its figure sweeps, end to end
 def test_plot_writes_the_four_figures(tmp_path, capsys):
     rc, out, err = run(["evolve", "--freq", "1.5", "--phase", "45", "--profile", "human", "--out",
                         str(tmp_path / "p.json"), "--plot", str(tmp_path / "figs"), "--json"], capsys)
@@ -107,6 +108,7 @@ def test_plot_writes_the_four_figures(tmp_path, capsys):
     assert len(sweeps["frequency_sweep"]) == 13 and len(sweeps["phase_sweep_1hz"]) == 6
 
 
+@pytest.mark.integration
 def test_console_script_runs_as_a_separate_process(tmp_path):
     r = subprocess.run([sys.executable, "-m", "redbot_hil", "evolve", "--freq", "9", "--phase", "45"],
                        capture_output=True, text=True, timeout=120)

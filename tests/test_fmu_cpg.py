@@ -29,6 +29,8 @@ from controller.spiking.params import bundled_params_path, load_params, save_par
 from fmu.build import validate
 from fmu.cpg.build import build_cpg_fmu
 
+pytestmark = pytest.mark.integration   # real processes or FMU builds: `pytest -m "not integration"` skips them
+
 
 class Log:
     """Collects the FMU's log messages (status, text)."""

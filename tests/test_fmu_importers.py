@@ -20,6 +20,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.integration   # real processes or FMU builds: `pytest -m "not integration"` skips them
+
 SERVOS = ("left_hip", "right_hip", "left_knee", "right_knee")
 STEP_S = 0.02                 # one command period (the controller's 50 Hz commands)
 RUN_S = 5.0

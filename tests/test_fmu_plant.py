@@ -23,6 +23,8 @@ from common.config import load_config
 from plant.fmu_plant import FmuError, FmuPlant, servo_params_for
 from plant.mujoco_plant import servo_params_from_config
 
+pytestmark = pytest.mark.integration   # real processes or FMU builds: `pytest -m "not integration"` skips them
+
 VR_PULSE0, VR_TORSO_HEIGHT, VR_INPUTS_REJECTED, VR_PHYSICS_DT, VR_ROOT = 10, 140, 144, 200, 201
 
 

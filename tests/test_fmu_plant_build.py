@@ -16,6 +16,8 @@ from fmu.build import BuildError, Variable, build_fmu, model_description_xml, un
 from fmu.plant.build import plant_variables, vr_table
 from plant import model
 
+pytestmark = pytest.mark.integration   # real processes or FMU builds: `pytest -m "not integration"` skips them
+
 PLATFORM = {2: "linux64", 3: "x86_64-linux"}
 
 

@@ -26,6 +26,8 @@ from common.ports import free_port
 from supervisor.process import apply_latency_validity
 from supervisor.report import print_table
 
+pytestmark = pytest.mark.integration   # real processes or FMU builds: `pytest -m "not integration"` skips them
+
 ROOT = Path(__file__).resolve().parents[1]
 READY_TIMEOUT_S = 90.0
 ONE_WAY = ("command_latency_us", "feedback_latency_us", "latency_us", "loop_latency_us")

@@ -13,6 +13,7 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from bus.codec import Decoder, encode_command
 from bus.frames import FeedbackAssembler, FeedbackFrame, PlantStatusFrame
@@ -21,6 +22,8 @@ from bus.recording import read_log
 from bus.transports import open_transport
 from common.config import load_config
 from common.ports import free_port
+
+pytestmark = pytest.mark.integration   # real processes or FMU builds: `pytest -m "not integration"` skips them
 
 ROBOT = 1
 N_COMMANDS = 60          # 1.2 s of plant time at 50 commands/s

@@ -14,6 +14,8 @@ import pytest
 
 from redbot_hil.run import Loop, RunOptions, prepare
 
+pytestmark = pytest.mark.integration   # real processes or FMU builds: `pytest -m "not integration"` skips them
+
 
 def gone(pid: int) -> bool:
     try:

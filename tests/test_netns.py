@@ -37,6 +37,8 @@ from bus.ids import Function, split_id
 from bus.recording import read_log
 from common.clock import NS_PER_S, now_ns
 
+pytestmark = pytest.mark.integration   # real processes or FMU builds: `pytest -m "not integration"` skips them
+
 PY = sys.executable
 TAG = f"rb{os.getpid() % 100000}"
 NS = {"router": f"{TAG}-r", "controller": f"{TAG}-c", "plant": f"{TAG}-p"}

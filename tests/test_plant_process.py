@@ -31,6 +31,8 @@ from common.clock import Deadlines
 from common.config import load_config
 from common.ports import free_port
 
+pytestmark = pytest.mark.integration   # real processes or FMU builds: `pytest -m "not integration"` skips them
+
 ROBOT = 1
 COMMAND_PERIOD_S = 0.02                       # controller.command_hz = 50 (default config)
 STAND = (1500, 1500, 1500, 1500)              # hips, knees straight (servo order: l_hip, r_hip, l_knee, r_knee)

@@ -133,6 +133,7 @@ def _cli(*args: str, **kw) -> subprocess.Popen:
                             text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"}, **kw)
 
 
+@pytest.mark.integration
 def test_record_and_replay_commands_over_zenoh(tmp_path, free_port):
     """`redbot-hil record` (process) captures frames; SIGTERM flushes; `redbot-hil replay` plays them back."""
     ep = f"tcp/127.0.0.1:{free_port}"
@@ -171,6 +172,7 @@ def test_record_and_replay_commands_over_zenoh(tmp_path, free_port):
     assert "100/100 frames sent" in err
 
 
+@pytest.mark.integration
 def test_record_command_rejects_unknown_extension(tmp_path):
     p = _cli("record", str(tmp_path / "x.pcap"), "--listen", "tcp/127.0.0.1:1")
     _, err = p.communicate(timeout=30)

@@ -16,6 +16,7 @@ from common.robot import Calibrations, ServoCalibration, joint_range_deg, servos
 ROLES = ("bus", "controller", "plant", "supervisor", "deploy", "fmu", "redbot_hil")
 
 
+@pytest.mark.integration
 def test_the_description_imports_no_mujoco_and_no_role_package() -> None:
     code = ("import sys, common.robot; print(sorted({m.split('.')[0] for m in sys.modules} & "
             f"{set(ROLES) | {'mujoco', 'fmpy'}!r}))")

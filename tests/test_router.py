@@ -15,6 +15,8 @@ from bus.transports.zenoh import session_config
 from common.config import load_config
 from deploy.router import DEFAULT_LISTEN, profile_path, router_config
 
+pytestmark = pytest.mark.integration   # real processes or FMU builds: `pytest -m "not integration"` skips them
+
 PY = sys.executable
 
 

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.integration   # real processes or FMU builds: `pytest -m "not integration"` skips them
+
 RUN = [sys.executable, "-m", "redbot_hil", "run"]
 REQUIRED_KEYS = ("distance_m", "fell", "duration_s", "ticks", "missed_ticks", "tick_lateness_us", "latency_us",
                  "loop_latency_us", "command_jitter_us", "frames_sent", "frames_received", "frames_lost",

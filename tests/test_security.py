@@ -19,6 +19,8 @@ from common.config import load_config
 from deploy.certs import ROLES, access_control, subject_name, write_security_profile
 from deploy.router import Router
 
+pytestmark = pytest.mark.integration   # real processes or FMU builds: `pytest -m "not integration"` skips them
+
 
 @pytest.fixture
 def secured(tmp_path, free_port):

@@ -73,6 +73,7 @@ def test_per_tick_api_follows_the_recorded_cycle_and_plan(result):
         model.cmac_pulses(0.5, cals[:4])
 
 
+@pytest.mark.integration   # the whole pipeline and its figure sweeps, end to end
 def test_plots_written(result, tmp_path):
     from controller.matsuoka.cli import write_plots
 
@@ -84,6 +85,7 @@ def test_plots_written(result, tmp_path):
     assert all(p.stat().st_size > 10_000 for p in paths)
 
 
+@pytest.mark.integration
 def test_cli_json(capsys):
     rc = main(["seedb", "--json", "--grid", "3", "--refine", "3", "--epochs", "8"])
     out = json.loads(capsys.readouterr().out)
@@ -96,6 +98,7 @@ def test_cli_json(capsys):
     assert out["epochs"] == 8 and len(out["cacmac_train_rmse_deg_by_epoch"]) == 8
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("argv, words", [
     (["--osc", "w=3.6"], ["saddle", "does not oscillate"]),
     (["--osc", "w=1.0"], ["stable focus", "dies out"]),
@@ -112,6 +115,7 @@ def test_cli_bad_input_exit_2(capsys, argv, words):
         assert w in err
 
 
+@pytest.mark.integration
 def test_cli_entry_point_bad_input_is_one_line():
     p = subprocess.run([sys.executable, "-m", "redbot_hil", "seedb", "--osc", "w=abc"], capture_output=True,
                        text=True, timeout=60)

@@ -22,6 +22,8 @@ import pytest
 
 from common.ports import free_port
 
+pytestmark = pytest.mark.integration   # real processes or FMU builds: `pytest -m "not integration"` skips them
+
 ROOT = Path(__file__).resolve().parents[1]
 STOP_BOUND_S = 20.0
 FLOODERS = 3   # processes, one put loop each

@@ -7,6 +7,10 @@ import json
 import subprocess
 import sys
 
+import pytest
+
+pytestmark = pytest.mark.integration   # real processes or FMU builds: `pytest -m "not integration"` skips them
+
 
 def test_bundled_gait_walks_20_s_on_the_boom():
     p = subprocess.run([sys.executable, "-m", "redbot_hil", "run", "--seconds", "20", "--root", "boom", "--json"],

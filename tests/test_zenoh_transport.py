@@ -161,6 +161,7 @@ def test_peer_that_disappears_mid_stream_gives_timeouts_not_errors(endpoint, pee
     assert time.monotonic() - t0 < 1.0
 
 
+@pytest.mark.integration
 def test_stuck_peer_neither_blocks_the_sender_for_long_nor_delays_close(endpoint, peer):
     """A receiver that stops reading (SIGSTOP: the TCP buffers fill) stalls sends at most about 1 s."""
     rx = subprocess.Popen([sys.executable, "-m", "bus", "dump", "--listen", endpoint], stdout=subprocess.DEVNULL,
@@ -182,6 +183,7 @@ def test_stuck_peer_neither_blocks_the_sender_for_long_nor_delays_close(endpoint
         rx.wait(timeout=10)
 
 
+@pytest.mark.integration
 def test_sender_survives_receiver_process_killed(endpoint):
     # the receiver is a separate process (a dump tool) that we kill while we stream to it
     rx = subprocess.Popen([sys.executable, "-m", "bus", "dump", "--listen", endpoint], stdout=subprocess.DEVNULL,

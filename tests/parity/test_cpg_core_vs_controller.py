@@ -19,6 +19,8 @@ from controller.spiking.params import bundled_params_path, load_params
 from controller.spiking.stepper import NetworkStepper
 from fmu.cpg.build import build_cpg_fmu
 
+pytestmark = pytest.mark.integration   # real processes or FMU builds: `pytest -m "not integration"` skips them
+
 SECONDS = 4.0
 
 

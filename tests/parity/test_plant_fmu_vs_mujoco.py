@@ -19,6 +19,8 @@ from plant.fmu_plant import FmuPlant
 from plant.mujoco_plant import MujocoPlant
 from plant.servo import ServoParams
 
+pytestmark = pytest.mark.integration   # real processes or FMU builds: `pytest -m "not integration"` skips them
+
 TOL = 1e-9
 
 

@@ -9,6 +9,8 @@ import pytest
 
 from . import uml
 
+pytestmark = pytest.mark.integration   # real processes or FMU builds: `pytest -m "not integration"` skips them
+
 REPO = Path(__file__).resolve().parents[2]
 
 

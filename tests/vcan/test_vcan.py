@@ -6,10 +6,14 @@ timing (tests/vcan/uml.py), so nothing here is timed.
 """
 from __future__ import annotations
 
+import pytest
+
 from bus.codec import message_name
 
 from .roles import expected_signals, servo_limits
 from .scenarios import BRIDGE_TICKS, CANDUMP_TICKS, EXCHANGE_TICKS, GOOD
+
+pytestmark = pytest.mark.integration   # real processes or FMU builds: `pytest -m "not integration"` skips them
 
 
 def without_stamp(signals: dict) -> dict:
