@@ -101,36 +101,45 @@ class FrameError(ValueError):
 
 
 class FrameLengthError(FrameError):
+    """The data length is not the one the frame's layout has."""
+
     kind = "length"
 
 
 class UnknownIdError(FrameError):
+    """An identifier whose function code this version does not know."""
+
     kind = "unknown_id"
 
 
 class ForeignRobotError(UnknownIdError):
+    """A frame of another robot than the decoder's."""
+
     kind = "foreign_robot"
 
 
 class PulseLimitError(FrameError):
+    """A pulse width outside its servo's [min_us, max_us]."""
+
     kind = "pulse_limit"
 
 
 class NonFiniteError(FrameError):
+    """A NaN or infinite value where a number is sent."""
+
     kind = "non_finite"
 
 
 class SignalRangeError(FrameError):
+    """A signal value its bits or its meaning do not allow."""
+
     kind = "range"
 
 
 ERROR_TYPES: tuple[type[FrameError], ...] = (
     FrameLengthError, UnknownIdError, ForeignRobotError, PulseLimitError, NonFiniteError, SignalRangeError)
 
-_STATES = frozenset(int(s) for s in ProcessState)
-_WATCHDOG = frozenset(int(s) for s in WatchdogState)
 _REASONS = frozenset(int(r) for r in EStopReason)
-_GAIT_STATES = frozenset(int(s) for s in GaitSetState)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -286,11 +295,16 @@ def _enc_body(f: BodyStateFrame, limits) -> RawFrame:
     return RawFrame(can_id, w.to_bytes(8, "little"))
 
 
+def _member(v: int, enum, name: str, can_id: int):
+    """v as a member of the IntEnum `enum`; a SignalRangeError naming the signal when it is none."""
+    try:
+        return enum(v)
+    except ValueError:
+        raise SignalRangeError(f"{name} = {v} is not a {enum.__name__}", can_id) from None
+
+
 def _state(v, can_id: int) -> int:
-    v = _int(v, "state", 0, 15, can_id)
-    if v not in _STATES:
-        raise SignalRangeError(f"state = {v} is not a ProcessState", can_id)
-    return v
+    return int(_member(_int(v, "state", 0, 15, can_id), ProcessState, "state", can_id))
 
 
 def _enc_controller(f: ControllerStatusFrame, limits) -> RawFrame:
@@ -304,9 +318,7 @@ def _enc_controller(f: ControllerStatusFrame, limits) -> RawFrame:
 
 def _enc_plant(f: PlantStatusFrame, limits) -> RawFrame:
     can_id = (Function.STATUS_PLANT << 4) | _robot(f.robot_id, Function.STATUS_PLANT)
-    wd = _int(f.watchdog, "watchdog", 0, 15, can_id)
-    if wd not in _WATCHDOG:
-        raise SignalRangeError(f"watchdog = {wd} is not a WatchdogState", can_id)
+    wd = int(_member(_int(f.watchdog, "watchdog", 0, 15, can_id), WatchdogState, "watchdog", can_id))
     w = (_state(f.state, can_id) | wd << 4
          | _int(f.watchdog_events, "watchdog_events", 0, 4095, can_id) << 8
          | _int(f.rejected, "rejected", 0, 4095, can_id) << 20
@@ -341,10 +353,7 @@ def _enc_tick_timing(f: TickTimingFrame, limits) -> RawFrame:
 
 
 def _gait_state(v, can_id: int) -> int:
-    v = _int(v, "state", 0, 15, can_id)
-    if v not in _GAIT_STATES:
-        raise SignalRangeError(f"state = {v} is not a GaitSetState", can_id)
-    return v
+    return int(_member(_int(v, "state", 0, 15, can_id), GaitSetState, "state", can_id))
 
 
 def _enc_gait_set(f: GaitSetFrame, limits) -> RawFrame:
@@ -474,10 +483,7 @@ def _dec_body(robot, g, w, can_id, limits, rx):
 
 
 def _dec_state(w, can_id) -> ProcessState:
-    s = w & 0xF
-    if s not in _STATES:
-        raise SignalRangeError(f"state = {s} is not a ProcessState", can_id)
-    return ProcessState(s)
+    return _member(w & 0xF, ProcessState, "state", can_id)
 
 
 def _dec_controller(robot, g, w, can_id, limits, rx):
@@ -486,10 +492,8 @@ def _dec_controller(robot, g, w, can_id, limits, rx):
 
 def _dec_plant(robot, g, w, can_id, limits, rx):
     state = _dec_state(w, can_id)
-    wd = (w >> 4) & 0xF
-    if wd not in _WATCHDOG:
-        raise SignalRangeError(f"watchdog = {wd} is not a WatchdogState", can_id)
-    return PlantStatusFrame(robot, state, WatchdogState(wd), (w >> 8) & 0xFFF, (w >> 20) & 0xFFF, w >> 32, rx)
+    wd = _member((w >> 4) & 0xF, WatchdogState, "watchdog", can_id)
+    return PlantStatusFrame(robot, state, wd, (w >> 8) & 0xFFF, (w >> 20) & 0xFFF, w >> 32, rx)
 
 
 def _dec_counter_status(cls):
@@ -507,11 +511,8 @@ def _dec_gait_set(robot, g, w, can_id, limits, rx):
     phase = (w >> 16) & 0xFFF
     if phase > PHASE_RAW_MAX:
         raise SignalRangeError(f"phase_deg {phase * PHASE_SCALE:.1f} outside 0..360 deg", can_id)
-    state = (w >> 28) & 0xF
-    if state not in _GAIT_STATES:
-        raise SignalRangeError(f"state = {state} is not a GaitSetState", can_id)
-    return GaitSetFrame(robot, (w & 0xFFFF) * FREQ_SCALE, phase * PHASE_SCALE, (w >> 32) & 0xFF, w >> 40,
-                        GaitSetState(state), rx)
+    state = _member((w >> 28) & 0xF, GaitSetState, "state", can_id)
+    return GaitSetFrame(robot, (w & 0xFFFF) * FREQ_SCALE, phase * PHASE_SCALE, (w >> 32) & 0xFF, w >> 40, state, rx)
 
 
 # function code -> (decoder, group)

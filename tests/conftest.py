@@ -1,11 +1,36 @@
 """Shared pytest fixtures."""
 from __future__ import annotations
 
+import signal
+import subprocess
 from pathlib import Path
 
 import pytest
 
 from common import ports
+
+
+def stop_process(p: subprocess.Popen, sig: int = signal.SIGTERM, timeout_s: float = 10.0):
+    """Send `sig` (SIGTERM), wait up to timeout_s, kill it if it is still there; (exit code, stdout, stderr)."""
+    if p.poll() is None:
+        p.send_signal(sig)
+    try:
+        out, err = p.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        out, err = p.communicate()
+    return p.returncode, out, err
+
+
+@pytest.fixture
+def procs():
+    """Processes a test starts (append them): in teardown every one still running is killed by its PID."""
+    started: list[subprocess.Popen] = []
+    yield started
+    for p in started:
+        if p.poll() is None:
+            p.kill()
+        p.wait(5)
 
 
 @pytest.fixture

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import stop_process
 
 from bus.codec import Decoder, encode_feedback
 from bus.frames import (
@@ -88,28 +89,12 @@ def start_controller(listen, connect, *extra):
 
 
 def stop(p, sig=signal.SIGTERM, timeout=10.0):
-    if p.poll() is None:
-        p.send_signal(sig)
-    try:
-        out, err = p.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        p.kill()
-        out, err = p.communicate()
-    return p.returncode, out, err
+    return stop_process(p, sig, timeout)
 
 
 def report_of(out):
     return json.loads(out.strip().splitlines()[-1])
 
-
-@pytest.fixture
-def procs():
-    started = []
-    yield started
-    for p in started:   # teardown: every process we started ends, by its own PID
-        if p.poll() is None:
-            p.kill()
-            p.wait(5)
 
 
 def listen_frames(tr, seconds):

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import stop_process
 
 from bus.codec import Decoder, encode_command
 from bus.frames import FeedbackAssembler, FeedbackFrame, PlantStatusFrame
@@ -126,14 +127,11 @@ def test_same_sequence_bit_identical_different_sequence_differs(tmp_path: Path) 
                 assert again is not None and again.seq == N_COMMANDS - 1 and again.angle_deg == fb.angle_deg
                 assert s.statuses(1)[0].sim_time_ms == N_COMMANDS * COMMAND_PERIOD_MS
             s.close()
-            proc.send_signal(signal.SIGTERM)
-            _, err = proc.communicate(timeout=10)
-            assert proc.returncode == 0, err
+            rc, _, err = stop_process(proc, timeout_s=10)
+            assert rc == 0, err
     finally:
         for proc, _ in procs.values():
-            if proc.poll() is None:
-                proc.kill()
-                proc.communicate()
+            stop_process(proc, signal.SIGKILL)
     a1, a2, b = (np.load(tmp_path / f"{n}.npz") for n in runs)
     assert a1["qpos"].shape[0] == N_COMMANDS and a1["qpos"].shape[1] >= 5
     assert np.allclose(a1["time_s"], np.arange(1, N_COMMANDS + 1) * COMMAND_PERIOD_MS / 1000, rtol=0, atol=1e-9)

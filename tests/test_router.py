@@ -33,15 +33,6 @@ def _ready(p: subprocess.Popen, timeout_s: float = 30.0) -> str:
     return box[0].strip() if box else ""
 
 
-@pytest.fixture
-def procs():
-    started: list[subprocess.Popen] = []
-    yield started
-    for p in started:
-        if p.poll() is None:
-            p.kill()
-        p.wait()
-
 
 def test_router_forwards_between_clients_and_stops_on_sigterm(procs, free_port):
     ep = f"tcp/127.0.0.1:{free_port}"

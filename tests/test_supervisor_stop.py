@@ -49,15 +49,6 @@ sys.stdin.readline()
 
 
 
-@pytest.fixture
-def procs():
-    started: list[subprocess.Popen] = []
-    yield started
-    for p in started:
-        if p.poll() is None:
-            p.kill()
-        p.wait()
-
 
 def test_sigterm_ends_a_flooded_supervisor_and_the_report_is_written(procs, tmp_path):
     port = free_port()

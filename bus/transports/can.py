@@ -24,14 +24,7 @@ import can
 
 from bus.ids import ROBOT_ID_BITS, make_id
 from bus.raw import MAX_DLC, MAX_STD_ID, RawFrame
-from bus.transport import (
-    FrameSink,
-    Transport,
-    TransportError,
-    check_robot_id,
-    check_topics,
-    functions_of,
-)
+from bus.transport import FrameSink, Transport, TransportError, check_robot_id, check_topics, functions_of
 from common.clock import now_ns
 from common.errors import UsageError
 

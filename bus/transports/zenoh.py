@@ -1,52 +1,30 @@
 """Zenoh implementation of bus.transport.Transport.
 
 Session: peer mode by default, multicast scouting OFF, explicit endpoints (`listen` and/or
-`connect`, e.g. tcp/127.0.0.1:PORT); client mode to a router. Key expression of a frame:
-`redbot/<robot id of its identifier>/<topic of its function>` (bus.ids, bus.transport.topic_of);
-payload: bus.raw.to_wire (2-byte LE identifier + the CAN data bytes), so a bridge is a copy.
+`connect`, e.g. tcp/127.0.0.1:PORT; `peers` of a run, see `endpoints`); client mode to a router.
+Key expression of a frame: `redbot/<robot id of its identifier>/<topic of its function>` (bus.ids,
+bus.transport.topic_of); payload: bus.raw.to_wire (2-byte LE identifier + the CAN data bytes), so a
+bridge is a copy.
 
-Publisher QoS and receive path were chosen by measurement: bench/bench_bus.py, two processes,
-ping-pong, one frame in flight, one-way latency by the shared CLOCK_MONOTONIC, raw Python UDP with
-the same 10-byte payload in the same run, medians of 5 interleaved rounds; docs/transports.md has
-the tables. On this 2-core shared host where the threads run decides more than any setting here:
-both processes on one CPU (`--cpus 0`), this transport is 34-42 us p50 = 6.1-7.0x UDP (5.9 us);
-left to the scheduler 77-121 us (13-21x), with every variant's order changing from run to run.
-zenoh-python alone (no project code, FIFO recv) is 22-26 us = 4.0-5.0x on one CPU: the sample
-reaches the receiver's first Python instruction 22 us after put() starts (put call 6 us), so the
-1.3x target is out of reach with zenoh-python; the project adds 10-15 us (one thread hop for a
-receive with a timeout and counted drops; 2-3 us of Python per frame).
+The publisher QoS and the receive path were chosen by measurement (bench/bench_bus.py; the tables
+and the variants tried are in docs/transports.md):
+- Zenoh's batching stays on (express=False): express was no faster and halves burst throughput;
+- congestion control BLOCK, reliability RELIABLE: DROP was no faster and lost frames of large bursts
+  on a loaded host; a link blocked for WAIT_BEFORE_CLOSE_US is closed, so a send never blocks longer;
+  lease LEASE_MS, so a vanished peer is noticed quickly;
+- priority REAL_TIME for servo/cmd (ESTOP included), INTERACTIVE_HIGH for servo/state, DATA for the
+  rest, so commands overtake status frames on a congested link;
+- receive path: a Zenoh callback in zenoh-python's own Python thread appends to a bounded queue read
+  with get(timeout), which gives a receive with a timeout and counted drops (a FIFO channel blocks
+  Zenoh's receive thread when full; a ring channel drops silently and needs polling);
+- low_latency (config transport.zenoh.low_latency, off): Zenoh's low-latency transport has no
+  priority lanes, must be set on every peer and router, and can block a sender on a stuck receiver.
 
-- express=False (Zenoh's batching stays on): express measured no faster (one CPU: 38-43 vs
-  34-42 us) and halves burst throughput (41-68 k vs 78-128 k frames/s); batching is why a
-  3-frame command tick is 3.4x UDP on one CPU (UDP wakes its receiver once per datagram).
-- congestion_control=BLOCK, reliability RELIABLE: DROP is no faster (one CPU: 34-41 us), and in
-  earlier runs 20 k-frame bursts lost 1-10 % of the frames with DROP on this loaded host even
-  with a 16-batch queue and a 20 ms wait_before_drop; with BLOCK none. BLOCK cannot block forever: a link blocked for 1 s (wait_before_close) is closed;
-  measured with a SIGSTOPped receiver: worst send 1.000 s over 12 s of sends, then sends go on.
-  Lease 2 s, so a vanished peer is noticed quickly.
-- priority=REAL_TIME for servo/cmd (ESTOP included), INTERACTIVE_HIGH for servo/state, DATA
-  for the rest: no measurable change on loopback (DATA within noise), kept so that commands
-  overtake status frames when a link is congested.
-- receive path: a Zenoh callback (run by zenoh-python in its own Python thread, indirect=True)
-  appends to a bounded queue.SimpleQueue read with get(timeout). FifoChannel + blocking recv is
-  1-9 us faster (one hop fewer) but has no receive with a timeout and, when full, blocks Zenoh's
-  receive thread (back-pressure on the sender, drops nobody counts); RingChannel drops the
-  oldest silently and needs polling (busy polling burns a core: 55 us free, 4 ms on one CPU);
-  the callback in Zenoh's own thread (indirect=False) is 12-20 us slower (the reader waits for
-  the GIL the callback holds).
-- low_latency (off; config transport.zenoh.low_latency): Zenoh's low-latency transport is a
-  little faster on one CPU (31-33 us; 24-26 us with a FIFO), but it has no priority
-  lanes, must be set on every peer and router, and with a SIGSTOPped receiver a send blocked for
-  more than 60 s, with congestion DROP as with BLOCK (wait_before_close does not apply). Unsafe.
-- Also measured, no gain: shared memory for the 10-byte payloads (threshold forced to 1 byte),
-  a udp/ link instead of tcp/, ZENOH_RUNTIME worker threads (already 1 per runtime here); Zenoh
-  logging is never initialised, so it costs nothing.
-
-A process never receives its own puts (publisher allowed_destination and subscriber
-allowed_origin are REMOTE), as a CAN socket does not, so a bridge cannot loop.
-A peer that disappears leaves a session that keeps running (recv times out, puts go nowhere).
-close() returns within 1 s: Zenoh's own close can wait for a stuck peer's lease, so it runs in a
-(non-daemon) thread that close() waits for at most 0.5 s; process exit waits for it to finish.
+A process never receives its own puts (publisher allowed_destination and subscriber allowed_origin
+are REMOTE), as a CAN socket does not, so a bridge cannot loop. A peer that disappears leaves a
+session that keeps running (recv times out, puts go nowhere). close() returns within CLOSE_WAIT_S:
+Zenoh's own close can wait for a stuck peer's lease, so it runs in a thread the process exit waits
+for at most common.lifecycle.EXIT_WAIT_S.
 """
 from __future__ import annotations
 
@@ -60,15 +38,7 @@ import zenoh
 
 from bus.ids import Function, key_expr, split_id
 from bus.raw import RawFrame, from_wire, to_wire
-from bus.transport import (
-    ALL_TOPICS,
-    FrameSink,
-    Transport,
-    TransportError,
-    check_robot_id,
-    check_topics,
-    topic_of,
-)
+from bus.transport import ALL_TOPICS, FrameSink, Transport, TransportError, check_robot_id, check_topics, topic_of
 from common import lifecycle
 from common.clock import now_ns
 

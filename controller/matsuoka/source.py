@@ -12,8 +12,8 @@
 Per tick the source does what `controller.matsuoka.seedb.CmacGaitStepper` does (same RK4 of the ring from the same start
 state, same CMAC inputs) but reads each CMAC from a table of its outputs at all Q x Q quantisation levels, built once
 after training: a CMAC's output depends only on the quantised input, so the table gives the same angles as
-`SeedBModel.angles_from_state` at ~1/10 of the cost (the dict lookup per cell costs ~0.8 ms for six CMACs, too slow
-for a 1 kHz tick). Untrained cells (addressed at run time, never trained: output 0 from them) and inputs outside
+`SeedBModel.angles_from_state` for a fraction of the cost (a dict lookup per cell is too slow for a 1 kHz tick;
+docs/reproduction-seedb.md). Untrained cells (addressed at run time, never trained: output 0 from them) and inputs outside
 the training range are counted per tick in `report()`, never silent.
 
 Mapping onto the RedBot (the seven-link biped of seed B is adult-sized, SEED-NOTES 6.6; the RedBot is ~1/5 of it):

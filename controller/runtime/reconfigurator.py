@@ -103,8 +103,8 @@ class Reconfigurator:
         """Start the worker and wait until it has imported and warmed up (so its start-up CPU burst
         is over before the tick loop runs); True when it said so in time. Everything a request, a
         result or the first step of a new network would otherwise do once on a tick is done here:
-        controller.spiking.stages imported (check_request: 12 ms measured), the request queue's feeder thread
-        started (0.3 ms) and the worker's pickled stepper unpickled and stepped (5.5 ms)."""
+        controller.spiking.stages imported (check_request needs it), the request queue's feeder thread
+        started and the worker's pickled stepper unpickled and stepped (docs/reconfig.md has the costs)."""
         if self._proc is not None:
             return self.worker_ready
         import controller.spiking.stages  # noqa: F401  (check_request imports it)
@@ -178,7 +178,7 @@ class Reconfigurator:
 
     def poll(self) -> None:
         """Once per tick, never blocking: take a finished evolution from the queue; on the next poll
-        unpickle its network and offer it (the work split over two ticks, measured 1.5-2.1 ms in one)."""
+        unpickle its network and offer it (the work split over two ticks: docs/reconfig.md)."""
         if self._arrived is not None:
             req, payload = self._arrived
             self._arrived = None

@@ -144,8 +144,8 @@ def _worker_main(req_q, res_q, parent_pid: int, params_dict: dict | None = None,
 
     Its ready message carries its scheduling (lower_priority) and a pickled stepper of the controller's
     current network, built and stepped here as an evolved one is: the controller steps it once before
-    its tick loop, so the numba specialisation an unpickled stepper needs (measured 5.5 ms on the first
-    step of the first one) is loaded then, not on the tick the cross-fade starts."""
+    its tick loop, so the numba specialisation an unpickled stepper needs on its first step is loaded
+    then, not on the tick the cross-fade starts."""
     sched = lower_priority()
     from controller.spiking.params import params_from_dict
     from controller.spiking.stages import EvolutionError

@@ -12,6 +12,7 @@ import signal
 
 import numpy as np
 import pytest
+from conftest import stop_process
 
 from common.config import ServoCalibration
 from common.robot import FIVE_LINK_SERVOS
@@ -114,14 +115,11 @@ def test_plant_process_with_fmu_gives_the_native_trajectory_over_zenoh(fmu2, tmp
             for k in range(n):
                 assert s.step(k, gait_pulses(k)).seq == k
             s.close()
-            proc.send_signal(signal.SIGTERM)
-            _, err = proc.communicate(timeout=15)
-            assert proc.returncode == 0, err
+            rc, _, err = stop_process(proc, timeout_s=15)
+            assert rc == 0, err
     finally:
         for proc, _ in procs.values():
-            if proc.poll() is None:
-                proc.kill()
-                proc.communicate()
+            stop_process(proc, signal.SIGKILL)
     native, fmu = np.load(tmp_path / "native.npz"), np.load(tmp_path / "fmu.npz")
     m = load_model(Variant())
     qadr = [m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in FIVE_LINK_SERVOS]
