@@ -40,6 +40,7 @@ from bus.ids import Function, make_id
 from bus.raw import RawFrame
 from common.clock import now_ns
 from common.ports import free_port
+from common.stats import Recorder, summary_us
 
 ROBOT = 1
 CMD_ID = make_id(Function.SERVO_CMD_0, ROBOT)
@@ -392,12 +393,17 @@ def _pingpong(send, recv, n: int, frames: int = 1):
 _SEND_NS: list[int] = []  # duration of the send calls of the last _pingpong (read by _stats)
 
 
+def _us(values_ns) -> dict:
+    """common.stats.summary_us of durations in ns: the percentile rule every report of the project uses."""
+    r = Recorder(len(values_ns) + 1)
+    r.record_many_ns(values_ns)
+    return summary_us(r)
+
+
 def _stats(one: list[int], rtt: list[int], lost: int) -> dict:
-    o = np.asarray(one) / 1e3
-    h = np.asarray(rtt) / 2e3
-    send = np.asarray(_SEND_NS or [0]) / 1e3
-    return {"n": len(o), "lost": lost, "p50": float(np.percentile(o, 50)), "p99": float(np.percentile(o, 99)),
-            "max": float(o.max()), "half_rtt_p50": float(np.percentile(h, 50)), "send_p50": float(np.median(send))}
+    o, h = _us(one), _us([x // 2 for x in rtt])
+    return {"n": o["count"], "lost": lost, "p50": o["p50"], "p99": o["p99"], "max": o["max"],
+            "half_rtt_p50": h["p50"], "send_p50": _us(_SEND_NS or [0])["p50"]}
 
 
 def _tput(n: int, send_s: float, r: dict | None) -> dict:

@@ -7,7 +7,7 @@ Senders (--sender):
               worker): the real closed loop, network integration included;
   replay      a minimal sender in this script: a fixed hip/knee pulse sequence, command k, wait for the feedback
               answering k; the loop cost of bus + plant alone;
-  auto        (default) both when controller/runtime/process.py exists, else replay.
+  auto        (default) both.
 
 The plant is `python -m plant --mode lockstep`; its exit line gives the physics steps per wall second from the
 first command's arrival to its last answer (loop_steps_per_s). The baseline replays the same pulse sequence
@@ -68,17 +68,17 @@ def stop_plant(plant: subprocess.Popen) -> tuple[dict, float]:
     """SIGTERM the plant; returns its exit summary and the seconds from SIGTERM to exit."""
     t0 = time.perf_counter()
     plant.send_signal(signal.SIGTERM)
-    _, err = plant.communicate(timeout=30)
+    out, err = plant.communicate(timeout=30)
     stop_s = time.perf_counter() - t0
-    lines = [ln for ln in err.splitlines() if ln.startswith("plant: stopped ")]
+    lines = [ln for ln in out.splitlines() if ln.startswith("{")]
     if plant.returncode != 0 or not lines:
         raise SystemExit(f"plant exited {plant.returncode}: {err[-2000:]}")
-    return json.loads(lines[-1].removeprefix("plant: stopped ")), stop_s
+    return json.loads(lines[-1]), stop_s
 
 
 def run_replay(n_commands: int, command_period_s: float) -> tuple[dict, float, int]:
     port = free_ports(1)[0]
-    plant = spawn(["-m", "plant", "--mode", "lockstep", "--listen", f"tcp/127.0.0.1:{port}"])
+    plant = spawn(["-m", "plant", "--json", "--mode", "lockstep", "--listen", f"tcp/127.0.0.1:{port}"])
     try:
         wait_ready(plant, "plant")
         cfg = load_config(overrides={"transport.zenoh.connect": [f"tcp/127.0.0.1:{port}"], "mode": "lockstep"})
@@ -114,11 +114,12 @@ def run_replay(n_commands: int, command_period_s: float) -> tuple[dict, float, i
 
 def run_controller(seconds: float) -> tuple[dict, float, dict]:
     pp, pc = free_ports(2)
-    plant = spawn(["-m", "plant", "--mode", "lockstep", "--listen", f"tcp/127.0.0.1:{pp}", "--connect", f"tcp/127.0.0.1:{pc}"])
+    plant = spawn(["-m", "plant", "--json", "--mode", "lockstep", "--listen", f"tcp/127.0.0.1:{pp}",
+                   "--connect", f"tcp/127.0.0.1:{pc}"])
     ctrl = None
     try:
         wait_ready(plant, "plant")
-        ctrl = spawn(["-m", "controller", "--mode", "lockstep", "--seconds", str(seconds), "--no-reconfig",
+        ctrl = spawn(["-m", "controller", "--json", "--mode", "lockstep", "--seconds", str(seconds), "--no-reconfig",
                       "--listen", f"tcp/127.0.0.1:{pc}", "--connect", f"tcp/127.0.0.1:{pp}"])
         wait_ready(ctrl, "controller")
         out, err = ctrl.communicate(timeout=600)
@@ -160,11 +161,7 @@ def main() -> int:
     cfg = load_config()
     period_s = 1.0 / cfg.controller.command_hz
     n = round(args.seconds / period_s)
-    have_controller = (ROOT / "controller" / "process.py").exists()
-    senders = {"auto": ["replay", "controller"] if have_controller else ["replay"],
-               "controller": ["controller"], "replay": ["replay"]}[args.sender]
-    if args.sender == "auto" and not have_controller:
-        print("controller/runtime/process.py not found: replay sender only")
+    senders = {"auto": ["replay", "controller"], "controller": ["controller"], "replay": ["replay"]}[args.sender]
     print(f"lock step, {args.seconds:g} s of plant time per run ({n} commands of {round(period_s / cfg.plant.physics_dt_s)}"
           f" physics steps at {cfg.plant.physics_dt_s * 1e3:g} ms), Zenoh peer on loopback, {len(senders)} sender(s)")
     base = baseline(n, period_s)

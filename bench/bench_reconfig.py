@@ -131,7 +131,8 @@ def run_once(params, seconds, request_at_s, target_hz, with_plant, ctl_extra=())
     procs = []
     try:
         conn = ["--connect", ep(pb)] + (["--connect", ep(pp)] if with_plant else [])
-        ctl = subprocess.Popen([PY, "-m", "controller", "--params", str(params), "--listen", ep(pc), *conn, *ctl_extra],
+        ctl = subprocess.Popen([PY, "-m", "controller", "--json", "--params", str(params), "--listen", ep(pc), *conn,
+                                *ctl_extra],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
         procs.append(ctl)
         wait_ready(ctl, "controller")
@@ -417,7 +418,8 @@ def spin_bench(seconds=8.0, spins=(0, 50, 200), repeats=2):
     for _ in range(repeats):
         for spin in spins:
             (pc,) = free_ports(1)
-            out = subprocess.run([PY, "-m", "controller", "--listen", ep(pc), "--seconds", str(seconds), "--no-reconfig",
+            out = subprocess.run([PY, "-m", "controller", "--json", "--listen", ep(pc), "--seconds", str(seconds),
+                                  "--no-reconfig",
                                   "--spin-us", str(spin)], capture_output=True, text=True, cwd=ROOT).stdout
             d = json.loads(out.strip().splitlines()[-1])
             lat = d["tick_lateness_us"]

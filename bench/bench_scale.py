@@ -110,7 +110,7 @@ def run_n(n: int, seconds: float, spin_us: int | None, budget_s: float) -> dict:
         wait_ready(plants, deadline, "plants")
         t0 = time.monotonic()
         spin = [] if spin_us is None else ["--spin-us", str(spin_us)]
-        ctrls = [Proc([PY, "-m", "controller", *robot_args(i, tmp), *client, "--seconds", str(seconds),
+        ctrls = [Proc([PY, "-m", "controller", "--json", *robot_args(i, tmp), *client, "--seconds", str(seconds),
                        "--no-reconfig", *spin]) for i in range(n)]
         procs += ctrls
         wait_ready(ctrls, deadline, "controllers")

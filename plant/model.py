@@ -3,6 +3,8 @@
 One file holds all the model data; a variant only deletes elements from it (MjSpec editing), so the
 C FMU can build the same variants with mjs_findElement + mjs_delete. The recipes are the tables below; servo
 (= joint = actuator) names and their order come from common.robot.
+
+C twin: fmu/plant/plant_core.c builds the same variants from the tables written into variants.h.
 """
 from __future__ import annotations
 

@@ -1,6 +1,8 @@
 """The RedBot plant in MuJoCo: servo model (plant/servo.py) feeding position actuators, stepped at physics_dt_s.
 
 Same inputs in the same order give bit-identical trajectories (single thread, no randomness).
+
+C twin: fmu/plant/plant_core.c (tests/parity/test_plant_fmu_vs_mujoco.py).
 """
 from __future__ import annotations
 

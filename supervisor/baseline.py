@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-FIFO_PRIORITY = 50       # the controller's SCHED_FIFO priority (controller/runtime/process.py), so both compete alike
+FIFO_PRIORITY = 50       # the controller's SCHED_FIFO priority (controller/runtime/instrumentation.py), so both compete alike
 NOT_INSTALLED = "rt-tests not installed (no cyclictest on PATH)"
 
 

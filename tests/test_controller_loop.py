@@ -264,7 +264,7 @@ def test_wakeups_are_told_from_catch_up_ticks_with_a_fake_clock(monkeypatch):
     assert r["wakeup_lateness_us"]["p50"] <= 5                # the on-time wake-ups
     s = r["wakeup_lateness_us"]
     assert 0 <= s["p50"] <= s["p90"] <= s["p99"] <= s["p99.9"] <= s["max"]
-    wake.add_caught_up(40, dropped=7)                       # a long stall (controller.runtime.process._catch_up)
+    wake.add_caught_up(40, dropped=7)                       # a long stall (controller.runtime.realtime.RealtimeLoop._catch_up)
     assert wake.report()["ticks_caught_up"] == 44 and wake.report()["deadlines_dropped"] == 7
 
 

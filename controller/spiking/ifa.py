@@ -49,6 +49,8 @@ population and neurons, loops over time) run the same arithmetic and give the sa
 log implementations differ in the last bits only).
 `Stepper` advances one network one tick at a time through the same compiled step (for the real-time
 controller), so it gives the same spikes as simulate().
+
+C twin: fmu/cpg/cpg_core.c (the per-network step; tests/parity/test_cpg_core_vs_controller.py).
 """
 from __future__ import annotations
 
