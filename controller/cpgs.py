@@ -20,6 +20,15 @@ if TYPE_CHECKING:
     import numpy as np
 
 
+@dataclass(frozen=True)
+class ServoMap:
+    """Which servo a joint drives: servo angle = gain * joint angle + offset_deg."""
+
+    servo: str
+    gain: float = 1.0
+    offset_deg: float = 0.0
+
+
 class AngleSource(Protocol):
     joint_names: list[str]
 
@@ -31,7 +40,7 @@ class AngleSource(Protocol):
 @dataclass
 class Cpg:
     source: AngleSource
-    servo_map: dict                       # joint -> controller.spiking.params.ServoMap(servo, gain, offset_deg)
+    servo_map: dict[str, ServoMap]        # joint -> the servo it drives
     servos: tuple                         # the common.robot.ServoCalibration of every servo commanded
     params: Any = None                    # controller.spiking.params.NetworkParams: live re-configuration possible
     period_s: float | None = None         # walking period of the network (phase matching of a live swap)

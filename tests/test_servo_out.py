@@ -10,7 +10,7 @@ from common.config import ServoCalibration
 from controller.spiking import ifa
 from controller.spiking.network import Network, load_topology
 from controller.spiking.params import NetworkParams
-from controller.spiking.stepper import LowPass, NetworkStepper, angle_to_pulse_us, lpf_sample
+from controller.spiking.stepper import LowPass, NetworkStepper, lpf_sample
 
 
 def test_lpf_has_unit_area_and_settles_at_the_rate():
@@ -36,10 +36,9 @@ def test_stepped_lpf_equals_the_exact_samples():
 
 def test_pulse_width_follows_the_calibration_and_is_always_clamped():
     cal = ServoCalibration(name="left_knee", centre_us=1500, us_per_deg=10, sign=-1, min_us=1000, max_us=2000)
-    assert angle_to_pulse_us(10.0, cal) == 1400.0
-    np.testing.assert_array_equal(angle_to_pulse_us([-1000.0, 1000.0, np.inf, -np.inf], cal),
-                                  [2000.0, 1000.0, 1000.0, 2000.0])
-    assert angle_to_pulse_us(float("nan"), cal) == 1500.0  # no command -> centre, never out of range
+    assert cal.pulse_us(10.0) == 1400.0
+    np.testing.assert_array_equal(cal.pulse_us([-1000.0, 1000.0, np.inf, -np.inf]), [2000.0, 1000.0, 1000.0, 2000.0])
+    assert cal.pulse_us(float("nan")) == 1500.0  # no command -> centre, never out of range
 
 
 def test_network_stepper_reproduces_simulate_spikes_and_angles():

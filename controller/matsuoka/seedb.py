@@ -136,11 +136,9 @@ class SeedBModel:
 
 
 def _pulses(angles_rad: np.ndarray, cals) -> np.ndarray:
-    from controller.spiking.stepper import angle_to_pulse_us
-
     if len(cals) != 6:
         raise SeedBError(f"need 6 servo calibrations in order {', '.join(JOINTS)}, got {len(cals)}")
-    return np.array([angle_to_pulse_us(math.degrees(a), c) for a, c in zip(angles_rad, cals)])
+    return np.array([c.pulse_us(math.degrees(a)) for a, c in zip(angles_rad, cals)])
 
 
 class CmacGaitStepper:

@@ -40,13 +40,13 @@ from common.robot import (
     joint_range_deg,
     with_defaults,
 )
+from controller.cpgs import ServoMap
 from controller.matsuoka import oscillator as mk
 from controller.matsuoka import ring as rg
 from controller.matsuoka import seedb as sb
 from controller.matsuoka import stability as st
 from controller.matsuoka.gaitplan import JOINTS, cycle_times, plan_gait
 from controller.matsuoka.zmp import grid_search
-from controller.spiking.params import ServoMap
 
 _GAIN = {"hip": 1.0, "knee": 1.0, "ankle": -1.0}
 

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from controller.cpgs import ServoMap
 from controller.spiking import ifa
 from controller.spiking.network import GENE_PARAMS, Network, Topology, TopologyError, load_topology, topology_from_dict
 
@@ -31,13 +32,6 @@ _NON_NEGATIVE = ("b", "ginc")     # must be >= 0
 
 class ParamsError(ValueError):
     """A parameter file is missing, malformed or holds a value that is not allowed; names the field."""
-
-
-@dataclass(frozen=True)
-class ServoMap:
-    servo: str
-    gain: float = 1.0
-    offset_deg: float = 0.0
 
 
 @dataclass

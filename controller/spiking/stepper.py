@@ -12,8 +12,6 @@ import math
 
 import numpy as np
 
-from common.robot import ServoCalibration
-
 
 def lpf_sample(spike_times_s: np.ndarray, sample_times_s: np.ndarray, tau_s: float) -> np.ndarray:
     """Exact filtered rate (Hz) of a spike train at ascending sample times: sum_{t_k <= t} h(t - t_k)."""
@@ -53,11 +51,6 @@ class LowPass:
         for ts in spike_times_s:
             self.rate_hz += math.exp(-(t_end_s - ts) / self.tau_s) / self.tau_s
         return self.rate_hz
-
-
-def angle_to_pulse_us(angle_deg, cal: ServoCalibration):
-    """Pulse width for a servo angle [deg] through the calibration, clamped (common.robot's conversion)."""
-    return cal.pulse_us(angle_deg)
 
 
 class NetworkStepper:
