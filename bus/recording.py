@@ -141,8 +141,9 @@ def read_log(path: str | Path) -> LogContents:
                     continue
                 frames.append(RawFrame(msg.arbitration_id, bytes(msg.data), round((msg.timestamp or 0.0) * NS_PER_S)))
                 is_rx.append(bool(msg.is_rx))
-    except (ValueError, OSError, IndexError) as e:
-        raise RecordingError(f"log file {str(p)!r} cannot be read: {e}") from None
+    except Exception as e:  # noqa: BLE001 - python-can's readers fail in their own ways (struct.error, zlib.error, ...)
+        raise RecordingError(f"log file {str(p)!r} cannot be read as a {p.suffix} log (damaged, or not one: "
+                             f"{e or type(e).__name__})") from None
     return LogContents(frames, is_rx, skipped)
 
 

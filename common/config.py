@@ -6,7 +6,9 @@ SI units inside; microseconds and degrees only where a field name says so.
 """
 from __future__ import annotations
 
+import ipaddress
 import math
+import re
 import tomllib
 from pathlib import Path
 from typing import Any, Literal
@@ -20,6 +22,47 @@ from common.robot import ServoCalibration, with_defaults
 
 class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+
+
+ENDPOINT_PROTOCOLS = ("tcp", "udp", "tls", "quic", "unixsock-stream")
+_LABEL = re.compile(r"^(?!-)[A-Za-z0-9-]{1,63}(?<!-)$")
+
+
+def check_host(host: str) -> str:
+    """`host` if it is an IPv4 or IPv6 address or an RFC 1123 host name, else ValueError saying so."""
+    try:
+        ipaddress.ip_address(host)
+        return host
+    except ValueError:
+        pass
+    labels = host.rstrip(".").split(".")
+    if len(host) <= 253 and all(_LABEL.match(lb) for lb in labels) and not labels[-1].isdigit():
+        return host
+    raise ValueError(f"host {host!r} is not an IPv4 or IPv6 address or a host name")
+
+
+def check_endpoint(ep: str) -> str:
+    """`ep` if it is a Zenoh endpoint PROTO/HOST:PORT (HOST an address or host name, PORT 1..65535; IPv6 in
+    brackets; unixsock-stream/PATH), else ValueError naming the part that is wrong and what is allowed."""
+    proto, sep, rest = ep.partition("/")
+    rest = re.split(r"[?#]", rest, maxsplit=1)[0]   # Zenoh's ?config and #metadata suffixes
+    if not sep or proto not in ENDPOINT_PROTOCOLS or not rest:
+        raise ValueError(f"endpoint {ep!r} must look like tcp/127.0.0.1:7447 "
+                         f"(protocol one of {', '.join(ENDPOINT_PROTOCOLS)})")
+    if proto == "unixsock-stream":
+        return ep
+    host, colon, port = rest.rpartition(":")
+    if host.startswith("[") and host.endswith("]"):
+        host = host[1:-1]
+    if not colon or not host:
+        raise ValueError(f"endpoint {ep!r}: HOST:PORT expected after {proto}/, e.g. {proto}/127.0.0.1:7447")
+    try:
+        check_host(host)
+    except ValueError as e:
+        raise ValueError(f"endpoint {ep!r}: {e}") from None
+    if not (port.isdigit() and 1 <= int(port) <= 65535):
+        raise ValueError(f"endpoint {ep!r}: port {port!r} is not a port number 1..65535")
+    return ep
 
 
 def _default_servos() -> tuple[ServoCalibration, ...]:
@@ -55,9 +98,7 @@ class ZenohConfig(_Model):
     @classmethod
     def _endpoints(cls, v: tuple[str, ...]) -> tuple[str, ...]:
         for ep in v:
-            proto, sep, rest = ep.partition("/")
-            if not sep or proto not in ("tcp", "udp", "tls", "quic", "unixsock-stream") or not rest:
-                raise ValueError(f"endpoint {ep!r} must look like tcp/127.0.0.1:7447")
+            check_endpoint(ep)
         return v
 
 
@@ -206,9 +247,14 @@ def load_config(path: str | Path | None = None, overrides: dict[str, Any] | list
     if path is not None:
         p = Path(path)
         try:
-            tree = tomllib.loads(p.read_text())
+            tree = tomllib.loads(p.read_text(encoding="utf-8"))
         except FileNotFoundError:
             raise ConfigError(f"config file {str(p)!r} does not exist") from None
+        except UnicodeDecodeError as e:
+            raise ConfigError(f"config file {str(p)!r} is not UTF-8 text (byte 0x{e.object[e.start]:02x} at "
+                              f"offset {e.start}); expected a TOML file") from None
+        except OSError as e:
+            raise ConfigError(f"config file {str(p)!r} cannot be read ({e.strerror or e})") from None
         except tomllib.TOMLDecodeError as e:
             raise ConfigError(f"config file {str(p)!r} is not valid TOML: {e}") from None
     items = overrides.items() if isinstance(overrides, dict) else (parse_override(o) for o in (overrides or []))

@@ -30,6 +30,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable
 
+from common.config import check_host
+
 ROLES = ("controller", "plant", "supervisor", "operator")
 
 # What each role of robot R may do at the router (keys relative to redbot/R/):
@@ -177,8 +179,12 @@ def write_security_profile(out_dir: str | Path, robot_ids: Iterable[int] = (1,),
     for r in robot_ids:
         subject_name("controller", r)  # validates the id
     hosts = list(dict.fromkeys(router_hosts)) or ["127.0.0.1"]
+    for h in hosts:
+        check_host(h)
     if not 1 <= int(port) <= 65535:
         raise ValueError(f"port {port}: allowed 1..65535")
+    if not 1 <= int(days) <= 36500:
+        raise ValueError(f"days {days}: allowed 1..36500 (certificate validity)")
     out = _private_dir(Path(out_dir).resolve())
     ref = Path(refer_dir) if refer_dir is not None else out
 

@@ -32,6 +32,9 @@ def test_defaults_without_flags():
     assert cfg.transport.kind == "zenoh" and cfg.transport.zenoh.listen == ()
 
 
-def test_bad_flag_value_is_a_config_error():
+def test_bad_override_is_a_config_error_and_a_bad_flag_an_argparse_error(capsys):
     with pytest.raises(ConfigError, match="robot_id"):
+        _parse(["-o", "robot_id=0"])
+    with pytest.raises(SystemExit) as e:
         _parse(["--robot-id", "0"])
+    assert e.value.code == 2 and "argument --robot-id: '0': allowed: an integer 1..15" in capsys.readouterr().err
