@@ -109,51 +109,72 @@ def run_dump(args: argparse.Namespace, stop) -> int:
         stats = dump_loop(t, decoder, sys.stdout, stop=stop.event, count=args.count, duration_s=args.seconds)
     finally:
         t.close()
-    log.info("%s", stats.summary())
+    log.info("%s", stats.summary().removeprefix("dump: "))
     return 0
+
+
+class _LogFile:
+    """argparse type of a log file to write: its extension picks a python-can writer (bus.recording)."""
+
+    kind = "output_file"
+
+    def __call__(self, text: str) -> str:
+        from bus.recording import WRITE_FORMATS
+        from common.roleargs import OutputFile
+
+        return OutputFile(WRITE_FORMATS)(text)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add bridge, record, replay and dump."""
     from bus.args import add_bus_args
-    from common.roleargs import add_role_args, seconds
+    from common.roleargs import InputFile, Number, add_command, add_role_args, seconds
 
-    p = sub.add_parser("bridge", help="copy frames both ways between a CAN channel and Zenoh for one robot",
-                       description="CAN <-> Zenoh bridge for one robot id (no loops, no duplicates; see bus/bridge.py).")
-    add_bus_args(p)
+    count = Number(1, integer=True)
+    p = add_command(sub, "bridge", help="copy frames both ways between a CAN channel and Zenoh for one robot",
+                    description="CAN <-> Zenoh bridge for one robot id (no loops, no duplicates; see bus/bridge.py). "
+                                "Prints READY bridge; SIGTERM or --seconds ends it.",
+                    examples=["redbot-hil bridge --channel can0 --connect tcp/192.0.2.10:7447",
+                              "redbot-hil bridge --interface virtual --seconds 5"], func=run_bridge)
+    add_bus_args(p, run_file=True)
     add_role_args(p)
-    p.set_defaults(func=run_bridge)
 
-    p = sub.add_parser("record", help="record frames to a python-can log (.log candump, .blf, .asc, .csv, .trc)",
-                       description="Records every frame of the robot to a python-can log file until SIGTERM, "
-                                   "--seconds or --count.")
-    p.add_argument("file", help="output log; the extension picks the format")
-    p.add_argument("--count", type=int, metavar="N", help="stop after N frames")
+    p = add_command(sub, "record", help="record frames to a python-can log (.log candump, .blf, .asc, .csv, .trc)",
+                    description="Records every frame of the robot to a python-can log file until SIGTERM, "
+                                "--seconds or --count. Next to a running `redbot-hil run` it finds the run's "
+                                "endpoints by itself (the run file).",
+                    examples=["redbot-hil record run.log --seconds 5", "redbot-hil record run.blf --count 1000"],
+                    func=run_record)
+    p.add_argument("file", type=_LogFile(), help="output log; the extension picks the format")
+    p.add_argument("--count", type=count, metavar="N", help="stop after N frames")
     p.add_argument("--all-robots", action="store_true", help="record every robot's frames, not only --robot-id's")
-    add_bus_args(p)
+    add_bus_args(p, run_file=True)
     add_role_args(p, seconds_aliases=("--duration",))
-    p.set_defaults(func=run_record)
 
-    p = sub.add_parser("replay", help="play a python-can log back onto the transport",
-                       description="Sends the frames of a python-can log with their original spacing (or --fast).")
-    p.add_argument("file", help="log to play (.log, .blf, .asc, .csv, .trc)")
+    p = add_command(sub, "replay", help="play a python-can log back onto the transport",
+                    description="Sends the frames of a python-can log with their original spacing (or --fast, "
+                                "or --speed X times as fast).",
+                    examples=["redbot-hil replay run.log", "redbot-hil replay run.blf --fast --only tx"],
+                    func=run_replay)
+    p.add_argument("file", type=InputFile("python-can log file"), help="log to play (.log, .blf, .asc, .csv, .trc)")
     p.add_argument("--fast", action="store_true", help="send back to back instead of with the original timing")
-    p.add_argument("--speed", type=float, default=1.0, metavar="X",
-                   help="time scale of the original timing (2 = twice as fast)")
-    p.add_argument("--only", choices=("all", "rx", "tx"), default="all", metavar="all|rx|tx",
-                   help="frames of one direction only")
-    p.add_argument("--wait-s", type=float, default=5.0, metavar="S",
-                   help="wait up to this long for receivers first (Zenoh)")
-    add_bus_args(p)
-    p.set_defaults(func=run_replay)
+    p.add_argument("--speed", type=Number(0, above=True), default=1.0, metavar="X",
+                   help="time scale of the original timing (2 = twice as fast; default 1)")
+    p.add_argument("--only", choices=("all", "rx", "tx"), default="all", help="frames of one direction only")
+    p.add_argument("--wait-s", type=Number(0, 3600, unit="s"), default=5.0, metavar="S",
+                   help="wait up to this long for receivers first (Zenoh; default 5, 0 = do not wait)")
+    add_bus_args(p, run_file=True)
 
-    p = sub.add_parser("dump", help="print frames live, decoded with signal names; count rejected frames",
-                       description="Prints every frame as candump -ta does, plus the codec's reading of it.")
+    p = add_command(sub, "dump", help="print frames live, decoded with signal names; count rejected frames",
+                    description="Prints every frame as candump -ta does, plus the codec's reading of it; at the "
+                                "end, the frames rejected per reason. Next to a running `redbot-hil run` it "
+                                "finds the run's endpoints by itself (the run file).",
+                    examples=["redbot-hil dump --seconds 2", "redbot-hil dump --count 20 --all-robots"],
+                    func=run_dump)
     p.add_argument("--seconds", "--duration", dest="seconds", type=seconds, metavar="S", help="stop after S seconds")
-    p.add_argument("--count", type=int, metavar="N", help="stop after N frames")
+    p.add_argument("--count", type=count, metavar="N", help="stop after N frames")
     p.add_argument("--all-robots", action="store_true", help="every robot's frames, not only --robot-id's")
-    add_bus_args(p)
-    p.set_defaults(func=run_dump)
+    add_bus_args(p, run_file=True)
 
 
 def main(argv: list[str] | None = None) -> int:

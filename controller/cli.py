@@ -1,4 +1,8 @@
-"""Subcommands of this package for `redbot-hil` (see redbot_hil/cli.py): `evolve`, `controller`, `set`."""
+"""Subcommands of this package for `redbot-hil` (see redbot_hil/cli.py): `evolve`, `controller`, `set`.
+
+Flag types shared with other packages: `ParamsFile` (an evolved parameter file, checked when parsed),
+`GaitTarget` (--freq / --phase in the network's range, controller.spiking.stages.check_targets).
+"""
 from __future__ import annotations
 
 import argparse
@@ -7,28 +11,80 @@ import sys
 from pathlib import Path
 
 from common.errors import UsageError
-from common.roleargs import seconds
+from common.roleargs import NameOrFile, Number, OutputDir, OutputFile, TextFile, add_command
+
+
+class ParamsFile(TextFile):
+    """argparse type of --params: a parameter file controller.spiking.params reads (checked when parsed)."""
+
+    def __init__(self):
+        super().__init__("JSON parameter file (redbot-hil evolve --out)")
+
+    def __call__(self, text: str) -> str:
+        super().__call__(text)
+        from common.roleargs import paths_checked
+        from controller.spiking.params import ParamsError, load_params
+
+        if not paths_checked():
+            return text
+
+        try:
+            load_params(text)
+        except ParamsError as e:
+            why = str(e).removeprefix(f"parameter file {text!r}: ").removeprefix(f"{text}: ")
+            self.fail(text, why)
+        return text
+
+
+class GaitTarget(Number):
+    """argparse type of --freq / --phase: a number the network reaches (controller.spiking.stages.check_targets)."""
+
+    def __init__(self, which: str):
+        super().__init__()
+        self.which = which
+
+    def __call__(self, text: str) -> float:
+        from controller.spiking.stages import FREQ_RANGE_HZ, check_targets
+
+        try:
+            v = float(text)
+        except ValueError:
+            v = float("nan")
+        try:
+            check_targets(v, 90.0) if self.which == "freq" else check_targets(FREQ_RANGE_HZ[0], v)
+        except ValueError as e:
+            self.fail(text, f"allowed: {str(e).rsplit(': ', 1)[-1]}")
+        return v
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add this package's subcommands."""
-    p = sub.add_parser("evolve", help="evolve a spiking CPG for a walking frequency and hip-knee phase",
-                       description="Staged GA of seed A: frequency, gait (hip-to-knee phase), optionally joint profiles.")
-    p.add_argument("--freq", type=float, required=True, metavar="HZ", help="walking frequency, 0.5..3.5 Hz")
-    p.add_argument("--phase", type=float, required=True, metavar="DEG", help="knee burst lag after the hip, 1..175 deg")
-    p.add_argument("--profile", metavar="human|FILE.csv",
+    p = add_command(sub, "evolve", help="evolve a spiking CPG for a walking frequency and hip-knee phase",
+                    description="Staged GA of seed A: frequency, gait (hip-to-knee phase), optionally joint profiles. "
+                                "Writes a parameter file that `controller`, `run` and `fmu build` take (--params).",
+                    examples=["redbot-hil evolve --freq 1.5 --phase 45 --out gait.json",
+                              "redbot-hil evolve --freq 1.5 --phase 45 --profile human --json --plot out/"],
+                    func=run_evolve)
+    p.add_argument("--freq", type=GaitTarget("freq"), required=True, metavar="HZ", help="walking frequency, 0.5..3.5 Hz")
+    p.add_argument("--phase", type=GaitTarget("phase"), required=True, metavar="DEG",
+                   help="knee burst lag after the hip, 1..175 deg")
+    p.add_argument("--profile", metavar="human|FILE.csv", type=NameOrFile("CSV gait profile", (".csv",)),
                    help="also evolve the hip and knee pools to this profile ('human' = bundled measured curve)")
-    p.add_argument("--seed", type=int, default=0, help="GA seed (same seed, same result)")
-    p.add_argument("--topology", default="redbot", metavar="NAME|FILE.json", help="network description")
-    p.add_argument("--out", default="evolved_params.json", metavar="FILE", help="parameter file to write")
-    p.add_argument("--dt-ms", type=float, default=1.0, metavar="MS",
+    p.add_argument("--seed", type=Number(0, 2**32 - 1, integer=True), default=0, metavar="N",
+                   help="GA seed, 0..4294967295 (same seed, same result; default 0)")
+    p.add_argument("--topology", default="redbot", metavar="NAME|FILE.json",
+                   type=NameOrFile("JSON network topology", (".json",)),
+                   help="network description: a bundled name (redbot, lewis12) or a JSON file (default redbot)")
+    p.add_argument("--out", default="evolved_params.json", metavar="FILE", type=OutputFile(),
+                   help="parameter file to write (default ./evolved_params.json; --json names it as params_file)")
+    p.add_argument("--dt-ms", type=Number(0.05, 1.0, unit="ms"), default=1.0, metavar="MS",
                    help="integration step the network is evolved (and later run) at, 0.05..1 ms (default 1)")
     p.add_argument("--period-term", action="store_true",
                    help="extension beyond seed A: also score the measured period, so the onset-to-onset "
                         "frequency matches the target more closely")
-    p.add_argument("--json", action="store_true", help="print one JSON object with the result on stdout")
-    p.add_argument("--plot", metavar="DIR", help="write Fig. 3/5/6/7b PNGs (runs the frequency and phase sweeps)")
-    p.set_defaults(func=run_evolve)
+    p.add_argument("--json", action="store_true", help="print one JSON line with the result on stdout")
+    p.add_argument("--plot", metavar="DIR", type=OutputDir(),
+                   help="write Fig. 3/5/6/7b PNGs into DIR (runs the frequency and phase sweeps)")
     _register_controller(sub)
     _register_set(sub)
 
@@ -134,44 +190,55 @@ def _register_controller(sub: argparse._SubParsersAction) -> None:
     from common.roleargs import add_role_args
     from controller.cpgs import CPGS
 
-    p = sub.add_parser("controller", help="run the controller process (network -> servo commands on the bus)",
-                       description="Tick loop on absolute deadlines (realtime) or command by command (lockstep); "
-                                   "prints READY controller, and writes its report at exit (--report).")
+    p = add_command(sub, "controller", help="run the controller process (network -> servo commands on the bus)",
+                    description="Tick loop on absolute deadlines (realtime) or command by command (lockstep); "
+                                "prints READY controller, and writes its report at exit (--report).",
+                    examples=["redbot-hil controller --listen tcp/127.0.0.1:7448 --connect tcp/127.0.0.1:7447",
+                              "redbot-hil controller --params gait.json --seconds 10 --json"],
+                    func=run_controller)
     add_bus_args(p)
     add_role_args(p, seconds_help="stop after S s (wall time in realtime, plant time in lockstep); "
                                   "default: until SIGTERM")
     g = p.add_argument_group("controller")
-    g.add_argument("--cpg", choices=CPGS.names(), metavar=CPGS.metavar(),
+    g.add_argument("--cpg", choices=CPGS.names(),
                    help="the CPG (controller.cpgs): " + "; ".join(f"{e.name}: {e.help}" for e in CPGS)
                         + " (default controller.cpg)")
-    g.add_argument("--params", metavar="FILE",
+    g.add_argument("--params", metavar="FILE", type=ParamsFile(),
                    help="evolved parameter file (default: controller.params, else the bundled 1.5 Hz human gait)")
-    g.add_argument("--record", metavar="FILE", help="record every frame sent and received (.log, .blf, ...)")
+    g.add_argument("--record", metavar="FILE", type=OutputFile(),
+                   help="record every frame sent and received (.log, .blf, ...)")
     g.add_argument("--sched-fifo", action="store_true", help="ask for SCHED_FIFO (also controller.sched_fifo)")
-    g.add_argument("--spin-us", type=float, metavar="US", help="busy-wait this long before each deadline (default 200)")
-    g.add_argument("--blend-s", type=seconds, metavar="S", help="cross-fade length of a live network swap (default 0.3)")
+    g.add_argument("--spin-us", type=Number(0, 100_000, unit="us"), metavar="US",
+                   help="busy-wait this long before each deadline, 0..100000 us (default 200)")
+    g.add_argument("--blend-s", type=Number(0, 60, above=True, unit="s"), metavar="S",
+                   help="cross-fade length of a live network swap, > 0 and <= 60 s (default 0.3)")
     g.add_argument("--no-reconfig", action="store_true", help="do not start the re-configuration worker")
-    p.set_defaults(func=run_controller)
 
 
 def _register_set(sub: argparse._SubParsersAction) -> None:
     from bus.args import add_bus_args
 
-    p = sub.add_parser("set", help="ask a running controller for a new gait (sends a GAIT_SET frame)",
-                       description="Sends GAIT_SET on redbot/<id>/gait/set; the controller re-evolves and swaps "
-                                   "the network in without a jump. Use --connect to reach the controller.")
-    add_bus_args(p)
-    p.add_argument("--freq", type=float, required=True, metavar="HZ", help="stepping frequency (the network reaches 0.5..3.5 Hz)")
-    p.add_argument("--phase", type=float, required=True, metavar="DEG", help="knee lag after the hip (1..175 deg)")
-    p.add_argument("--request-id", type=int, metavar="N", help="0..255 (default: random)")
-    p.add_argument("--wait", type=float, default=0.0, metavar="S",
-                   help="wait up to S s for the controller's answer (swapped, rejected or failed)")
-    p.add_argument("--json", action="store_true", help="print the answers as one JSON object")
-    p.set_defaults(func=run_set)
+    p = add_command(sub, "set", help="ask a running controller for a new gait (sends a GAIT_SET frame)",
+                    description="Sends GAIT_SET on redbot/<id>/gait/set; the controller re-evolves and swaps the "
+                                "network in without a jump. Next to a running `redbot-hil run` it finds the "
+                                "controller by itself (the run file); else --connect, --config or --run-dir.",
+                    examples=["redbot-hil set --freq 2.0 --phase 45 --wait 10",
+                              "redbot-hil set --freq 1.2 --phase 60 --connect tcp/192.0.2.10:7447 --json"],
+                    func=run_set)
+    add_bus_args(p, run_file=True)
+    g = p.add_argument_group("gait")
+    g.add_argument("--freq", type=GaitTarget("freq"), required=True, metavar="HZ",
+                   help="stepping frequency, 0.5..3.5 Hz (what the network reaches)")
+    g.add_argument("--phase", type=GaitTarget("phase"), required=True, metavar="DEG",
+                   help="knee lag after the hip, 1..175 deg")
+    g.add_argument("--request-id", type=Number(0, 255, integer=True), metavar="N", help="0..255 (default: random)")
+    g.add_argument("--wait", type=Number(0, 3600, unit="s"), default=0.0, metavar="S",
+                   help="wait up to S s (0..3600) for the controller's answer (swapped, rejected or failed)")
+    g.add_argument("--json", action="store_true", help="print the answers as one JSON line")
 
 
 def run_controller(args: argparse.Namespace) -> int:
-    from common.lifecycle import check_report_path, run_role
+    from common.lifecycle import run_role
     from common.log import setup
     from common.roleargs import config_from_args
     from controller.runtime.realtime import SPIN_US_DEFAULT
@@ -184,11 +251,6 @@ def run_controller(args: argparse.Namespace) -> int:
     if args.params is not None:
         extra["controller.params"] = args.params
     cfg = config_from_args(args, extra)
-    if args.spin_us is not None and not (0.0 <= args.spin_us <= 100_000.0):
-        raise UsageError(f"--spin-us {args.spin_us}: must be >= 0 and at most 100000")
-    if args.blend_s is not None and args.blend_s > 60.0:
-        raise UsageError(f"--blend-s {args.blend_s}: must be > 0 and at most 60")
-    check_report_path(args.record, "--record")
     role = ControllerRole(cfg, seconds=args.seconds, spin_us=SPIN_US_DEFAULT if args.spin_us is None else args.spin_us,
                           record=args.record, blend_s=args.blend_s, reconfig=not args.no_reconfig,
                           sched_fifo=args.sched_fifo)
@@ -206,10 +268,6 @@ def run_set(args: argparse.Namespace) -> int:
 
     cfg = config_from_args(args)
     rid = random.randrange(256) if args.request_id is None else args.request_id
-    if not 0 <= rid <= 255:
-        raise UsageError(f"--request-id {rid}: must be 0..255")
-    if not (args.wait == args.wait and 0 <= args.wait <= 3600):
-        raise UsageError(f"--wait {args.wait}: must be 0..3600 s")
     try:
         tr = open_transport(cfg, "set", subscribe=("gait/set",) if args.wait > 0 else ())
     except TransportError as e:
@@ -221,13 +279,21 @@ def run_set(args: argparse.Namespace) -> int:
     finally:
         tr.close()
     states = [a.state.name.lower() for a in answers]
+    where = getattr(args, "run_file", None)
     if args.json:
         print(json.dumps({"request_id": rid, "freq_hz": args.freq, "phase_deg": args.phase, "matched": matched,
-                          "answers": states}))
+                          "answers": states, "run_file": where}))
     else:
-        print(f"GAIT_SET request {rid}: {args.freq} Hz, {args.phase} deg sent"
-              + ("" if matched else " (no controller subscribed yet)")
+        print(f"GAIT_SET request {rid}: {args.freq:g} Hz, {args.phase:g} deg sent"
+              + (f" to the run of {where}" if where else "")
               + (f"; answers: {', '.join(states) or 'none'}" if args.wait > 0 else ""))
+    if not matched and not states:
+        z = cfg.transport.zenoh
+        eps = ", ".join([*z.connect, *z.peers.values()]) or "no endpoint (multicast scouting is off)"
+        print(f"redbot-hil set: no controller of robot {cfg.robot_id} subscribed (tried {eps}); start "
+              f"`redbot-hil run` in this directory (set finds it), or give --connect, --config or --run-dir",
+              file=sys.stderr)
+        return 1
     if args.wait > 0:
         return 0 if states and states[-1] == "swapped" else 1
     return 0

@@ -12,22 +12,28 @@
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 
 from common.errors import UsageError
-from common.roleargs import add_role_args
+from common.roleargs import (
+    Endpoint,
+    Host,
+    Number,
+    OutputDir,
+    add_command,
+    add_config_file_args,
+    add_role_args,
+    port,
+    robot_id,
+    seconds,
+)
 
 
-def _session_args(p: argparse.ArgumentParser) -> None:
+def _session_args(p: argparse.ArgumentParser, listen_help: str, connect_help: str) -> None:
     g = p.add_argument_group("configuration")
-    g.add_argument("--config", metavar="FILE", help="TOML configuration file, e.g. deploy/profiles/router.toml")
-    g.add_argument("-o", "--set", dest="overrides", metavar="KEY=VALUE", action="append", default=[],
-                   help="override one config key, e.g. -o transport.zenoh.zenoh_config=router.json5")
-    g.add_argument("--listen", metavar="ENDPOINT", action="append", default=None,
-                   help="endpoint to listen on (repeatable; default tcp/127.0.0.1:7447)")
-    g.add_argument("--connect", metavar="ENDPOINT", action="append", default=None,
-                   help="another router to connect to (repeatable)")
+    add_config_file_args(g)
+    g.add_argument("--listen", metavar="ENDPOINT", action="append", default=None, type=Endpoint(), help=listen_help)
+    g.add_argument("--connect", metavar="ENDPOINT", action="append", default=None, type=Endpoint(), help=connect_help)
 
 
 def run_router(args: argparse.Namespace) -> int:
@@ -62,8 +68,6 @@ def run_health(args: argparse.Namespace) -> int:
     from common.roleargs import config_from_args
     from deploy.router import wait_status
 
-    if not (math.isfinite(args.timeout) and args.timeout > 0):
-        raise UsageError(f"--timeout {args.timeout!r}: must be a number > 0")
     cfg = config_from_args(args)
     try:
         ok = wait_status(cfg, args.role, args.timeout)
@@ -75,29 +79,46 @@ def run_health(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("router", help="run a Zenoh router (multi-host deployments)",
-                       description="Zenoh router from zenoh-python with the project's settings; prints READY router.")
-    _session_args(p)
+    from common.roleargs import add_run_dir_arg
+    from deploy.router import HEALTH_ROLES
+
+    p = add_command(sub, "router", help="run a Zenoh router (multi-host deployments)",
+                    description="Zenoh router from zenoh-python with the project's settings; prints READY router. "
+                                "Roles reach it as Zenoh clients (deploy/profiles/client.toml).",
+                    examples=["redbot-hil router --listen tcp/192.0.2.10:7447",
+                              "redbot-hil router --config deploy/profiles/router.toml --seconds 5"], func=run_router)
+    _session_args(p, "endpoint to listen on (repeatable; default tcp/127.0.0.1:7447)",
+                  "another router to connect to (repeatable)")
     add_role_args(p)
-    p.set_defaults(func=run_router)
 
-    p = sub.add_parser("certs", help="generate TLS certificates, passwords and the secured router/role profiles",
-                       description="Private CA, router and per-role certificates, user/password dictionary, "
-                                   "router access control (deploy/certs.py).")
-    p.add_argument("--out", required=True, metavar="DIR", help="directory to write (created, mode 0700)")
-    p.add_argument("--robot-id", type=int, action="append", metavar="N", help="robot id 1..15 (repeatable; default 1)")
-    p.add_argument("--router-host", action="append", metavar="HOST",
+    p = add_command(sub, "certs", help="generate TLS certificates, passwords and the secured router/role profiles",
+                    description="Private CA, router and per-role certificates, user/password dictionary, "
+                                "router access control (deploy/certs.py).",
+                    examples=["redbot-hil certs --out certs --robot-id 1 --router-host 192.0.2.10",
+                              "redbot-hil certs --out docker/certs --router-host router --refer-dir /certs"],
+                    func=run_certs)
+    p.add_argument("--out", required=True, metavar="DIR", type=OutputDir(),
+                   help="directory to write (created, mode 0700)")
+    p.add_argument("--robot-id", type=robot_id, action="append", metavar="N",
+                   help="robot id 1..15 (repeatable; default 1)")
+    p.add_argument("--router-host", action="append", metavar="HOST", type=Host(),
                    help="address or name clients reach the router by (repeatable; first = listen; default 127.0.0.1)")
-    p.add_argument("--port", type=int, default=7447, help="router TLS port (default 7447)")
-    p.add_argument("--days", type=int, default=365, help="certificate validity in days (default 365)")
+    p.add_argument("--port", type=port, default=7447, metavar="PORT", help="router TLS port 1..65535 (default 7447)")
+    p.add_argument("--days", type=Number(1, 36500, integer=True), default=365, metavar="N",
+                   help="certificate validity in days, 1..36500 (default 365)")
     p.add_argument("--refer-dir", metavar="DIR", help="directory the session files name (e.g. /certs in a container)")
-    p.set_defaults(func=run_certs)
 
-    p = sub.add_parser("health", help="exit 0 once a role's status frame arrives (container health check)",
-                       description="Health check by the status key redbot/<id>/status.")
-    _session_args(p)
-    p.add_argument("--role", required=True, choices=("controller", "plant", "supervisor", "router"))
-    p.add_argument("--robot-id", type=int, help="robot id 1..15")
+    p = add_command(sub, "health", help="exit 0 once a role's status frame arrives (container health check)",
+                    description="Health check by the status key redbot/<id>/status: exit 0 once a STATUS frame of "
+                                "--role arrives (router: once a session to it opens), 1 after --timeout. Next to "
+                                "a running `redbot-hil run` it finds the run's endpoints by itself (the run file).",
+                    examples=["redbot-hil health --role plant --connect tcp/127.0.0.1:7447",
+                              "redbot-hil health --role router --connect tcp/127.0.0.1:7447 --timeout 2"],
+                    func=run_health)
+    _session_args(p, "endpoint to listen on while waiting (repeatable)",
+                  "where the role or router is reached, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    p.add_argument("--role", required=True, choices=HEALTH_ROLES, help="whose status to wait for")
+    p.add_argument("--robot-id", type=robot_id, metavar="N", help="robot id 1..15")
     p.add_argument("--zenoh-mode", choices=("peer", "client"), help="Zenoh session mode (default: the config's)")
-    p.add_argument("--timeout", type=float, default=5.0, metavar="S", help="wait at most S s (default 5)")
-    p.set_defaults(func=run_health)
+    p.add_argument("--timeout", type=seconds, default=5.0, metavar="S", help="wait at most S s (default 5)")
+    add_run_dir_arg(p, "read the endpoints from the run file a running `redbot-hil run` left in DIR")

@@ -1,10 +1,10 @@
-"""`redbot-hil fmu build [--out DIR] [--params FILE] [--config FILE] [--fmi 2|3] [--json]`.
+"""`redbot-hil fmu build [--out DIR] [--params FILE] [--config FILE] [-o KEY=VALUE] [--fmi 2|3] [--json]`.
 
 Builds RedBotPlant.fmu (fmu/plant/) and, when fmu/cpg/ provides `build_cpg_fmu`, SpikingCPG.fmu, with the system
 gcc, into DIR/fmi2/ and DIR/fmi3/ (both versions unless --fmi says one). After each build it checks the archive:
 fmpy's validation of modelDescription.xml and that every shared library the binary needs is inside the FMU or the
 C runtime (so it loads without Python, MuJoCo or this repo). Prints one line per FMU, or with --json one object
-{"ok": bool, "fmus": [{"name", "fmi_version", "path", "bytes", "problems", "unresolved", "ok"}]}.
+{"ok": bool, "fmus": [{"name", "fmi_version", "path", "bytes", "problems", "unresolved", "ok"}]} on one line.
 Exit code 0 when every FMU was built and passed its checks, 1 when a build or a check failed, 2 for bad arguments.
 """
 from __future__ import annotations
@@ -23,21 +23,24 @@ DEFAULT_OUT = "build/fmu"
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the `fmu` subcommand (with its `build` action)."""
-    p = sub.add_parser("fmu", help="build the co-simulation FMUs (RedBotPlant, SpikingCPG)",
-                       description="FMU export: RedBotPlant.fmu and SpikingCPG.fmu for FMI 2.0 / 3.0 co-simulation.")
+    from common.roleargs import OutputDir, add_command, add_config_file_args
+    from controller.cli import ParamsFile
+
+    p = add_command(sub, "fmu", help="build the co-simulation FMUs (RedBotPlant, SpikingCPG)",
+                    description="FMU export: RedBotPlant.fmu and SpikingCPG.fmu for FMI 2.0 / 3.0 co-simulation.",
+                    examples=["redbot-hil fmu build --out fmus/"])
     actions = p.add_subparsers(dest="fmu_action", required=True, metavar="ACTION")
-    b = actions.add_parser("build", help="build the FMUs with the system C compiler and check them",
-                           description="Build the FMUs with gcc and check them (fmpy validation, bundled libraries).")
-    b.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"output directory (default {DEFAULT_OUT}); "
-                   "FMUs go to DIR/fmi2/ and DIR/fmi3/")
-    b.add_argument("--params", metavar="FILE", help="CPG parameter file for SpikingCPG.fmu (default: the bundled gait)")
-    b.add_argument("--config", metavar="FILE", help="config TOML whose servo calibration and plant settings become "
-                   "the plant FMU's start values (default: the default config)")
+    b = add_command(actions, "build", help="build the FMUs with the system C compiler and check them",
+                    description="Build the FMUs with gcc and check them (fmpy validation, bundled libraries).",
+                    examples=["redbot-hil fmu build --out fmus/ --json",
+                              "redbot-hil fmu build --fmi 3 --params gait.json --config robot.toml"], func=run_build)
+    b.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", type=OutputDir(),
+                   help=f"output directory (default {DEFAULT_OUT}); FMUs go to DIR/fmi2/ and DIR/fmi3/")
+    b.add_argument("--params", metavar="FILE", type=ParamsFile(),
+                   help="CPG parameter file for SpikingCPG.fmu (default: the bundled gait)")
+    add_config_file_args(b)   # the config's servo calibration and plant settings: the plant FMU's start values
     b.add_argument("--fmi", choices=("2", "3"), help="FMI version to build (default: both)")
-    b.add_argument("--json", action="store_true", help="print paths and checks as one JSON object")
-    b.set_defaults(func=run_build)
-
-
+    b.add_argument("--json", action="store_true", help="print paths and checks as one JSON line")
 
 
 def cpg_builder():
@@ -62,11 +65,7 @@ def run_build(args: argparse.Namespace) -> int:
     from fmu.build import BuildError
     from fmu.plant.build import build_plant_fmu
 
-    if args.params is not None and not Path(args.params).is_file():
-        raise UsageError(f"--params {args.params!r}: no such file")
-    if args.config is not None and not Path(args.config).is_file():
-        raise UsageError(f"--config {args.config!r}: no such file")
-    config = load_config(args.config) if args.config else None
+    config = load_config(args.config, args.overrides) if args.config or args.overrides else None
     out = Path(args.out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -93,7 +92,7 @@ def run_build(args: argparse.Namespace) -> int:
             print(f"{name} FMI {v}.0: {entry['path']} ({status})", file=sys.stdout if entry["ok"] else sys.stderr)
     ok = all(r["ok"] for r in results)
     if args.json:
-        print(json.dumps({"ok": ok, "cpg_built": build_cpg is not None, "fmus": results}, indent=2))
+        print(json.dumps({"ok": ok, "cpg_built": build_cpg is not None, "fmus": results}))
     elif build_cpg is None:
         print("SpikingCPG: not built (fmu/cpg/build.py with build_cpg_fmu not present)")
     return 0 if ok else 1

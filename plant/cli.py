@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 
-from common.errors import UsageError
 from plant.plants import PLANTS
 
 ROOTS = ("boom", "planar")  # plant.model.ROOTS, repeated so that checking arguments needs no MuJoCo import
@@ -17,25 +16,32 @@ ROOTS = ("boom", "planar")  # plant.model.ROOTS, repeated so that checking argum
 
 def add_plant_args(p: argparse.ArgumentParser) -> None:
     from bus.args import add_bus_args
-    from common.roleargs import add_role_args
+    from common.roleargs import OutputFile, add_role_args
 
     add_bus_args(p)
     add_role_args(p, seconds_help="stop after S s of wall time (realtime) or of plant time (lockstep); "
                                   "default: until SIGTERM")
     g = p.add_argument_group("plant")
     g.add_argument("--plant", metavar=PLANTS.metavar(), help="plant implementation (default: config plant.kind)")
-    g.add_argument("--root", metavar="|".join(ROOTS), help="root of the model: boom (torso pitch held) or planar")
+    g.add_argument("--root", choices=ROOTS, help="root of the model: boom (torso pitch held) or planar")
     g.add_argument("--ankles", action="store_true", help="drive the ankles too (seven-link model, six servos)")
-    g.add_argument("--trajectory", metavar="FILE.npz", help="on exit, write per-command qpos, qvel, time (numpy .npz)")
-    g.add_argument("--record", metavar="FILE", help="record every frame sent and received (bus.recording)")
+    g.add_argument("--trajectory", metavar="FILE.npz", type=OutputFile((".npz",)),
+                   help="on exit, write per-command qpos, qvel, time (numpy .npz)")
+    g.add_argument("--record", metavar="FILE", type=OutputFile(),
+                   help="record every frame sent and received (bus.recording)")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the `plant` subcommand."""
-    p = sub.add_parser("plant", help="run the plant (MuJoCo RedBot) behind the bus",
-                       description="Plant role: receives servo commands, steps the physics, publishes feedback and status.")
+    from common.roleargs import add_command
+
+    p = add_command(sub, "plant", help="run the plant (MuJoCo RedBot) behind the bus",
+                    description="Plant role: receives servo commands, steps the physics, publishes feedback and "
+                                "status; prints READY plant, and writes its report at exit (--report).",
+                    examples=["redbot-hil plant --listen tcp/127.0.0.1:7447 --connect tcp/127.0.0.1:7448",
+                              "redbot-hil plant --plant fmu:RedBotPlant.fmu --seconds 10 --json"],
+                    func=run_plant)
     add_plant_args(p)
-    p.set_defaults(func=run_plant)
 
 
 def plant_config(args: argparse.Namespace):
@@ -46,8 +52,6 @@ def plant_config(args: argparse.Namespace):
     if args.plant is not None:
         extra.update(PLANTS.overrides(args.plant, "--plant"))
     if args.root is not None:
-        if args.root not in ROOTS:
-            raise UsageError(f"--root {args.root!r}: allowed: {', '.join(ROOTS)}")
         extra["plant.root"] = args.root
     if args.ankles:
         extra["plant.ankles_driven"] = True
@@ -55,14 +59,12 @@ def plant_config(args: argparse.Namespace):
 
 
 def run_plant(args: argparse.Namespace) -> int:
-    from common.lifecycle import check_report_path, run_role
+    from common.lifecycle import run_role
     from common.log import setup
     from plant.process import PlantRole
 
     setup("plant")
     config = plant_config(args)
-    for flag in ("trajectory", "record"):
-        check_report_path(getattr(args, flag), f"--{flag}")
     role = PlantRole(config, seconds=args.seconds, trajectory=args.trajectory, record=args.record)
     return run_role(role, args.report, json_out=args.json)
 

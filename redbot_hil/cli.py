@@ -2,14 +2,15 @@
 
 Each package contributes its subcommands through a `register(subparsers)` function in its own
 `cli` module, so this file only lists them. A subcommand's handler returns the exit code; bad
-arguments exit with code 2 and one line on stderr (argparse's convention, kept everywhere).
+input exits with code 2 and one line on stderr, any other error with code 1 and one line
+(REDBOT_HIL_DEBUG=1 adds the traceback): common.roleargs.guard.
 """
 from __future__ import annotations
 
 import argparse
 import importlib
 
-from common.roleargs import run_parsed
+from common import roleargs
 
 # Modules that add subcommands; each exposes register(subparsers).
 SUBCOMMAND_MODULES = (
@@ -25,12 +26,10 @@ SUBCOMMAND_MODULES = (
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="redbot-hil", description="Spiking-CPG biped hardware-in-the-loop co-simulation.")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name in SUBCOMMAND_MODULES:
-        importlib.import_module(name).register(sub)
-    return parser
+    return roleargs.build_parser([importlib.import_module(name).register for name in SUBCOMMAND_MODULES])
 
 
 def main(argv: list[str] | None = None) -> int:
-    return run_parsed(build_parser().parse_args(argv), "redbot-hil")
+    """The exit code (argparse's own exits too, so that main() can be called in-process)."""
+    args = roleargs.parse(build_parser(), argv)
+    return args if isinstance(args, int) else roleargs.run_parsed(args, "redbot-hil")

@@ -152,7 +152,7 @@ def test_realtime_commands_status_and_timing_on_the_bus_then_sigterm_exits_0(pro
     assert 0 <= rep["wakeups_late_1ms"] <= min(w["count"], rep["missed_ticks"])   # a late wake-up is a missed tick
 
 
-@pytest.mark.parametrize("content, what", [(None, "cannot read"), ("{not json", "not valid JSON"),
+@pytest.mark.parametrize("content, what", [(None, "no such file"), ("{not json", "not valid JSON"),
                                            ('{"format": "other"}', "format")])
 def test_bad_params_file_is_one_line_and_exit_2(tmp_path, content, what):
     path = tmp_path / "params.json"
@@ -225,9 +225,18 @@ def test_gait_set_from_the_cli_is_rejected_or_swapped_and_reported(procs):
     c = start_controller(pc, [], "-o", "controller.tick_hz=1000")
     procs.append(c)
     base = [PY, "-m", "redbot_hil", "set", "--phase", "45", "--listen", ep(ps), "--connect", ep(pc), "--json"]
-    bad = subprocess.run(base + ["--freq", "4.0", "--request-id", "7", "--wait", "20"], capture_output=True,
-                         text=True, cwd=ROOT, timeout=60)
-    assert bad.returncode == 1 and json.loads(bad.stdout)["answers"] == ["rejected"], bad.stderr
+    # set itself refuses what the network cannot reach (the network's range, not the frame's) ...
+    refused = subprocess.run(base + ["--freq", "4.0"], capture_output=True, text=True, cwd=ROOT, timeout=60)
+    assert refused.returncode == 2 and "argument --freq: '4.0': allowed: 0.5..3.5 Hz" in refused.stderr
+    # ... and the controller refuses it from any other sender: GAIT_SET through the function behind `set`
+    from controller.runtime.reconfigurator import request_gait
+
+    tr = ZenohTransport(1, listen=[ep(ps)], connect=[ep(pc)], subscribe=("gait/set",))
+    try:
+        matched, answers = request_gait(tr, 1, 4.0, 45.0, 7, wait_s=20)
+    finally:
+        tr.close()
+    assert matched and [a.state.name.lower() for a in answers] == ["rejected"]
     good = subprocess.run(base + ["--freq", "2.0", "--request-id", "8", "--wait", "120"], capture_output=True,
                           text=True, cwd=ROOT, timeout=180)
     assert good.returncode == 0, good.stdout + good.stderr

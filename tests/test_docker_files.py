@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from common.roleargs import paths_elsewhere
 from redbot_hil.cli import build_parser
 
 pytestmark = pytest.mark.integration   # real processes or FMU builds: `pytest -m "not integration"` skips them
@@ -41,9 +42,9 @@ def _dockerfile() -> list[tuple[str, str]]:
 
 
 def _parses(argv: list[str]) -> None:
-    """The CLI accepts argv (flags and choices included) without running it."""
+    """The CLI accepts argv (flags and choices included) without running it (paths are the container's)."""
     err = io.StringIO()
-    with contextlib.redirect_stderr(err):
+    with contextlib.redirect_stderr(err), paths_elsewhere():
         try:
             build_parser().parse_args(argv)
         except SystemExit:

@@ -55,7 +55,7 @@ def test_user_profile_csv_and_mse_fields(tmp_path, capsys):
     (["--freq", "4.0", "--phase", "45"], "0.5..3.5 Hz"),
     (["--freq", "0.2", "--phase", "45"], "0.5..3.5 Hz"),
     (["--freq", "1.0", "--phase", "-10"], "1..175 deg"),
-    (["--freq", "1.0", "--phase", "45", "--profile", "/nonexistent/gait.csv"], "cannot read"),
+    (["--freq", "1.0", "--phase", "45", "--profile", "/nonexistent/gait.csv"], "no such file"),
     (["--freq", "1.0", "--phase", "45", "--topology", "nonesuch"], "unknown topology"),
     (["--freq", "1.0", "--phase", "45", "--topology", "lewis12"], "cannot be staged"),
     (["--freq", "1.0", "--phase", "45", "--dt-ms", "5"], "0.05..1 ms"),

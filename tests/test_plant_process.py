@@ -295,7 +295,8 @@ def test_redbot_hil_plant_subcommand_is_the_same_role() -> None:
     exe = Path(sys.executable).with_name("redbot-hil")
     r = subprocess.run([str(exe), "plant", "--root", "sideways"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
-    assert r.stderr.strip().splitlines() == ["redbot-hil plant: error: --root 'sideways': allowed: boom, planar"]
+    assert r.stderr.strip().splitlines() == ["redbot-hil plant: error: argument --root: invalid choice: 'sideways' "
+                                             "(choose from 'boom', 'planar') (see redbot-hil plant --help)"]
 
 
 def test_watchdog_state_machine_on_plant_time() -> None:

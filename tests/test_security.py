@@ -147,7 +147,8 @@ def test_certs_command_writes_a_profile_and_rejects_a_bad_robot_id(tmp_path):
     assert (tmp_path / "c" / "controller-2.toml").is_file() and "redbot-hil router --config" in ok.stdout
     bad = subprocess.run([sys.executable, "-m", "redbot_hil", "certs", "--out", str(tmp_path / "d"), "--robot-id", "16"],
                          capture_output=True, text=True, timeout=60)
-    assert bad.returncode == 2 and bad.stderr.strip().count("\n") == 0 and "robot id 16" in bad.stderr
+    assert bad.returncode == 2 and bad.stderr.strip().count("\n") == 0
+    assert "--robot-id: '16': allowed: an integer 1..15" in bad.stderr
 
 
 def test_host_announcements_pass_the_acl(secured):

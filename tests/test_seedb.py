@@ -102,7 +102,7 @@ def test_cli_json(capsys):
 @pytest.mark.parametrize("argv, words", [
     (["--osc", "w=3.6"], ["saddle", "does not oscillate"]),
     (["--osc", "w=1.0"], ["stable focus", "dies out"]),
-    (["--osc", "gamma=1"], ["--osc", "KEY one of"]),
+    (["--osc", "gamma=1"], ["--osc", "unknown key 'gamma'", "tau_s"]),
     (["--gait", "hhmin_m=0.95", "--gait", "hhmax_m=0.97", "--grid", "3", "--refine", "0"], ["knee", "t = "]),
     (["--epochs", "0"], ["epochs"]),
     (["--seed", "-1"], ["seed"]),

@@ -11,32 +11,41 @@ from common.errors import UsageError
 from controller.matsuoka.choices import CMAC_INPUTS, CONVENTIONS
 
 OSC_KEYS = ("tau_s", "tau_prime_s", "beta", "w", "u0", "output")
+UNFILTERED_NOTE = ("the CA-CMAC angles without the harmonic filter: the CMAC output is piecewise constant, so "
+                   "differentiating it twice gives accelerations of tens of m/s^2 and a ZMP metres outside the "
+                   "foot; a figure of the method, not of the gait (--harmonics N keeps N harmonics, default 10)")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the `seedb` subcommand."""
-    p = sub.add_parser("seedb", help="seed B: sine-output Matsuoka ring, CA-CMAC and the seven-link biped ZMP",
-                       description="Oscillator analysis, six-CPG ring, Huang gait plan with xed/xsd grid search, "
-                                   "six CA-CMACs (301 train / 301 test ring samples), and the ZMP of the planned "
-                                   "and the CMAC-rebuilt gait.")
-    p.add_argument("--json", action="store_true", help="print one JSON object with every figure on stdout")
-    p.add_argument("--plot", metavar="DIR", help="write the Fig. 2/4/8/9/10/11 PNGs into DIR")
-    p.add_argument("--seed", type=int, default=0, help="ring start-state noise and limit-cycle start (default 0)")
-    p.add_argument("--epochs", type=int, default=30, help="CMAC training epochs, 1..10000 (default 30)")
-    p.add_argument("--grid", type=int, default=25, metavar="N", help="xed/xsd grid N x N, 2..200 (default 25)")
-    p.add_argument("--refine", type=int, default=9, metavar="N",
-                   help="refinement grid N x N around the coarse optimum, 0 = none (default 9)")
+    from common.roleargs import KeyValue, Number, OutputDir, add_command
+
+    p = add_command(sub, "seedb", help="seed B: sine-output Matsuoka ring, CA-CMAC and the seven-link biped ZMP",
+                    description="Oscillator analysis, six-CPG ring, Huang gait plan with xed/xsd grid search, "
+                                "six CA-CMACs (301 train / 301 test ring samples), and the ZMP of the planned "
+                                "and the CMAC-rebuilt gait.",
+                    examples=["redbot-hil seedb", "redbot-hil seedb --json --plot out/",
+                              "redbot-hil seedb --osc w=2.5 --gait ds_m=0.3"], func=run_seedb)
+    p.add_argument("--json", action="store_true", help="print one JSON line with every figure on stdout")
+    p.add_argument("--plot", metavar="DIR", type=OutputDir(), help="write the Fig. 2/4/8/9/10/11 PNGs into DIR")
+    p.add_argument("--seed", type=Number(0, 2**32 - 1, integer=True), default=0, metavar="N",
+                   help="ring start-state noise and limit-cycle start, 0..4294967295 (default 0)")
+    p.add_argument("--epochs", type=Number(1, 10000, integer=True), default=30, metavar="N",
+                   help="CMAC training epochs, 1..10000 (default 30)")
+    p.add_argument("--grid", type=Number(2, 200, integer=True), default=25, metavar="N",
+                   help="xed/xsd grid N x N, 2..200 (default 25)")
+    p.add_argument("--refine", type=Number(0, 200, integer=True), default=9, metavar="N",
+                   help="refinement grid N x N around the coarse optimum, 0..200, 0 = none (default 9)")
     p.add_argument("--convention", choices=CONVENTIONS, default="guarded", help="support-region convention (B5)")
     p.add_argument("--inertia", action="store_true", help="include the link inertia term in the ZMP")
     p.add_argument("--cmac-input", choices=tuple(CMAC_INPUTS), default="state",
                    help="CMAC input: 'state' (u_f - u_e and its rate, default) or 'output' (y and dy/dt, the seed's)")
-    p.add_argument("--harmonics", type=int, default=10,
+    p.add_argument("--harmonics", type=Number(0, integer=True), default=10, metavar="N",
                    help="harmonics of the CMAC angles kept before the learned-gait ZMP, 0 = unfiltered (default 10)")
-    p.add_argument("--osc", action="append", default=[], metavar="KEY=VALUE",
+    p.add_argument("--osc", action="append", default=[], metavar="KEY=VALUE", type=KeyValue(OSC_KEYS),
                    help=f"oscillator parameter override, repeatable; KEY in {', '.join(OSC_KEYS)}")
-    p.add_argument("--gait", action="append", default=[], metavar="KEY=VALUE",
+    p.add_argument("--gait", action="append", default=[], metavar="KEY=VALUE", type=KeyValue(),
                    help="gait parameter override (controller.matsuoka.gaitplan.GaitParams field, e.g. ds_m=0.3), repeatable")
-    p.set_defaults(func=run_seedb)
 
 
 def _pairs(items: list[str], allowed: tuple[str, ...], flag: str) -> dict:
@@ -95,10 +104,11 @@ def run_seedb(args: argparse.Namespace) -> int:
     except (SeedBError, InfeasiblePlan) as e:
         raise UsageError(str(e)) from None
     summary = result.summary()
+    summary["notes"] = {"zmp_margin_learned_unfiltered_m": UNFILTERED_NOTE}
     if args.plot:
         summary["plots"] = [str(p) for p in write_plots(result, Path(args.plot))]
     if args.json:
-        print(json.dumps(summary, indent=1))
+        print(json.dumps(summary))
     else:
         _print_table(summary)
     return 0
@@ -138,10 +148,13 @@ def _print_table(s: dict) -> None:
                                                          f"(raw worst {s['zmp_raw_worst_planned_m'] * 100:.2f} cm)"),
         ("CA-CMAC test RMSE", ", ".join(f"{k} {v:.2f}" for k, v in s["cmac_test_rmse_deg"].items()) + " deg"),
         ("epochs to 1 deg (CA-CMAC / CMAC)", f"{s['cacmac_epochs_to_1deg']} / {s['cmac_epochs_to_1deg']}"),
-        (f"learned ZMP margin ({s['zmp_convention']})", f"{s['zmp_margin_learned_m'] * 100:.2f} cm"),
+        (f"learned ZMP margin ({s['zmp_convention']})", f"{s['zmp_margin_learned_m'] * 100:.2f} cm "
+                                                         f"({s['learned_harmonics']} harmonics kept)"),
+        ("learned ZMP margin, unfiltered", f"{s['zmp_margin_learned_unfiltered_m']:.1f} m (see below)"),
     ]
     width = max(len(k) for k, _ in rows)
     for k, v in rows:
         print(f"{k:<{width}}  {v}")
+    print(f"unfiltered: {UNFILTERED_NOTE}")
     for p in s.get("plots", []):
         print(f"wrote {p}")
