@@ -118,11 +118,16 @@ class _LogFile:
 
     kind = "output_file"
 
-    def __call__(self, text: str) -> str:
+    @property
+    def suffixes(self) -> tuple[str, ...]:
         from bus.recording import WRITE_FORMATS
+
+        return WRITE_FORMATS
+
+    def __call__(self, text: str) -> str:
         from common.roleargs import OutputFile
 
-        return OutputFile(WRITE_FORMATS)(text)
+        return OutputFile(self.suffixes)(text)
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -10,9 +10,15 @@
         .stop(role) -> exit code             SIGTERM, SIGKILL after the grace period
         .close()                             stop all (plant, controller, then supervisor), never leaves one
         .report() -> dict                    the supervisor's report (after it stopped) + every role's own report
-    run(opts) -> dict                        the whole thing: start, run S seconds, stop, report
+    run(opts, stop=event) -> dict            the whole thing: start, run S seconds, stop, report; `stop` set
+                                             (Ctrl-C, SIGTERM) ends it early with the partial report and
+                                             report["interrupted"] = {"after_s", "during"}
+    endpoints(plan), settings(plan)          where the roles listen; what the run ran (the report's "run")
 
 Every role reads one config file (workdir/run.toml) and writes its report to workdir/<role>.json.
+While the roles run, the same config goes to the run file (RUN_DIR/.redbot-run.toml, common.roleargs.RUN_FILE)
+with a first line naming run's pid: bus tools started there (set, dump, record, ...) load it as their config
+and so connect to the three roles; it is removed at the end (a tool ignores a run file whose run has ended).
 Topology (Zenoh): the config's transport.zenoh.peers gives each role its own free port
 tcp/127.0.0.1:P_role, which it listens on, and the other two, which it connects to (peer mode,
 multicast scouting off: common/config.py defaults). Start order supervisor ->
@@ -20,7 +26,8 @@ plant -> controller, each after the previous one's READY, so the supervisor sees
 first command. Stop order plant -> controller -> supervisor: the plant goes first so that
 stopping the controller does not trip its watchdog; the supervisor last, so it saw everything.
 
-Every child gets PR_SET_PDEATHSIG (SIGTERM) so that even a kill -9 of `run` ends the roles.
+Every child gets PR_SET_PDEATHSIG (SIGTERM) so that even a kill -9 of `run` ends the roles, and its own
+process group, so that a terminal's Ctrl-C reaches `run` alone, which then stops the roles in order.
 """
 from __future__ import annotations
 
@@ -43,6 +50,7 @@ from common.clock import NS_PER_S, now_ns
 from common.config import Config, load_config, parse_override, write_config
 from common.errors import UsageError
 from common.ports import free_ports, port_free
+from common.roleargs import RUN_FILE, live_run_file, run_file_header
 
 ROLES = ("supervisor", "plant", "controller")
 MODES = ("realtime", "lockstep")
@@ -54,6 +62,9 @@ LOCKSTEP_MARGIN_S = 120.0    # a lock-step controller ends by itself after S s o
 class RoleError(RuntimeError):
     """A role died or did not become ready; the message carries its stderr tail."""
 
+
+class Interrupted(Exception):
+    """The run's stop event was set (Ctrl-C, SIGTERM) while the roles started or ran."""
 
 
 
@@ -76,6 +87,7 @@ class RunOptions:
     extra: dict[str, list[str]] = field(default_factory=dict)   # additional flags per role
     cpg: str | None = None                # ifa | matsuoka (default: config controller.cpg); matsuoka: plant --ankles
     trajectory: str | None = None         # keep the plant's per-command qpos/qvel dump (.npz) here
+    run_dir: str | None = None            # write the run file there while the roles run (None: no run file)
 
 
 @dataclass
@@ -87,6 +99,7 @@ class Plan:
     config_path: Path
     trajectory_path: Path | None
     gl: str | None = None                 # offscreen GL backend for --video
+    run_file: Path | None = None          # RUN_DIR/.redbot-run.toml, written once every role is READY
 
     def cleanup(self) -> None:
         """Remove the work directory (the config, stderr logs, the reports, the trajectory)."""
@@ -100,6 +113,7 @@ class Plan:
         o = self.opts
         argv = [sys.executable, "-m", role, "--config", str(self.config_path), "--report", str(self.report_path(role))]
         if role == "supervisor":
+            argv += ["--json"]   # not its table: run prints the report
             argv += ["--plot", o.plot] if o.plot else []
             argv += ["--baseline"] if o.baseline else []
         elif role == "plant":
@@ -207,6 +221,7 @@ def prepare(opts: RunOptions) -> Plan:
         raise UsageError(f"ready timeout {opts.ready_timeout_s!r}: must be > 0")
     cfg = compose(opts)
     gl = _check_outputs(opts)
+    run_file = _check_run_dir(opts.run_dir)
     ports = _check_ports(opts.ports) if opts.ports is not None else free_ports(3)
     ports_by_role = dict(zip(ROLES, ports))
     if cfg.transport.kind == "zenoh":
@@ -221,7 +236,59 @@ def prepare(opts: RunOptions) -> Plan:
         trajectory = workdir / "trajectory.npz"
     config_path = workdir / "run.toml"
     write_config(cfg, config_path)
-    return Plan(opts, cfg, ports_by_role, workdir, config_path, trajectory, gl)
+    return Plan(opts, cfg, ports_by_role, workdir, config_path, trajectory, gl, run_file)
+
+
+def _check_run_dir(run_dir: str | None) -> Path | None:
+    """The run file to write; refused while another run that uses the same directory runs."""
+    if run_dir is None:
+        return None
+    other = live_run_file(run_dir)
+    if other is not None:
+        raise UsageError(f"--run-dir {run_dir!r}: another `redbot-hil run` is running there ({other}); "
+                         f"stop it or give another --run-dir")
+    try:
+        Path(run_dir).mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise UsageError(f"--run-dir {run_dir!r}: cannot create the directory ({e.strerror})") from None
+    return Path(run_dir) / RUN_FILE
+
+
+def endpoints(plan: Plan) -> dict[str, str]:
+    """Where each role listens (Zenoh), or the CAN channel they share."""
+    t = plan.config.transport
+    if t.kind == "zenoh":
+        return dict(t.zenoh.peers)
+    if t.kind == "can":
+        return {"can": f"{t.can.channel} ({t.can.interface})"}
+    return {t.kind: "(see the config)"}
+
+
+def _gait(cfg: Config) -> str:
+    """The gait in words: the parameter file's target (ifa) or the seed B model (matsuoka)."""
+    if cfg.controller.cpg != "ifa":
+        return f"{cfg.controller.cpg} CPG (controller.cpgs)"
+    from controller.spiking.params import bundled_params_path
+
+    path = cfg.controller.params or bundled_params_path()
+    try:
+        target = json.loads(Path(path).read_text()).get("target") or {}
+    except (OSError, ValueError):
+        target = {}
+    words = [f"{target['frequency_hz']:g} Hz" if "frequency_hz" in target else None,
+             f"knee lag {target['phase_deg']:g} deg" if "phase_deg" in target else None,
+             f"{target['profile']} joint profile" if target.get("profile") else None]
+    return ", ".join(w for w in words if w) or "as its parameter file says"
+
+
+def settings(plan: Plan) -> dict:
+    """What the run ran: the report's "run" section (print_table shows it under the verdict)."""
+    cfg, o = plan.config, plan.opts
+    return {"seconds": o.seconds, "mode": cfg.mode, "transport": cfg.transport.kind, "endpoints": endpoints(plan),
+            "plant": o.plant or cfg.plant.kind, "root": cfg.plant.root, "cpg": cfg.controller.cpg,
+            "params": cfg.controller.params, "gait": _gait(cfg), "robot_id": cfg.robot_id,
+            "tick_hz": cfg.controller.tick_hz, "command_hz": cfg.controller.command_hz,
+            "run_file": None if plan.run_file is None else os.path.join(o.run_dir, RUN_FILE)}
 
 
 def _die_with_parent() -> None:
@@ -229,6 +296,7 @@ def _die_with_parent() -> None:
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)   # PR_SET_PDEATHSIG
     except OSError:
         pass
+    os.setpgrp()   # a terminal's Ctrl-C goes to `run`, which stops the roles in order
 
 
 class RoleProcess:
@@ -264,9 +332,11 @@ class RoleProcess:
             return ""
         return " | ".join(ln for ln in text.strip().splitlines()[-n:])
 
-    def wait_ready(self, timeout_s: float) -> int:
+    def wait_ready(self, timeout_s: float, stop: threading.Event | None = None) -> int:
         deadline = time.monotonic() + timeout_s
         while not self.ready.wait(0.05):
+            if stop is not None and stop.is_set():
+                raise Interrupted(self.role)
             code = self.proc.poll()
             if code is not None:
                 self._reader.join(1.0)
@@ -319,19 +389,28 @@ class Loop:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def start(self, role: str, timeout_s: float | None = None) -> int:
-        """Start one role (again, after a kill) and wait for READY; returns the READY arrival on common.clock."""
+    def start(self, role: str, timeout_s: float | None = None, stop: threading.Event | None = None) -> int:
+        """Start one role (again, after a kill) and wait for READY; returns the READY arrival on common.clock.
+        Raises Interrupted when `stop` is set meanwhile."""
         old = self.procs.get(role)
         if old is not None and old.alive():
             raise RuntimeError(f"{role} is already running (pid {old.pid})")
         p = RoleProcess(role, self.plan.command(role), self.plan.workdir, len(self.history))
         self.procs[role] = p
         self.history.append(p)
-        return p.wait_ready(self.plan.opts.ready_timeout_s if timeout_s is None else timeout_s)
+        return p.wait_ready(self.plan.opts.ready_timeout_s if timeout_s is None else timeout_s, stop)
 
-    def start_all(self) -> None:
+    def start_all(self, stop: threading.Event | None = None, progress=None) -> None:
         for role in ROLES:
-            self.start(role)
+            if progress is not None:
+                progress("start", role=role)
+            self.start(role, stop=stop)
+
+    def check_alive(self, roles=ROLES) -> None:
+        for role in roles:
+            p = self.procs.get(role)
+            if p is not None and not p.alive():
+                raise RoleError(f"{role} died during the run (exit code {p.proc.returncode}): {p.stderr_tail()}")
 
     def kill(self, role: str, sig: int = signal.SIGKILL) -> None:
         p = self.procs[role]
@@ -391,31 +470,90 @@ class Loop:
         return rep
 
 
-def run(opts: RunOptions, plan: Plan | None = None, progress=None) -> dict:
-    """Start the roles, run opts.seconds (real time: wall clock; lock step: plant time), stop, report."""
-    plan = plan or prepare(opts)
-    with Loop(plan) as loop:
-        loop.start_all()
-        started = now_ns()
-        if plan.config.mode == "lockstep":
-            if loop.wait_exit("controller", opts.seconds + LOCKSTEP_MARGIN_S) is None:
+def _write_run_file(plan: Plan) -> None:
+    if plan.run_file is not None:
+        plan.run_file.write_text(run_file_header(os.getpid()) + plan.config_path.read_text())
+
+
+def _remove_run_file(plan: Plan) -> None:
+    if plan.run_file is not None:
+        try:
+            if plan.run_file.read_text().startswith(run_file_header(os.getpid())):
+                plan.run_file.unlink()
+        except OSError:
+            pass
+
+
+def _run_roles(loop: Loop, opts: RunOptions, stop: threading.Event, progress, announce) -> int:
+    """Start the roles, write the run file, announce, run the asked length; returns when the roles started."""
+    plan = loop.plan
+    loop.start_all(stop, progress)
+    _write_run_file(plan)
+    if announce is not None:
+        announce(plan)
+    started = now_ns()
+    if plan.config.mode == "lockstep":
+        limit = opts.seconds + LOCKSTEP_MARGIN_S
+        while loop.wait_exit("controller", 0.2) is None:
+            elapsed = (now_ns() - started) / NS_PER_S
+            if stop.is_set():
+                raise Interrupted(started)
+            if elapsed > limit:
                 raise RoleError(f"lock-step controller did not finish {opts.seconds:g} s of plant time "
-                                f"within {opts.seconds + LOCKSTEP_MARGIN_S:g} s of wall time")
-            loop.exit_codes["controller"].append(loop.procs["controller"].proc.returncode)
-        else:
-            end = started + int(opts.seconds * NS_PER_S)
-            while (t := now_ns()) < end:
-                for role, p in loop.procs.items():
-                    if not p.alive():
-                        raise RoleError(f"{role} died during the run (exit code {p.proc.returncode}): "
-                                        f"{p.stderr_tail()}")
-                time.sleep(min(0.2, (end - t) / NS_PER_S))
-        loop.close()
-        rep = loop.report()
-    rep["run"] = {"seconds": opts.seconds, "mode": plan.config.mode, "transport": plan.config.transport.kind,
-                  "plant": opts.plant or plan.config.plant.kind, "root": plan.config.plant.root,
-                  "cpg": plan.config.controller.cpg}
-    if opts.video and plan.trajectory_path is not None:
+                                f"within {limit:g} s of wall time")
+            loop.check_alive(("supervisor", "plant"))
+            if progress is not None:
+                progress("running", elapsed_s=elapsed)
+        loop.exit_codes["controller"].append(loop.procs["controller"].proc.returncode)
+    else:
+        end = started + int(opts.seconds * NS_PER_S)
+        while (t := now_ns()) < end:
+            loop.check_alive()
+            if progress is not None:
+                progress("running", elapsed_s=(t - started) / NS_PER_S, total_s=opts.seconds)
+            if stop.wait(min(0.2, (end - t) / NS_PER_S)):
+                raise Interrupted(started)
+    return started
+
+
+def run(opts: RunOptions, plan: Plan | None = None, progress=None, stop: threading.Event | None = None,
+        announce=None) -> dict:
+    """Start the roles, run opts.seconds (real time: wall clock; lock step: plant time), stop, report.
+    `progress(stage, role=, elapsed_s=, total_s=)`: called with "start", "running", "stopping" (a display);
+    `announce(plan)`: called once every role is READY and the run file is written.
+    `stop` set meanwhile: the roles are stopped and the partial report has "interrupted"."""
+    from supervisor.report import fell_at_s
+
+    plan = plan or prepare(opts)
+    stop = stop or threading.Event()
+    t0, started, interrupted = now_ns(), None, False
+    try:
+        with Loop(plan) as loop:
+            try:
+                started = _run_roles(loop, opts, stop, progress, announce)
+            except Interrupted as e:
+                interrupted = True
+                started = e.args[0] if e.args and isinstance(e.args[0], int) else None
+            stopped = now_ns()
+            _remove_run_file(plan)
+            if progress is not None:
+                progress("stopping")
+            loop.close()
+            try:
+                rep = loop.report()
+            except RoleError:
+                if not interrupted:
+                    raise
+                rep = {}
+    finally:
+        _remove_run_file(plan)
+    if interrupted:
+        rep["interrupted"] = {"after_s": (stopped - (started or t0)) / NS_PER_S,
+                              "during": "start-up" if started is None else "the run"}
+    rep["run"] = settings(plan)
+    rep["endpoints"] = endpoints(plan)
+    rep["fell_at_s"] = fell_at_s(rep)
+    if opts.video and plan.trajectory_path is not None and not interrupted:
         from plant.video import render_gif
 
         rep["video"] = render_gif(plan.config, plan.trajectory_path, opts.video, backend=plan.gl)

@@ -12,9 +12,12 @@ from pathlib import Path
 
 import pytest
 
+from common.roleargs import RUN_FILE
+
 pytestmark = pytest.mark.integration   # real processes or FMU builds: `pytest -m "not integration"` skips them
 
 RUN = [sys.executable, "-m", "redbot_hil", "run"]
+REDBOT_HIL = str(Path(sys.executable).with_name("redbot-hil"))   # the console script README's commands use
 REQUIRED_KEYS = ("distance_m", "fell", "duration_s", "ticks", "missed_ticks", "tick_lateness_us", "latency_us",
                  "loop_latency_us", "command_jitter_us", "frames_sent", "frames_received", "frames_lost",
                  "watchdog_events", "deadline_misses", "late_commands", "streams", "latency_clock")
@@ -46,13 +49,14 @@ def gone(pid: int) -> bool:
 
 
 @pytest.fixture
-def run_proc():
-    """Start `redbot-hil run ...` and end it (and any role it left) by PID in teardown."""
+def run_proc(tmp_path):
+    """Start `redbot-hil run ...` in a scratch directory (its run file goes there) and end it (and any role it
+    left) by PID in teardown."""
     started: list[subprocess.Popen] = []
     roles: set[int] = set()
 
     def start(*args: str) -> subprocess.Popen:
-        p = subprocess.Popen([*RUN, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        p = subprocess.Popen([*RUN, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
         started.append(p)
         return p
 
@@ -172,7 +176,7 @@ def test_a_role_that_refuses_its_input_gives_exit_code_2(run_proc):
 
 
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
-def test_interrupting_run_ends_every_role(run_proc, sig, code):
+def test_interrupting_run_ends_every_role_and_prints_the_partial_report(run_proc, sig, code, tmp_path):
     p = run_proc("--seconds", "120", "--json")
     deadline = time.monotonic() + 120
     kids: list[int] = []
@@ -183,11 +187,54 @@ def test_interrupting_run_ends_every_role(run_proc, sig, code):
         time.sleep(0.2)
     assert len(kids) >= 3, "the roles never started"
     run_proc.roles.update(kids)
+    _wait_for(tmp_path / RUN_FILE, p)          # every role READY
     time.sleep(1.0)
     p.send_signal(sig)
-    p.communicate(timeout=60)
-    assert p.returncode == code
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == code, err
     assert all(gone(k) for k in kids)
+    r = json.loads(out)                          # one JSON line: the partial report
+    assert r["interrupted"]["signal"] == signal.Signals(sig).name and r["interrupted"]["during"] == "the run"
+    assert 0.5 < r["interrupted"]["after_s"] < 60 and r["frames_received"] > 0 and r["distance_m"] is not None
+    assert not (tmp_path / RUN_FILE).exists()
+
+
+def _wait_for(path: Path, p: subprocess.Popen, timeout_s: float = 120) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not path.exists():
+        assert p.poll() is None, p.communicate()
+        assert time.monotonic() < deadline, "the roles never became ready"
+        time.sleep(0.2)
+
+
+def test_readme_set_reaches_a_run_in_the_same_directory_and_ctrl_c_prints_the_partial_report(run_proc, tmp_path):
+    from common.config import load_config
+
+    p = run_proc("--seconds", "120")
+    _wait_for(tmp_path / RUN_FILE, p)
+    peers = load_config(tmp_path / RUN_FILE).transport.zenoh.peers   # the run file is a config file
+    assert set(peers) == {"supervisor", "plant", "controller"}
+    tool = dict(capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    # README's command, exactly as written
+    r = subprocess.run([REDBOT_HIL, "set", "--freq", "2.0", "--phase", "45", "--wait", "10"], **tool)
+    assert r.returncode == 0 and "answers: accepted, swapped" in r.stdout, (r.stdout, r.stderr)
+    r = subprocess.run([REDBOT_HIL, "dump", "--count", "5"], **tool)
+    assert r.returncode == 0 and len(r.stdout.splitlines()) == 5, r.stderr
+    r = subprocess.run([REDBOT_HIL, "record", str(tmp_path / "r.log"), "--count", "5"], **tool)
+    assert r.returncode == 0 and (tmp_path / "r.log").stat().st_size > 0, r.stderr
+    # a second run in the same directory would take the run file: refused
+    r = subprocess.run([REDBOT_HIL, "run", "--seconds", "1"], **tool)
+    assert r.returncode == 2 and "another `redbot-hil run` is running there" in r.stderr, r.stderr
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err
+    assert out.splitlines()[0].startswith("interrupted after ") and "(SIGINT): partial report" in out.splitlines()[0]
+    assert out.splitlines()[1].startswith("walked ")
+    assert f"roles ready: supervisor {peers['supervisor']}, plant {peers['plant']}" in err
+    assert not (tmp_path / RUN_FILE).exists()
+    # the run has ended: set says where it looked and fails
+    r = subprocess.run([REDBOT_HIL, "set", "--freq", "2.0", "--phase", "45"], **tool)
+    assert r.returncode == 1 and "no controller of robot 1 subscribed" in r.stderr, r.stderr
 
 
 def test_plain_run_prints_a_table_writes_plots_and_a_video(run_proc, tmp_path):
@@ -198,6 +245,10 @@ def test_plain_run_prints_a_table_writes_plots_and_a_video(run_proc, tmp_path):
     p = run_proc("--seconds", "2", "--plot", str(tmp_path / "plots"), *video)
     out, err = p.communicate(timeout=180)
     assert p.returncode == 0, err
+    lines = out.splitlines()
+    assert lines[0].startswith("walked ") and "did not fall" in lines[0], out      # the verdict first
+    assert lines[1].startswith("gait      1.5 Hz, knee lag 45 deg") and lines[2].startswith("mode      realtime")
+    assert f"wrote {tmp_path / 'plots' / 'latency_histogram.png'}" in lines
     assert "tick lateness p99" in out and "frames sent / received / lost" in out
     assert "controller wake-up lateness p50 / p99 / max" in out and "caught up without sleeping" in out
     for name in ("latency_histogram.png", "tick_lateness.png"):
