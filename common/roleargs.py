@@ -228,12 +228,14 @@ class InputDir(_Type):
 
 
 class OutputFile(_Type):
-    """A file to write: its directory exists, it is not a directory, and (if `suffixes`) it has one of them."""
+    """A file to write: its directory exists (with create_parent: can be created, and is), it is not a
+    directory, and (if `suffixes`) it has one of them."""
 
     kind = "output_file"
 
-    def __init__(self, suffixes: tuple[str, ...] = ()):
+    def __init__(self, suffixes: tuple[str, ...] = (), create_parent: bool = False):
         self.suffixes = suffixes
+        self.create_parent = create_parent
 
     def __call__(self, text: str) -> str:
         p = Path(text)
@@ -244,6 +246,12 @@ class OutputFile(_Type):
         if p.is_dir():
             self.fail(text, "is a directory; expected a file name")
         parent = p.absolute().parent
+        if not parent.is_dir() and self.create_parent:
+            _creatable(str(parent), "directory for it")
+            try:
+                parent.mkdir(parents=True, exist_ok=True)
+            except OSError as e:
+                self.fail(text, f"cannot create its directory ({e.strerror})")
         if not parent.is_dir():
             self.fail(text, f"directory {str(parent)!r} does not exist")
         if not os.access(p if p.exists() else parent, os.W_OK):

@@ -75,8 +75,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--topology", default="redbot", metavar="NAME|FILE.json",
                    type=NameOrFile("JSON network topology", (".json",)),
                    help="network description: a bundled name (redbot, lewis12) or a JSON file (default redbot)")
-    p.add_argument("--out", default="evolved_params.json", metavar="FILE", type=OutputFile(),
-                   help="parameter file to write (default ./evolved_params.json; --json names it as params_file)")
+    p.add_argument("--out", default="evolved_params.json", metavar="FILE", type=OutputFile(create_parent=True),
+                   help="parameter file to write, its directory created (default ./evolved_params.json; "
+                        "--json names it as params_file)")
     p.add_argument("--dt-ms", type=Number(0.05, 1.0, unit="ms"), default=1.0, metavar="MS",
                    help="integration step the network is evolved (and later run) at, 0.05..1 ms (default 1)")
     p.add_argument("--period-term", action="store_true",

@@ -113,7 +113,8 @@ def bad_values(a: argparse.Action, d: Path) -> list[str]:
         return [str(d / "a_file"), str(d / "missing_dir")]
     if kind == "output_file":
         suffixes = t.suffixes
-        return [str(d / "a_dir"), str(d / "missing_dir" / f"x{(suffixes or ('.out',))[0]}")] + \
+        unwritable = d / ("a_file" if getattr(t, "create_parent", False) else "missing_dir")   # no such directory
+        return [str(d / "a_dir"), str(unwritable / f"x{(suffixes or ('.out',))[0]}")] + \
             ([str(d / "x.wrong")] if suffixes else [])
     if kind == "endpoint":
         return ["tcp/999.1.1.1:7447", "tcp/127.0.0.1:99999", "tcp/127.0.0.1:0", "tcp/bad host!:7447", "7447",

@@ -23,6 +23,7 @@ def test_json_result_and_parameter_file(tmp_path, capsys):
     rc, out, err = run(["evolve", "--freq", "2.0", "--phase", "60", "--seed", "1", "--out", str(out_file), "--json"],
                        capsys)
     assert rc == 0, err
+    assert len(out.splitlines()) == 1          # --json: one line
     d = json.loads(out)
     assert [s["name"] for s in d["stages"]] == ["frequency", "gait"]
     for s in d["stages"]:

@@ -88,6 +88,7 @@ def test_cli_builds_one_version_and_reports_checks_as_json(tmp_path) -> None:
     proc = subprocess.run([sys.executable, "-m", "redbot_hil", "fmu", "build", "--fmi", "3", "--out", str(tmp_path), "--json"],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
+    assert len(proc.stdout.splitlines()) == 1          # --json: one line
     report = json.loads(proc.stdout)
     plants = [f for f in report["fmus"] if f["name"] == "RedBotPlant"]
     assert report["ok"] and len(plants) == 1 and plants[0]["fmi_version"] == 3

@@ -88,8 +88,10 @@ def test_plots_written(result, tmp_path):
 @pytest.mark.integration
 def test_cli_json(capsys):
     rc = main(["seedb", "--json", "--grid", "3", "--refine", "3", "--epochs", "8"])
-    out = json.loads(capsys.readouterr().out)
-    assert rc == 0
+    text = capsys.readouterr().out
+    assert rc == 0 and len(text.splitlines()) == 1                   # --json: one line, as everywhere
+    out = json.loads(text)
+    assert "metres outside" in out["notes"]["zmp_margin_learned_unfiltered_m"]
     for k in JSON_KEYS:
         assert k in out, k
     assert set(out["cmac_test_rmse_deg"]) == set(JOINTS)
