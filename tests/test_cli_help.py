@@ -51,10 +51,15 @@ def test_every_subcommand_has_a_description_examples_and_one_metavar_style(path)
     assert "--set" not in text, "the -o alias is --override"
 
 
-def test_version_is_the_package_version_everywhere(capsys):
+def test_version_is_the_package_version(capsys):
     want = f"redbot-hil {version('redbot-hil')}"
     assert main(["--version"]) == 0 and capsys.readouterr().out.strip() == want
     assert main(["run", "--version"]) == 0 and capsys.readouterr().out.strip() == want
+
+
+@pytest.mark.integration
+def test_python_m_role_version_is_the_same():
+    want = f"redbot-hil {version('redbot-hil')}"
     for mod in ("plant", "supervisor", "controller", "bus"):
         r = subprocess.run([sys.executable, "-m", mod, "--version"], capture_output=True, text=True, timeout=60)
         assert r.returncode == 0 and r.stdout.strip() == want, (mod, r.stderr)

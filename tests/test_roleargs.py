@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import argparse
+import time
+from pathlib import Path
 
 import pytest
 
@@ -68,6 +70,8 @@ def test_a_tool_reads_the_run_file_of_a_live_run_and_ignores_a_stale_one(tmp_pat
     monkeypatch.chdir(tmp_path)
     fake_run = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)", "redbot-hil", "run"])
     try:
+        while b"redbot" not in Path(f"/proc/{fake_run.pid}/cmdline").read_bytes():   # exec'd yet?
+            time.sleep(0.01)
         _run_file(tmp_path, fake_run.pid)
         args = _tool_args([])
         cfg = config_from_args(args)
