@@ -259,28 +259,30 @@ class OutputFile(_Type):
         return text
 
 
-class Endpoint(_Type):
+class _ConfigRule(_Type):
+    """A value checked by the config model's own rule (`rule(text)` raises ValueError saying what is wrong)."""
+
+    rule = staticmethod(str)
+
+    def __call__(self, text: str) -> str:
+        try:
+            return self.rule(text)
+        except ValueError as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+
+
+class Endpoint(_ConfigRule):
     """A Zenoh endpoint PROTO/HOST:PORT (common.config.check_endpoint, the same rule as the config's)."""
 
     kind = "endpoint"
-
-    def __call__(self, text: str) -> str:
-        try:
-            return check_endpoint(text)
-        except ValueError as e:
-            raise argparse.ArgumentTypeError(str(e)) from None
+    rule = staticmethod(check_endpoint)
 
 
-class Host(_Type):
+class Host(_ConfigRule):
     """An IPv4 or IPv6 address or a host name (common.config.check_host)."""
 
     kind = "host"
-
-    def __call__(self, text: str) -> str:
-        try:
-            return check_host(text)
-        except ValueError as e:
-            raise argparse.ArgumentTypeError(str(e)) from None
+    rule = staticmethod(check_host)
 
 
 class KeyValue(_Type):
