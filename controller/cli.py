@@ -36,6 +36,15 @@ class ParamsFile(TextFile):
         return text
 
 
+def check_params_key(cfg) -> None:
+    """The config's controller.params (from a config file or -o) checked as --params is: UsageError naming the key."""
+    if cfg.controller.params is not None and cfg.controller.cpg == "ifa":
+        try:
+            ParamsFile()(cfg.controller.params)
+        except argparse.ArgumentTypeError as e:
+            raise UsageError(f"config key 'controller.params' = {e}") from None
+
+
 class GaitTarget(Number):
     """argparse type of --freq / --phase: a number the network reaches (controller.spiking.stages.check_targets)."""
 
@@ -252,6 +261,7 @@ def run_controller(args: argparse.Namespace) -> int:
     if args.params is not None:
         extra["controller.params"] = args.params
     cfg = config_from_args(args, extra)
+    check_params_key(cfg)
     role = ControllerRole(cfg, seconds=args.seconds, spin_us=SPIN_US_DEFAULT if args.spin_us is None else args.spin_us,
                           record=args.record, blend_s=args.blend_s, reconfig=not args.no_reconfig,
                           sched_fifo=args.sched_fifo)

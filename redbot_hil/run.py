@@ -143,6 +143,7 @@ def compose(opts: RunOptions) -> Config:
     """The one config every role of the run reads: the file and -o overrides, then run's own flags, then
     what the chosen CPG needs (controller.cpgs entry `implies`); each part's preflight has passed."""
     from bus.transports import TRANSPORTS
+    from controller.cli import check_params_key
     from controller.cpgs import CPGS
     from plant.plants import PLANTS
 
@@ -170,6 +171,7 @@ def compose(opts: RunOptions) -> Config:
     implied = dict(CPGS.entry(cfg.controller.cpg).implies)
     if implied:
         cfg = load_config(opts.config, {**overrides, **implied})
+    check_params_key(cfg)
     TRANSPORTS.preflight(cfg.transport.kind, cfg)
     PLANTS.preflight(cfg.plant.kind, cfg)
     CPGS.preflight(cfg.controller.cpg, cfg)

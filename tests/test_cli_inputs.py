@@ -194,6 +194,8 @@ def nan_params(tmp_path) -> Path:
     (["controller", "-o", 'transport.zenoh.connect=["tcp/999.1.1.1:1"]'], ["transport.zenoh.connect", "999.1.1.1"]),
     (["supervisor", "-o", 'transport.zenoh.listen=["tcp/127.0.0.1:70000"]'], ["transport.zenoh.listen", "70000"]),
     (["dump", "-o", "robot_id=99"], ["robot_id", "99"]),
+    (["controller", "-o", "controller.params=missing.json"], ["controller.params", "no such file"]),
+    (["run", "-o", "controller.params=binary.bin"], ["controller.params", "not UTF-8"]),
     (["plant", "--plant", "bullet"], ["--plant", "bullet", "mujoco"]),
     (["run", "--plant", "gazebo"], ["--plant", "gazebo"]),
     (["run", "--plant", "fmu:/nonexistent/robot.fmu"], ["fmu", "does not exist"]),
