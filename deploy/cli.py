@@ -52,8 +52,10 @@ def run_certs(args: argparse.Namespace) -> int:
     try:
         prof = write_security_profile(args.out, robot_ids=args.robot_id or [1], router_hosts=args.router_host or ["127.0.0.1"],
                                       port=args.port, days=args.days, refer_dir=args.refer_dir)
-    except (ValueError, OSError) as e:
+    except ValueError as e:
         raise UsageError(str(e)) from None
+    except OSError as e:
+        raise UsageError(f"--out {args.out!r}: cannot write {e.filename or args.out!r} ({e.strerror or e})") from None
     print(f"wrote CA, router and {len(prof.roles)} role certificates to {prof.out_dir}")
     print(f"router:  redbot-hil router --config {prof.router_toml}")
     for name, path in prof.roles.items():
@@ -69,6 +71,9 @@ def run_health(args: argparse.Namespace) -> int:
     from deploy.router import wait_status
 
     cfg = config_from_args(args)
+    z = cfg.transport.zenoh
+    if z.mode == "client" and not (z.connect or z.peers):
+        raise UsageError("--zenoh-mode client: needs --connect ENDPOINT (the router to ask)")
     try:
         ok = wait_status(cfg, args.role, args.timeout)
     except TransportError as e:

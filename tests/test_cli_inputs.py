@@ -206,6 +206,7 @@ def nan_params(tmp_path) -> Path:
     (["set", "--freq", "2", "--phase", "45", "--run-dir", "."], ["--run-dir", ".redbot-run.toml"]),
     (["dump", "--run-dir", "."], ["--run-dir"]),
     (["health", "--role", "plant", "--run-dir", "."], ["--run-dir"]),
+    (["health", "--role", "plant", "--zenoh-mode", "client"], ["--zenoh-mode client", "--connect"]),
 ])
 def test_values_a_handler_judges_are_one_line_and_exit_2(argv, needles, files, capsys, keep_signals):
     _check(argv, capsys, *needles)
