@@ -56,6 +56,7 @@ ROLES = ("supervisor", "plant", "controller")
 MODES = ("realtime", "lockstep")
 READY_TIMEOUT_S = 60.0       # start-up includes MuJoCo and numba imports on a loaded 2-core host
 STOP_GRACE_S = 5.0           # SIGTERM -> SIGKILL (roles promise to stop within 1 s)
+REPORT_GRACE_S = 15.0        # ... the supervisor longer: its report is the run's result (a loaded host is slow)
 LOCKSTEP_MARGIN_S = 120.0    # a lock-step controller ends by itself after S s of plant time; wait this long
 
 
@@ -443,7 +444,7 @@ class Loop:
         """Stop every role, plant first, supervisor last; never leaves a process behind."""
         for role in ("plant", "controller", "supervisor"):
             try:
-                self.stop(role)
+                self.stop(role, REPORT_GRACE_S if role == "supervisor" else STOP_GRACE_S)
             except Exception:                       # keep going: the others must be ended too
                 p = self.procs.get(role)
                 if p is not None:
