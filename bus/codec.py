@@ -535,6 +535,20 @@ _DECODERS = {
 _DECODERS = {int(k): v for k, v in _DECODERS.items()}
 
 
+_SEQ_BITS = {int(f): 26 for f in (Function.SERVO_CMD_0, Function.SERVO_CMD_1, Function.SERVO_CMD_2,
+                                   Function.FEEDBACK_0, Function.FEEDBACK_1, Function.FEEDBACK_2)}
+_SEQ_BITS[int(Function.BODY_STATE)] = 50
+
+
+def seq_of(raw: RawFrame) -> int | None:
+    """The command seq a servo command, feedback or body-state frame carries (None for other frames or a
+    frame too short to carry it), without decoding the rest."""
+    shift = _SEQ_BITS.get(raw.can_id >> 4)
+    if shift is None or len(raw.data) != 8:
+        return None
+    return (int.from_bytes(raw.data, "little") >> shift) & (SEQ_MOD - 1)
+
+
 def decode(raw: RawFrame, limits: Limits | None = None, robot_id: int | None = None) -> Frame:
     """Typed frame of raw bytes; raises a FrameError subclass (see the module docstring) when invalid.
 

@@ -50,6 +50,18 @@ TOPIC = {
 }
 
 
+OTHER_TOPIC = "other"  # identifiers whose function code this version does not know
+
+
+def topic_of(can_id: int) -> str:
+    """The topic a frame travels on, from its identifier's function code."""
+    function, _ = split_id(can_id)
+    try:
+        return TOPIC.get(Function(function), OTHER_TOPIC)
+    except ValueError:
+        return OTHER_TOPIC
+
+
 def make_id(function: Function | int, robot_id: int) -> int:
     if not 1 <= robot_id <= MAX_ROBOT_ID:
         raise ValueError(f"robot_id {robot_id} must be in 1..{MAX_ROBOT_ID}")

@@ -37,6 +37,7 @@ class BusRole(Role):
             self.transport = open_transport(self.config, self.name, record_to=self.recorder, **kw)
         except (TransportError, ValueError) as e:
             raise UsageError(f"--transport {self.config.transport.kind}: {str(e).splitlines()[0]}") from None
+        self.transport.inject(self.config.faults, self.config.controller.command_period_s)
         self.clock_token = self.transport.announce_clock(self.name)
         self.setup()
 

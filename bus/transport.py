@@ -21,14 +21,13 @@ from abc import ABC, abstractmethod
 from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Any, Iterable, Protocol
 
-from bus.ids import MAX_ROBOT_ID, TOPIC, Function, split_id
+from bus.ids import MAX_ROBOT_ID, OTHER_TOPIC, TOPIC, Function
 from bus.raw import MAX_DLC, MAX_STD_ID, RawFrame
 from common.clock import now_ns
 
 if TYPE_CHECKING:
-    from common.config import Config
+    from common.config import Config, FaultsConfig
 
-OTHER_TOPIC = "other"  # identifiers whose function code bus.ids does not know
 ALL_TOPICS: tuple[str, ...] = tuple(dict.fromkeys(TOPIC.values())) + (OTHER_TOPIC,)
 
 # Default subscriptions per role (a role may pass subscribe= explicitly). Unknown roles get all.
@@ -79,15 +78,6 @@ def check_frame(frame: RawFrame) -> None:
         raise ValueError(f"frame 0x{frame.can_id:03X} has {len(frame.data)} data bytes: at most {MAX_DLC}")
 
 
-def topic_of(can_id: int) -> str:
-    """The topic a frame travels on, from its identifier's function code."""
-    function, _ = split_id(can_id)
-    try:
-        return TOPIC.get(Function(function), OTHER_TOPIC)
-    except ValueError:
-        return OTHER_TOPIC
-
-
 def functions_of(topics: Iterable[str]) -> list[Function]:
     """Known function codes whose frames travel on any of `topics`."""
     wanted = set(topics)
@@ -120,6 +110,8 @@ class Transport(ABC):
         self.recorder = record_to
         self._closed = False
         self._close_lock = threading.Lock()
+        self._faults: list = []          # bus.faults.FaultInjector per path with faults (inject())
+        self._delay = None               # bus.faults.DelayLine of the delayed frames
 
     # -- public interface -------------------------------------------------------------------
     def send(self, frame: RawFrame) -> None:
@@ -128,10 +120,40 @@ class Transport(ABC):
         if self._closed:
             raise TransportClosed(f"{self.kind} transport is closed")
         check_frame(frame)
+        for injector in self._faults:
+            if injector.applies(frame):
+                delay_ns = injector.decide(frame)
+                if delay_ns is None:
+                    return                      # lost on the way
+                if delay_ns:
+                    self._delay.put(frame, delay_ns)
+                    return
+                break
+        self._send_now(frame)
+
+    def _send_now(self, frame: RawFrame) -> None:
         self._send(frame)
         self.counters.sent += 1
         if self.recorder is not None:
             self.recorder.write(RawFrame(frame.can_id, frame.data, frame.timestamp_ns or now_ns()), is_rx=False)
+
+    def inject(self, faults: "FaultsConfig", command_period_s: float) -> None:
+        """Apply the config's faults (bus.faults) to what this transport sends from now on."""
+        from bus.faults import PATHS, DelayLine, FaultInjector
+
+        self._faults = [FaultInjector(p, getattr(faults, p), faults.seed, command_period_s)
+                        for p in PATHS if getattr(faults, p).active]
+        if self._faults and self._delay is None:
+            self._delay = DelayLine(self._send_now)
+
+    def faults_report(self) -> dict | None:
+        """What the injected faults did, per path (None when none were injected)."""
+        if not self._faults:
+            return None
+        out = {inj.path: inj.counters.as_dict() for inj in self._faults}
+        if self._delay is not None:
+            out["unsent_at_close"] = self._delay.unsent
+        return out
 
     def recv(self, timeout_s: float | None = None) -> RawFrame | None:
         """Next frame (timestamp_ns = arrival, common.clock.now_ns), or None after `timeout_s`
@@ -167,6 +189,8 @@ class Transport(ABC):
             if self._closed:
                 return
             self._closed = True
+        if self._delay is not None:
+            self._delay.close()
         self._close()
 
     @property

@@ -83,6 +83,11 @@ class ControllerConfig(_Model):
     # Which CPG drives the joints: a name of controller.cpgs.CPGS ("ifa" = seed A's spiking network, params
     # file, four servos; "matsuoka" = seed B's Matsuoka ring + CA-CMACs, which drives the ankles too).
     cpg: str = Field("ifa", min_length=1)
+    # Feedback older than this (loop time since it arrived) is not given to the CPG: it runs open loop until
+    # fresh feedback comes (counted as a fallback); the plant's watchdog still guards the servos.
+    feedback_timeout_s: float = Field(0.1, gt=0.0, le=10.0)
+    # Lock step: resend a command whose feedback has not come in this long (wall clock).
+    lockstep_resend_s: float = Field(1.0, gt=0.0, le=60.0)
 
     @model_validator(mode="after")
     def _command_divides_tick(self) -> "ControllerConfig":
@@ -118,16 +123,60 @@ class PlantConfig(_Model):
     fmu_path: str | None = None                 # kind "fmu": the FMU file
     root: Literal["boom", "planar"] = "boom"
     ankles_driven: bool = False                 # seven-link model: the ankles have servos too (six servos)
+    # The world (plant.disturbances): pushes on the torso as (time_s, impulse N s, + forward), the ground's
+    # slope (uphill along +x) and its sliding friction.
+    pushes: tuple[tuple[float, float], ...] = ()
+    slope_deg: float = Field(0.0, ge=-10.0, le=10.0)
+    friction: float = Field(1.0, ge=0.05, le=5.0)
     physics_dt_s: float = Field(0.001, gt=0.0, le=0.01)
     pwm_hz: float = Field(robot.DEFAULT_PWM_HZ, ge=robot.PWM_HZ_MIN, le=robot.PWM_HZ_MAX)
     watchdog_periods: int = Field(3, ge=1, le=1000)
     safe_state: Literal["limp", "hold"] = "limp"
+
+    @field_validator("pushes")
+    @classmethod
+    def _pushes(cls, v: tuple[tuple[float, float], ...]) -> tuple[tuple[float, float], ...]:
+        for t, j in v:
+            if not (math.isfinite(t) and t >= 0 and math.isfinite(j) and j != 0 and abs(j) <= 100):
+                raise ValueError(f"push ({t}, {j}): (time_s >= 0, impulse N s with 0 < |impulse| <= 100)")
+        return v
 
 
 class SupervisorConfig(_Model):
     fall_height_m: float = Field(0.08, gt=0.0, le=2.0)   # torso below this height = fallen
     report: str | None = None                            # JSON report path
     baseline: bool = False                               # run cyclictest in the same window
+
+
+class PathFaults(_Model):
+    """Faults on one path of the loop (bus.faults): each frame lost with probability `loss`, every frame
+    delayed by delay_ms plus a uniform 0..jitter_ms, and every frame lost inside a burst (start_s, length_s)
+    of loop time (the frame's command seq times the command period)."""
+
+    loss: float = Field(0.0, ge=0.0, le=1.0)
+    delay_ms: float = Field(0.0, ge=0.0, le=10_000.0)
+    jitter_ms: float = Field(0.0, ge=0.0, le=10_000.0)
+    bursts: tuple[tuple[float, float], ...] = ()
+
+    @field_validator("bursts")
+    @classmethod
+    def _bursts(cls, v: tuple[tuple[float, float], ...]) -> tuple[tuple[float, float], ...]:
+        for start, length in v:
+            if not (math.isfinite(start) and start >= 0 and math.isfinite(length) and length > 0):
+                raise ValueError(f"burst ({start}, {length}): start must be >= 0 s and length > 0 s")
+        return v
+
+    @property
+    def active(self) -> bool:
+        return bool(self.loss or self.delay_ms or self.jitter_ms or self.bursts)
+
+
+class FaultsConfig(_Model):
+    """Faults injected by the role that sends on each path, seeded, so a lock-step run stays deterministic."""
+
+    cmd: PathFaults = PathFaults()     # servo commands: the controller's sends
+    fb: PathFaults = PathFaults()      # feedback and body state: the plant's sends
+    seed: int = Field(0, ge=0)
 
 
 class Config(_Model):
@@ -141,6 +190,7 @@ class Config(_Model):
     controller: ControllerConfig = ControllerConfig()
     plant: PlantConfig = PlantConfig()
     supervisor: SupervisorConfig = SupervisorConfig()
+    faults: FaultsConfig = FaultsConfig()
     servos: tuple[ServoCalibration, ...] = Field(default_factory=_default_servos, min_length=1,
                                              max_length=len(robot.SERVOS))
 

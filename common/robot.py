@@ -4,7 +4,7 @@ pitch, servo calibrations and the one pulse <-> angle conversion every role uses
     SERVOS                          the six servo slots in codec order; FIVE_LINK_SERVOS (ankles locked) = the
                                     first four, SEVEN_LINK_SERVOS (ankles driven) = all six; servos_for(ankles)
     JOINT_RANGE_DEG, joint_range_deg(servo)   mechanical range per joint kind (hip, knee, ankle)
-    BOOM_PITCH_DEG                  torso pitch the boom holds
+    BOOM_PITCH_DEG                  torso pitch the boom holds; THIGH_M, SHANK_M the leg's segment lengths
     PULSE_MIN_US..PULSE_MAX_US      the pulse-width envelope any calibration may use; DEFAULT_* the default calibration
     PWM_HZ_MIN..PWM_HZ_MAX          PWM frame rates a servo takes (analogue 50 Hz, digital up to 333 Hz)
     ServoCalibration                one servo's calibration (the config's `servos` entries)
@@ -39,6 +39,9 @@ JOINT_RANGE_DEG: dict[str, tuple[float, float]] = {"hip": (-80.0, 80.0), "knee":
 
 BOOM_PITCH_DEG = 15.0
 """Torso pitch the boom holds, + forward (redbot.xml custom numeric boom_pitch_rad)."""
+
+THIGH_M, SHANK_M = 0.085, 0.085
+"""Hip to knee and knee to ankle (redbot.xml capsules), for the controller's leg kinematics."""
 
 PULSE_MIN_US, PULSE_MAX_US = 500.0, 2500.0
 US_PER_DEG_MAX = 50.0

@@ -3,7 +3,8 @@
     CPGS                         name -> factory `build(config) -> Cpg`, its preflight, what it implies
     Cpg                          the angle source, its joint -> servo map, the servos it drives, and the
                                  network parameters when the network can be re-evolved live (GAIT_SET)
-    AngleSource                  what the tick loop steps: `joint_names`, `step() -> joint angles (rad)`
+    AngleSource                  what the tick loop steps: `joint_names`, `step(sensors) -> joint angles (rad)`
+    Sensors                      the feedback a source gets each tick (None: open loop)
 
 Adding a CPG is one module with a `build(config) -> Cpg` function, plus one `CPGS.register` line here.
 The model packages (controller.spiking, controller.matsuoka) implement their factories without the
@@ -29,11 +30,32 @@ class ServoMap:
     offset_deg: float = 0.0
 
 
+@dataclass(frozen=True)
+class Sensors:
+    """What the plant last reported, as a CPG source sees it on a tick (controller.runtime.sensing)."""
+
+    servo_names: tuple[str, ...]
+    joint_angles_rad: tuple[float, ...]   # measured, in servo_names order
+    contact_left: bool
+    contact_right: bool
+    torso_pitch_rad: float                # + = leaning forward
+    torso_pitch_rate_rad_s: float         # from the last two body states
+    torso_height_m: float
+    x_m: float                            # forward position of the hip axis from the start
+    speed_m_s: float                      # forward speed, from the last two body states
+    age_s: float                          # loop time since it arrived (ticks x tick period)
+    seq: int                              # the command it answers
+
+    def joint(self, name: str) -> float:
+        return self.joint_angles_rad[self.servo_names.index(name)]
+
+
 class AngleSource(Protocol):
     joint_names: list[str]
 
-    def step(self) -> np.ndarray:
-        """Advance one controller tick; the joint angles (rad, joint_names order) at its end."""
+    def step(self, sensors: Sensors | None = None) -> np.ndarray:
+        """Advance one controller tick, given the latest feedback (None: open loop, no fresh feedback);
+        the joint angles (rad, joint_names order) at its end."""
         ...
 
 
@@ -44,6 +66,8 @@ class Cpg:
     servos: tuple                         # the common.robot.ServoCalibration of every servo commanded
     params: Any = None                    # controller.spiking.params.NetworkParams: live re-configuration possible
     period_s: float | None = None         # walking period of the network (phase matching of a live swap)
+    reflexes: Any = None                  # controller.feedback.Reflexes on the source's angles (None: none)
+    startup: Any = None                   # controller.feedback.Startup ramp from standing (None: none)
     report: Callable[[], dict] = field(default=lambda: {})
 
 

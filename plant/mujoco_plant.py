@@ -16,6 +16,7 @@ import numpy as np
 from common.config import Config
 from common.robot import FOOT_GEOMS, ServoCalibration, with_defaults
 from plant.base import Plant, PlantState, steps_for
+from plant.disturbances import Disturbances
 from plant.model import MODEL_PATH, Root, Variant, load_model
 from plant.servo import LIMP, ServoArray, ServoParams
 
@@ -40,10 +41,13 @@ class MujocoPlant(Plant):
         calibrations: Sequence[ServoCalibration] = (),
         servo_params: ServoParams = ServoParams(),
         model_path: Path = MODEL_PATH,
+        disturbances: Disturbances = Disturbances(),
     ):
         self.variant = Variant(root=root, ankles_driven=ankles_driven, physics_dt_s=physics_dt_s)
         self.physics_dt_s = physics_dt_s
         self.model = m = load_model(self.variant, model_path)
+        self.disturbances = disturbances
+        m.opt.gravity[:] = disturbances.gravity()
         self.data = mujoco.MjData(m)
         model_servos = self.variant.servo_joints
         unknown = [c.name for c in calibrations if c.name not in model_servos]
@@ -60,6 +64,8 @@ class MujocoPlant(Plant):
         self._torso = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "torso")
         self._hip_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "hip")
         self._floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+        m.geom_friction[self._floor, 0] = disturbances.friction
+        self.pushes_applied: list[tuple[float, float]] = []   # (time_s, impulse N s) as applied
         self._feet = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in FOOT_GEOMS]
         self.reset()
 
@@ -73,6 +79,7 @@ class MujocoPlant(Plant):
             calibrations=config.servos,
             servo_params=servo_params_from_config(config),
             model_path=model_path,
+            disturbances=Disturbances.from_config(config),
         )
 
     @property
@@ -84,6 +91,7 @@ class MujocoPlant(Plant):
         mujoco.mj_forward(self.model, self.data)
         self._steps = 0
         self._x0_m = float(self.data.site_xpos[self._hip_site, 0])
+        self.pushes_applied = []
         self.servos.reset(self.data.qpos[self._qadr])
         self.data.ctrl[self._act] = self.servos.setpoint_rad
         self._set_power(self.servos.status != LIMP)
@@ -98,13 +106,24 @@ class MujocoPlant(Plant):
     def advance(self, dt_s: float) -> PlantState:
         n = steps_for(dt_s, self.physics_dt_s)
         m, d, servos, pdt = self.model, self.data, self.servos, self.physics_dt_s
+        pushes = self.disturbances.pushes
         for _ in range(n):
-            setpoint, powered = servos.step(pdt, self._steps * pdt, d.qpos[self._qadr])
+            t = self._steps * pdt
+            setpoint, powered = servos.step(pdt, t, d.qpos[self._qadr])
             d.ctrl[self._act] = setpoint
             self._set_power(powered)
+            if pushes:
+                self._push(t)
             mujoco.mj_step(m, d)
             self._steps += 1
         return self.state()
+
+    def _push(self, t_s: float) -> None:
+        f = self.disturbances.force_n(t_s)
+        if f and not self.data.xfrc_applied[self._torso, 0]:
+            self.pushes_applied.extend((p.time_s, p.impulse_ns) for p in self.disturbances.pushes
+                                       if abs(p.time_s - t_s) < self.physics_dt_s / 2)
+        self.data.xfrc_applied[self._torso, 0] = f
 
     def force_safe(self, limp: bool = False) -> None:
         self.servos.force_safe(limp)

@@ -388,6 +388,7 @@ class PlantRole(BusRole):
                "loop_steps_per_s": round(self.counters.steps / loop_s, 1) if loop_s > 0 else 0.0,
                "estop": self.estop, "watchdog_events": self.watchdog.events, "rejected": self.decoder.rejected,
                "rejected_by_kind": {k: v for k, v in self.decoder.counters.items() if k != "ok" and v},
-               "assembler": {k: v for k, v in self.assembler.counters.items() if v}}
+               "assembler": {k: v for k, v in self.assembler.counters.items() if v},
+               "faults": self.transport.faults_report() if self.transport is not None else None}
         out.update(asdict(self.counters))
         return out

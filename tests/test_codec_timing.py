@@ -18,9 +18,9 @@ from bus.frames import (
     lateness_us_wire,
     unwrap,
 )
-from bus.ids import TOPIC, Function, make_id
+from bus.ids import TOPIC, Function, make_id, topic_of
 from bus.raw import RawFrame
-from bus.transport import ALL_TOPICS, ROLE_TOPICS, functions_of, topic_of
+from bus.transport import ALL_TOPICS, ROLE_TOPICS, functions_of
 from bus.transports.zenoh import frame_key
 
 DB = cantools.database.load_string(codec.dbc_text(1), database_format="dbc")

@@ -33,7 +33,7 @@ class ScriptedSource:
         self.rows = [np.asarray(r, dtype=float) for r in rows]
         self.k = 0
 
-    def step(self):
+    def step(self, sensors=None):
         r = self.rows[min(self.k, len(self.rows) - 1)]
         self.k += 1
         return r

@@ -36,9 +36,9 @@ from typing import Iterable
 
 import zenoh
 
-from bus.ids import Function, key_expr, split_id
+from bus.ids import Function, key_expr, split_id, topic_of
 from bus.raw import RawFrame, from_wire, to_wire
-from bus.transport import ALL_TOPICS, FrameSink, Transport, TransportError, check_robot_id, check_topics, topic_of
+from bus.transport import ALL_TOPICS, FrameSink, Transport, TransportError, check_robot_id, check_topics
 from common import lifecycle
 from common.clock import now_ns
 

@@ -117,7 +117,7 @@ class MatsuokaSource:
     def t_s(self) -> float:
         return self.ticks * self.dt_s
 
-    def step(self) -> np.ndarray:
+    def step(self, sensors=None) -> np.ndarray:
         """Advance the ring one tick; the six CMAC joint angles (rad, JOINTS order) at the new time."""
         rp = self.model.ring
         self.x = mk.network_rk4(rp.osc, self.x, self._a, self.dt_s / self._sub, self._sub,

@@ -93,13 +93,13 @@ class BlendedSource:
         self._offer = (stepper, period_s, tag)
         self._offered_tick = self.ticks
 
-    def step(self) -> np.ndarray:
+    def step(self, sensors=None) -> np.ndarray:
         self.ticks += 1
-        old = self.current.step()
+        old = self.current.step(sensors)
         mark = self._mark.update(old)
         if self._next is not None:
             new_st, period_s, tag = self._next
-            new = new_st.step()
+            new = new_st.step(sensors)
             self._k += 1
             w = 0.5 - 0.5 * math.cos(math.pi * self._k / self._n)
             out = (1.0 - w) * old + w * new

@@ -37,6 +37,7 @@ import numpy as np
 from bus.codec import Decoder, encode, encode_command
 from bus.frames import (
     SEQ_MOD,
+    BodyStateFrame,
     ControllerStatusFrame,
     Feedback,
     FeedbackAssembler,
@@ -52,6 +53,7 @@ from bus.raw import RawFrame
 from common.clock import now_ns
 from common.robot import Calibrations, ServoCalibration
 from controller.cpgs import AngleSource
+from controller.runtime.sensing import SensorTracker
 
 STATUS_HZ = 10.0
 MISSED_MAX = 4095
@@ -118,7 +120,7 @@ class ControllerCore:
     def __init__(self, source: AngleSource, servo_map: dict, servos: Sequence[ServoCalibration], robot_id: int,
                  ticks_per_command: int, send: Callable[[RawFrame], None], tick_period_ns: int,
                  clock_ns: Callable[[], int] = now_ns,
-                 on_gait_set: Callable[[GaitSetFrame], None] | None = None):
+                 on_gait_set: Callable[[GaitSetFrame], None] | None = None, feedback_timeout_s: float = 0.1):
         if ticks_per_command < 1:
             raise ValueError(f"ticks_per_command {ticks_per_command} must be >= 1")
         self.source = source
@@ -140,6 +142,8 @@ class ControllerCore:
         self.decoder = Decoder(robot_id=robot_id)
         self.assembler = FeedbackAssembler(len(servos))
         self.last_feedback: Feedback | None = None
+        self.sensing = SensorTracker(self.mapper.servo_names, tick_period_ns / 1e9,
+                                     ticks_per_command * tick_period_ns / 1e9, feedback_timeout_s)
         self.last_feedback_ns = 0
         self.loop_latency_ns: list[int] = []        # command send -> matching feedback arrival
         self.max_latency_samples = 200_000
@@ -156,8 +160,9 @@ class ControllerCore:
             self.counters.send_errors += 1
 
     def tick(self) -> int | None:
-        """Advance the source one tick; send a command on the last tick of each command period."""
-        angles = self.source.step()
+        """Advance the source one tick (with the latest sensors, or none: open loop); send a command on the
+        last tick of each command period."""
+        angles = self.source.step(self.sensing.tick())
         c = self.counters
         c.ticks += 1
         if c.ticks % self.ticks_per_command:
@@ -167,6 +172,7 @@ class ControllerCore:
         self.last_angles_deg = deg
         self.last_pulses_us = self.mapper.pulses_us(deg)
         self._send_command(first=True)
+        self.sensing.record_age(self.clock_ns())
         c.commands += 1
         return self.seq
 
@@ -231,9 +237,9 @@ class ControllerCore:
         """Step the source n ticks without sending (deadlines lost in a stall): the network stays on
         wall time, so a loaded host does not slow the gait; the command slots in them are skipped."""
         c = self.counters
-        step = self.source.step
+        step, sense = self.source.step, self.sensing.tick
         for _ in range(n):
-            step()
+            step(sense())
             c.ticks += 1
             if c.ticks % self.ticks_per_command == 0:
                 c.commands_skipped += 1
@@ -261,6 +267,8 @@ class ControllerCore:
             fb = self.assembler.add(frame)
             if fb is not None:
                 self._on_feedback(fb)
+        elif isinstance(frame, BodyStateFrame):
+            self.sensing.on_body(frame)
         elif isinstance(frame, GaitSetFrame):
             if frame.state == GaitSetState.REQUEST and self.on_gait_set is not None:
                 self.on_gait_set(frame)
@@ -269,6 +277,7 @@ class ControllerCore:
     def _on_feedback(self, fb: Feedback) -> None:
         self.counters.feedback += 1
         self.last_feedback = fb
+        self.sensing.on_feedback(fb)
         self.last_feedback_ns = fb.rx_ns
         sent = int(self.sent_ns[fb.seq])
         if sent and len(self.loop_latency_ns) < self.max_latency_samples:

@@ -1,7 +1,7 @@
 """The controller's lock-step loop: one command period of ticks, one command, then wait for the plant.
 
 Step ticks_per_command ticks, send command k, wait (wall clock) for the feedback answering k, resending
-k after each LOCKSTEP_TIMEOUT_S without it (counted); no deadlines and no TICK_TIMING. `seconds` is plant
+k after each controller.lockstep_resend_s without it (counted); no deadlines and no TICK_TIMING. `seconds` is plant
 time (commands x command period), so a run is deterministic and as fast as the bus allows.
 """
 from __future__ import annotations
@@ -9,7 +9,6 @@ from __future__ import annotations
 from common.clock import NS_PER_S, now_ns
 from controller.runtime.core import ControllerCore
 
-LOCKSTEP_TIMEOUT_S = 1.0    # resend a command whose feedback has not come in this long
 STATUS_PERIOD_S = 0.1       # STATUS_CONTROLLER at 10 Hz of wall time
 
 
@@ -17,12 +16,13 @@ class LockstepLoop:
     def __init__(self, core: ControllerCore, transport, timing, *, reconf=None, seconds: float | None = None):
         self.core, self.transport, self.reconf = core, transport, reconf
         self.n_commands = None if seconds is None else int(round(seconds * NS_PER_S / timing.command_period_ns))
+        self.resend_ns = int(timing.lockstep_resend_s * NS_PER_S)
 
     def run(self, stop) -> None:
         core, reconf, tr = self.core, self.reconf, self.transport
         status_ns = int(STATUS_PERIOD_S * NS_PER_S)
         next_status = now_ns()
-        timeout_ns = int(LOCKSTEP_TIMEOUT_S * NS_PER_S)
+        timeout_ns = self.resend_ns
         while not stop:
             seq = None
             while seq is None:

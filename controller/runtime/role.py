@@ -37,6 +37,25 @@ def build_cpg(config: Config) -> Cpg:
     return CPGS.load(config.controller.cpg)(config)
 
 
+def assemble_source(cpg: Cpg, tick_s: float, blend_s: float | None = None):
+    """(the angle source the tick loop steps, the BlendedSource of a live swap or None): the CPG's source,
+    cross-faded on a live swap when blend_s is given, then its reflexes and start-up ramp
+    (controller.feedback) when it has them."""
+    source = blended = cpg.source
+    if blend_s is not None:
+        from controller.runtime.blend import BlendedSource
+
+        source = blended = BlendedSource(source, cpg.period_s or 1.0, blend_s)
+    else:
+        blended = None
+    reflexes, startup = cpg.reflexes, cpg.startup
+    if (reflexes is not None and reflexes.active) or (startup is not None and startup.ramp_s > 0):
+        from controller.feedback import FeedbackSource, Reflexes, Startup
+
+        source = FeedbackSource(source, reflexes or Reflexes(), startup or Startup(), tick_s)
+    return source, blended
+
+
 class ControllerRole(BusRole):
     name = "controller"
 
@@ -63,24 +82,23 @@ class ControllerRole(BusRole):
     def start(self) -> None:
         if self.cpg is None:
             self.cpg = build_cpg(self.config)
-        self.source = self.cpg.source
         live = self.want_reconfig and self.cpg.params is not None
-        if live:
-            from controller.runtime.blend import BLEND_S, BlendedSource
+        from controller.runtime.blend import BLEND_S
 
-            self.source = BlendedSource(self.cpg.source, self.cpg.period_s or 1.0,
-                                        BLEND_S if self.blend_s is None else self.blend_s)
+        self.source, blended = assemble_source(self.cpg, self.config.controller.tick_period_s,
+                                               (BLEND_S if self.blend_s is None else self.blend_s) if live else None)
         super().start()
         c = self.config.controller
         try:
             self.core = ControllerCore(self.source, self.cpg.servo_map, self.cpg.servos, self.config.robot_id,
-                                       c.ticks_per_command, self.transport.send, c.tick_period_ns)
+                                       c.ticks_per_command, self.transport.send, c.tick_period_ns,
+                                       feedback_timeout_s=c.feedback_timeout_s)
         except (ValueError, KeyError) as e:   # a joint mapped to a servo the config lacks
             raise UsageError(str(e).splitlines()[0]) from None
         if live:
             from controller.runtime.reconfigurator import Reconfigurator
 
-            self.reconf = Reconfigurator(self.cpg.params, self.source, self.config.robot_id,
+            self.reconf = Reconfigurator(self.cpg.params, blended, self.config.robot_id,
                                          lambda f: self.transport.send(encode(f)), start=False)
             self.reconf.start(cancel=lambda: bool(self.stop))
             self.core.on_gait_set = self.reconf.on_gait_set
@@ -143,7 +161,8 @@ class ControllerRole(BusRole):
             **self.loop_impl.report(),
             "missed_stalls_dropped": core.stalls_dropped,
             "gc": ins.gc_report() if ins is not None else None,
-            "loop_latency_us": summary_us(loop),
+            "loop_latency_us": summary_us(loop), **core.sensing.report(),
+            "faults": self.transport.faults_report(),
             "loop_lost": watch.lost if watch else 0, "loop_resumed": watch.resumed if watch else 0,
             "last_feedback_seq": None if core.last_feedback is None else core.last_feedback.seq,
             "decoder": dict(core.decoder.counters), "assembler": dict(core.assembler.counters),

@@ -754,6 +754,12 @@ class Stepper:
         self.pop = pop
         self.dt_s = float(dt_s)
         self._k = _Kernel(pop, self.dt_s, kmax=2 ** 62, log_capacity=4 * pop.n_neurons)
+        self._a0 = self._k.Q[0, A, :, 0].copy()
+
+    def set_input(self, current) -> None:
+        """An external input current into each neuron (in a's units), held from the next step on until the
+        next call (sensory input: it adds to the neuron's constant drive a)."""
+        self._k.Q[0, A, :, 0] = self._a0 + current
 
     # state views (network 0), for inspection and tests
     v = property(lambda self: self._k.Z[0, V, :, 0])

@@ -50,6 +50,7 @@ class NetworkParams:
     servo_map: dict[str, ServoMap] = field(default_factory=dict)
     stages: list[dict] = field(default_factory=list)
     seed: int | None = None
+    feedback: dict = field(default_factory=dict)   # sensory pathways and reflexes (controller.feedback, .inputs)
 
     @property
     def network(self) -> Network:
@@ -71,6 +72,7 @@ class NetworkParams:
             "servo_map": {j: {"servo": m.servo, "gain": m.gain, "offset_deg": m.offset_deg}
                           for j, m in self.servo_map.items()},
             "stages": self.stages, "seed": self.seed,
+            **({"feedback": self.feedback} if self.feedback else {}),
         }
 
 
@@ -146,11 +148,20 @@ def params_from_dict(d: dict, source: str = "<params>") -> NetworkParams:
     dt_s = _number(d, "dt_s", source, positive=True, default=ifa.DEFAULTS.dt_s)
     if dt_s > 0.01:
         raise ParamsError(f"{source}: field 'dt_s' must be <= 0.01 s, got {dt_s}")
+    feedback = d.get("feedback", {})
+    try:
+        from controller.feedback import feedback_from_dict
+        from controller.spiking.inputs import SensoryInputs
+
+        feedback_from_dict(feedback, f"{source}: feedback")
+        SensoryInputs(feedback.get("inputs"), topology.neurons, dt_s)
+    except ValueError as e:
+        raise ParamsError(str(e) if str(e).startswith(source) else f"{source}: {e}") from None
     return NetworkParams(topology=topology, genes=genes, t_reset_s=_number(d, "t_reset_s", source, positive=True),
                          tau_s=_number(d, "tau_s", source, positive=True, default=ifa.DEFAULTS.tau_s),
                          c=_number(d, "c", source, default=ifa.DEFAULTS.c), dt_s=dt_s, topology_ref=ref,
                          target=d.get("target", {}), achieved=d.get("achieved", {}), servo_map=servo_map,
-                         stages=stages, seed=d.get("seed"))
+                         stages=stages, seed=d.get("seed"), feedback=feedback)
 
 
 def load_params(path: str | Path) -> NetworkParams:

@@ -11,6 +11,7 @@ from pathlib import Path
 from common.config import Config
 from common.errors import UsageError
 from controller.cpgs import Cpg
+from controller.feedback import feedback_from_dict
 from controller.spiking.params import NetworkParams, ParamsError, bundled_params_path, load_params, period_of
 
 
@@ -42,11 +43,17 @@ def preflight(config: Config) -> None:
 
 
 def build(config: Config) -> Cpg:
+    return from_params(load(config), config)
+
+
+def from_params(params: NetworkParams, config: Config) -> Cpg:
+    """The CPG of one network (its file's `feedback` section included) at the config's tick."""
     from controller.spiking.stepper import NetworkStepper
 
-    params = load(config)
     k = substeps(params, config.controller.tick_period_s)
     # the first step loads (or compiles) the numba kernel: done on a throwaway copy, not on a deadline
     NetworkStepper(params, substeps=k).step()
+    reflexes, startup = feedback_from_dict(params.feedback)
     return Cpg(source=NetworkStepper(params, substeps=k), servo_map=params.servo_map, servos=tuple(config.servos),
-               params=params, period_s=period_of(params), report=lambda: {"cpg": "ifa", "substeps": k})
+               params=params, period_s=period_of(params), reflexes=reflexes, startup=startup,
+               report=lambda: {"cpg": "ifa", "substeps": k, "feedback": bool(params.feedback)})

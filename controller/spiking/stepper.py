@@ -12,6 +12,8 @@ import math
 
 import numpy as np
 
+from controller.spiking.inputs import SensoryInputs
+
 
 def lpf_sample(spike_times_s: np.ndarray, sample_times_s: np.ndarray, tau_s: float) -> np.ndarray:
     """Exact filtered rate (Hz) of a spike train at ascending sample times: sum_{t_k <= t} h(t - t_k)."""
@@ -73,6 +75,7 @@ class NetworkStepper:
         self.neuron_names = list(params.topology.neurons)
         self.joint_names = [j.name for j in params.topology.joints]
         self._core = ifa.Stepper(params.population(), self.dt_s)
+        self.inputs = SensoryInputs(getattr(params, "feedback", {}).get("inputs"), self.neuron_names, self.dt_s)
         col = {n: k for k, n in enumerate(self.neuron_names)}
         self._terms = []
         for j in params.topology.joints:
@@ -89,8 +92,11 @@ class NetworkStepper:
         """One step() of this stepper: substeps integration steps."""
         return self.dt_s * self.substeps
 
-    def step(self) -> np.ndarray:
-        """Advance one tick (substeps integration steps); the joint angles (rad, topology joint order) at its end."""
+    def step(self, sensors=None) -> np.ndarray:
+        """Advance one tick (substeps integration steps); the joint angles (rad, topology joint order) at its end.
+        With sensory pathways (params feedback.inputs), the sensors drive their neurons' input currents."""
+        if self.inputs:
+            self._core.set_input(self.inputs.currents(sensors))
         if self.substeps == 1:
             return self._step()
         spikes = []
