@@ -86,6 +86,9 @@ class ControllerConfig(_Model):
     # Feedback older than this (loop time since it arrived) is not given to the CPG: it runs open loop until
     # fresh feedback comes (counted as a fallback); the plant's watchdog still guards the servos.
     feedback_timeout_s: float = Field(0.1, gt=0.0, le=10.0)
+    # Feedback of a CPG that has no parameter file of its own (seed B): reflexes, startup and kimura tables
+    # (controller.feedback, controller.matsuoka.source.KIMURA); an IFA network's own come with its file.
+    feedback: dict = {}
     # Lock step: resend a command whose feedback has not come in this long (wall clock).
     lockstep_resend_s: float = Field(1.0, gt=0.0, le=60.0)
 
@@ -128,6 +131,11 @@ class PlantConfig(_Model):
     pushes: tuple[tuple[float, float], ...] = ()
     slope_deg: float = Field(0.0, ge=-10.0, le=10.0)
     friction: float = Field(1.0, ge=0.05, le=5.0)
+    # A training aid of the free planar root (walk evolution's curriculum): a spring (N m/rad) and damper
+    # (N m s/rad) that pull the torso towards assist_pitch_deg, like a soft boom. 0: none (every HIL run).
+    pitch_assist_nm_per_rad: float = Field(0.0, ge=0.0, le=100.0)
+    pitch_assist_damping: float = Field(0.0, ge=0.0, le=10.0)
+    assist_pitch_deg: float = Field(15.0, ge=-40.0, le=40.0)
     physics_dt_s: float = Field(0.001, gt=0.0, le=0.01)
     pwm_hz: float = Field(robot.DEFAULT_PWM_HZ, ge=robot.PWM_HZ_MIN, le=robot.PWM_HZ_MAX)
     watchdog_periods: int = Field(3, ge=1, le=1000)

@@ -30,9 +30,10 @@ class ServoMap:
     offset_deg: float = 0.0
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Sensors:
-    """What the plant last reported, as a CPG source sees it on a tick (controller.runtime.sensing)."""
+    """What the plant last reported, as a CPG source sees it on a tick (controller.runtime.sensing). One object
+    per feedback, its age updated each tick: read it on the tick, do not keep it."""
 
     servo_names: tuple[str, ...]
     joint_angles_rad: tuple[float, ...]   # measured, in servo_names order

@@ -89,20 +89,24 @@ class Reflexes:
 
 @dataclass(frozen=True)
 class Startup:
-    """From standing (stand_deg per joint kind) into the gait: the CPG's angles blended in over ramp_s."""
+    """From standing into the gait: the CPG first runs preroll_s unseen (past its start-up transient), then
+    its angles are blended in from the standing pose (stand_*_deg per joint kind) over ramp_s."""
 
     ramp_s: float = 0.0
     stand_hip_deg: float = 0.0
     stand_knee_deg: float = 0.0
+    preroll_s: float = 0.0
 
     def __post_init__(self) -> None:
-        for name, low, high in (("ramp_s", 0.0, 10.0), ("stand_hip_deg", -40.0, 40.0), ("stand_knee_deg", 0.0, 60.0)):
+        for name, low, high in (("ramp_s", 0.0, 10.0), ("stand_hip_deg", -40.0, 40.0), ("stand_knee_deg", 0.0, 60.0),
+                                ("preroll_s", 0.0, 10.0)):
             v = getattr(self, name)
             if not (math.isfinite(v) and low <= v <= high):
                 raise ValueError(f"startup {name} = {v!r}: must be in [{low}, {high}]")
 
     def to_dict(self) -> dict:
-        return {"ramp_s": self.ramp_s, "stand_hip_deg": self.stand_hip_deg, "stand_knee_deg": self.stand_knee_deg}
+        return {"ramp_s": self.ramp_s, "stand_hip_deg": self.stand_hip_deg, "stand_knee_deg": self.stand_knee_deg,
+                "preroll_s": self.preroll_s}
 
 
 class FeedbackSource:
@@ -116,6 +120,8 @@ class FeedbackSource:
         self._stand = [startup.stand_hip_deg if k == "hip" else startup.stand_knee_deg if k == "knee" else 0.0
                        for k in kind]
         self.ticks = 0
+        for _ in range(int(round(startup.preroll_s / tick_s))):
+            source.step(None)
 
     def step(self, sensors=None):
         import numpy as np

@@ -30,11 +30,15 @@ class Disturbances:
     pushes: tuple[Push, ...] = ()
     slope_deg: float = 0.0
     friction: float = 1.0
+    assist_nm_per_rad: float = 0.0       # the walk evolution's soft boom on the torso pitch (0: none)
+    assist_damping: float = 0.0
+    assist_pitch_deg: float = 15.0
 
     @classmethod
     def from_config(cls, config) -> "Disturbances":
         p = config.plant
-        return cls(tuple(Push(float(t), float(j)) for t, j in sorted(p.pushes)), float(p.slope_deg), float(p.friction))
+        return cls(tuple(Push(float(t), float(j)) for t, j in sorted(p.pushes)), float(p.slope_deg), float(p.friction),
+                   float(p.pitch_assist_nm_per_rad), float(p.pitch_assist_damping), float(p.assist_pitch_deg))
 
     def gravity(self, g: float = 9.81) -> tuple[float, float, float]:
         a = math.radians(self.slope_deg)

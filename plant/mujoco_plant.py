@@ -65,6 +65,11 @@ class MujocoPlant(Plant):
         self._hip_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "hip")
         self._floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
         m.geom_friction[self._floor, 0] = disturbances.friction
+        pitch = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "root_pitch")
+        if pitch >= 0 and (disturbances.assist_nm_per_rad or disturbances.assist_damping):
+            m.jnt_stiffness[pitch] = disturbances.assist_nm_per_rad
+            m.qpos_spring[m.jnt_qposadr[pitch]] = math.radians(disturbances.assist_pitch_deg)
+            m.dof_damping[m.jnt_dofadr[pitch]] = disturbances.assist_damping
         self.pushes_applied: list[tuple[float, float]] = []   # (time_s, impulse N s) as applied
         self._feet = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in FOOT_GEOMS]
         self.reset()
@@ -111,7 +116,8 @@ class MujocoPlant(Plant):
             t = self._steps * pdt
             setpoint, powered = servos.step(pdt, t, d.qpos[self._qadr])
             d.ctrl[self._act] = setpoint
-            self._set_power(powered)
+            if servos.power_version != self._power_version:
+                self._set_power(powered)
             if pushes:
                 self._push(t)
             mujoco.mj_step(m, d)
@@ -131,6 +137,7 @@ class MujocoPlant(Plant):
     def _set_power(self, powered: np.ndarray) -> None:
         """An unpowered (limp) servo's actuator group is disabled: no torque at all."""
         self.model.opt.disableactuator = 0 if powered.all() else int(self._bit[~powered].sum())
+        self._power_version = self.servos.power_version
 
     def state(self) -> PlantState:
         d = self.data

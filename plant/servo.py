@@ -90,8 +90,12 @@ class ServoArray:
         self.last_pulse_s = np.full(self.n, -np.inf)        # when the last valid pulse took effect
         self.status = np.full(self.n, self._safe_code())
         self._all_active = False                            # cached status summary, recomputed on any change
+        self._settled = False                               # every set-point is at its target (no slew to do)
         self._limp = self.status == LIMP
         self._any_limp = bool(self._limp.any())
+        self._powered = ~self._limp
+        self.power_version = getattr(self, "power_version", 0) + 1   # changes whenever _powered does
+        self._oldest_pulse_s = -np.inf                      # last_pulse_s.min(): all alive while now is near it
         self.accepted = np.zeros(self.n, dtype=np.int64)
         self.rejected = np.zeros(self.n, dtype=np.int64)
         self.timeouts = np.zeros(self.n, dtype=np.int64)    # ACTIVE -> safe-state transitions
@@ -146,23 +150,31 @@ class ServoArray:
             self._latch(self._q_pulse[h], self._q_valid[h], self._q_t[h])
             self._q_head = (h + 1) % k
             self._q_count -= 1
-        alive = (now_s - self.last_pulse_s) <= self.params.timeout_s + _TIME_EPS_S
-        if not (self._all_active and alive.all()):  # some status changes or stays safe (fast path otherwise)
+        limit = self.params.timeout_s + _TIME_EPS_S
+        if not (self._all_active and now_s - self._oldest_pulse_s <= limit):   # some status changes or stays safe
+            alive = (now_s - self.last_pulse_s) <= limit
             self.timeouts += (self.status == ACTIVE) & ~alive
             self.status = np.where(alive, ACTIVE, self._safe_code())
             self.status[self.forced_limp] = LIMP
             self._all_active = bool((self.status == ACTIVE).all())
             self._limp = self.status == LIMP
             self._any_limp = bool(self._limp.any())
-        max_move = self.params.speed_rad_s * dt_s
-        move = self.target_rad - self.setpoint_rad
-        np.minimum(move, max_move, out=move)
-        np.maximum(move, -max_move, out=move)
-        self.setpoint_rad += move
+            powered = ~self._limp
+            if not np.array_equal(powered, self._powered):
+                self._powered = powered
+                self.power_version += 1
+        if not self._settled:
+            max_move = self.params.speed_rad_s * dt_s
+            move = self.target_rad - self.setpoint_rad
+            np.minimum(move, max_move, out=move)
+            np.maximum(move, -max_move, out=move)
+            self.setpoint_rad += move
+            self._settled = bool((self.setpoint_rad == self.target_rad).all())
         if self._any_limp:
             # an unpowered servo's set-point tracks the joint, so on resume it drives from where the joint is
             self.setpoint_rad[self._limp] = np.asarray(measured_rad, dtype=float)[self._limp]
-        return self.setpoint_rad, ~self._limp
+            self._settled = False
+        return self.setpoint_rad, self._powered
 
     def _latch(self, pulses: np.ndarray, valid: np.ndarray, t_s: float) -> None:
         """A queued command reaches the servos at a frame boundary: dead band, then the new target."""
@@ -171,12 +183,15 @@ class ServoArray:
         self.target_us = np.where(moved, pulses, self.target_us)
         self.target_rad = np.where(moved, self.cal.angle_rad(pulses), self.target_rad)
         self.last_pulse_s = np.where(valid, t_s, self.last_pulse_s)
+        self._oldest_pulse_s = float(self.last_pulse_s.min())
         self.forced_limp &= ~valid
+        self._settled = False
 
     def force_safe(self, limp: bool = False) -> None:
         """Watchdog or ESTOP: forget pending and in-effect pulses, so from the next step every servo is in the safe
         state (limp=True: LIMP whatever safe_state says) until a new valid pulse takes effect."""
         self.last_pulse_s[:] = -np.inf
+        self._oldest_pulse_s = -np.inf
         self._q_count = 0
         if limp:
             self.forced_limp[:] = True

@@ -203,7 +203,7 @@ def rk4(rhs: Callable[[np.ndarray], np.ndarray], x0: np.ndarray, dt_s: float, n_
 _F_CODE = {"sin": 0, "rectified_sin": 1, "relu": 2}
 
 
-def _net_rhs(x, a, tau, taup, beta, w, u0, code, y, out):
+def _net_rhs(x, a, ext, tau, taup, beta, w, u0, code, y, out):
     n = x.shape[0]
     for i in range(n):
         uf, ue = x[i, 0], x[i, 2]
@@ -216,7 +216,7 @@ def _net_rhs(x, a, tau, taup, beta, w, u0, code, y, out):
         y[i, 0] = yf
         y[i, 1] = ye
     for i in range(n):
-        feed = 0.0
+        feed = ext[i]
         for j in range(n):
             if a[i, j] != 0.0:
                 feed += a[i, j] * (y[j, 0] - y[j, 1])
@@ -226,7 +226,7 @@ def _net_rhs(x, a, tau, taup, beta, w, u0, code, y, out):
         out[i, 3] = (-x[i, 3] + y[i, 1]) / taup
 
 
-def _net_rk4(x0, a, tau, taup, beta, w, u0, code, h, n_steps, rec, out):
+def _net_rk4(x0, a, ext, tau, taup, beta, w, u0, code, h, n_steps, rec, out):
     n = x0.shape[0]
     x = x0.copy()
     tmp = np.empty_like(x)
@@ -237,19 +237,19 @@ def _net_rk4(x0, a, tau, taup, beta, w, u0, code, h, n_steps, rec, out):
     y = np.empty((n, 2))
     out[0] = x
     for s in range(1, n_steps + 1):
-        _net_rhs(x, a, tau, taup, beta, w, u0, code, y, k1)
+        _net_rhs(x, a, ext, tau, taup, beta, w, u0, code, y, k1)
         for i in range(n):
             for c in range(4):
                 tmp[i, c] = x[i, c] + 0.5 * h * k1[i, c]
-        _net_rhs(tmp, a, tau, taup, beta, w, u0, code, y, k2)
+        _net_rhs(tmp, a, ext, tau, taup, beta, w, u0, code, y, k2)
         for i in range(n):
             for c in range(4):
                 tmp[i, c] = x[i, c] + 0.5 * h * k2[i, c]
-        _net_rhs(tmp, a, tau, taup, beta, w, u0, code, y, k3)
+        _net_rhs(tmp, a, ext, tau, taup, beta, w, u0, code, y, k3)
         for i in range(n):
             for c in range(4):
                 tmp[i, c] = x[i, c] + h * k3[i, c]
-        _net_rhs(tmp, a, tau, taup, beta, w, u0, code, y, k4)
+        _net_rhs(tmp, a, ext, tau, taup, beta, w, u0, code, y, k4)
         for i in range(n):
             for c in range(4):
                 x[i, c] += h / 6.0 * (k1[i, c] + 2.0 * (k2[i, c] + k3[i, c]) + k4[i, c])
@@ -263,8 +263,10 @@ if numba is not None:
 
 
 def network_rk4(p: MatsuokaParams, x0: np.ndarray, coupling: np.ndarray | None, dt_s: float, n_steps: int,
-                record_every: int = 1, backend: str = "numba") -> np.ndarray:
-    """RK4 of n oscillators x0 (n, 4) with feed_i = sum_j coupling[i, j] y_j (None: uncoupled).
+                record_every: int = 1, backend: str = "numba", external: np.ndarray | None = None) -> np.ndarray:
+    """RK4 of n oscillators x0 (n, 4) with feed_i = external_i + sum_j coupling[i, j] y_j (None: uncoupled, no
+    external input). The feed drives the flexor up and the extensor down (push-pull): sensory feedback into
+    the ring (Kimura's tonic stretch and vestibulospinal reflexes through the CPG) is an external feed.
 
     Returns (1 + n_steps // record_every, n, 4), x0 first. backend "numba" (compiled, cached) or "numpy"
     (controller.matsuoka.oscillator.rk4 on derivatives; the reference the tests compare against)."""
@@ -281,10 +283,13 @@ def network_rk4(p: MatsuokaParams, x0: np.ndarray, coupling: np.ndarray | None, 
         raise ValueError(f"n_steps {n_steps!r} must be >= 0 and record_every {record_every!r} >= 1")
     if backend not in ("numpy", "numba"):
         raise ValueError(f"backend: {backend!r} is not 'numba' or 'numpy'")
+    ext = np.zeros(n) if external is None else np.ascontiguousarray(external, dtype=float)
+    if ext.shape != (n,):
+        raise ValueError(f"external: shape {ext.shape} must be ({n},)")
     if backend == "numpy" or numba is None:
-        return rk4(lambda s: derivatives(s, p, output(s, p) @ a.T), x0, dt_s, n_steps, record_every)
+        return rk4(lambda s: derivatives(s, p, ext + output(s, p) @ a.T), x0, dt_s, n_steps, record_every)
     out = np.empty((1 + n_steps // record_every, n, 4))
-    _net_rk4_jit(x0, a, p.tau_eff_s, p.tau_prime_eff_s, float(p.beta), float(p.w), float(p.u0),
+    _net_rk4_jit(x0, a, ext, p.tau_eff_s, p.tau_prime_eff_s, float(p.beta), float(p.w), float(p.u0),
                  _F_CODE[p.output], float(dt_s), int(n_steps), int(record_every), out)
     return out
 

@@ -69,6 +69,48 @@ def six_servos(servos) -> tuple[ServoCalibration, ...]:
     return with_defaults(servos, SEVEN_LINK_SERVOS)
 
 
+KIMURA: dict[str, tuple[float, float, float, str]] = {
+    "contact": (0.0, -2.0, 2.0, "feed into a hip oscillator while its foot is down (+: towards extension)"),
+    "pitch": (0.0, -5.0, 5.0, "feed into both hip oscillators per rad of torso pitch error (vestibulospinal)"),
+    "pitch_ref_deg": (0.0, -40.0, 40.0, "torso pitch the vestibulospinal feed holds"),
+}
+
+
+class Kimura:
+    """Sensory feed into the ring (Fukuoka, Kimura and Cohen 2003, as FEEDBACK-NOTES P1/P2 adapt them): the
+    foot contact (the tonic stretch reflex's stance signal) and the torso pitch, push-pull on each hip's
+    oscillator; zero gains: no feed."""
+
+    def __init__(self, gains: dict | None = None):
+        gains = dict(gains or {})
+        unknown = set(gains) - set(KIMURA)
+        if unknown:
+            raise ValueError(f"kimura gains {sorted(unknown)}: allowed: {', '.join(KIMURA)}")
+        for name, (default, low, high, _) in KIMURA.items():
+            v = float(gains.get(name, default))
+            if not (math.isfinite(v) and low <= v <= high):
+                raise ValueError(f"kimura gain {name} = {v!r}: must be in [{low}, {high}]")
+            setattr(self, name, v)
+
+    def __bool__(self) -> bool:
+        return bool(self.contact or self.pitch)
+
+    def feed(self, sensors, joints) -> np.ndarray | None:
+        if sensors is None:
+            return None
+        ext = np.zeros(len(joints))
+        pitch_err = sensors.torso_pitch_rad - math.radians(self.pitch_ref_deg)
+        for i, j in enumerate(joints):
+            side, kind = j.split("_")
+            if kind == "hip":
+                down = sensors.contact_left if side == "left" else sensors.contact_right
+                ext[i] = -self.contact * down - self.pitch * pitch_err
+        return ext
+
+    def to_dict(self) -> dict:
+        return {n: getattr(self, n) for n in KIMURA}
+
+
 class _CmacTable:
     """One trained CMAC's outputs at every quantisation level (Q x Q), and how many of its cells are untrained."""
 
@@ -108,6 +150,7 @@ class MatsuokaSource:
         self._q = model.cmacs[0].config.levels
         self._rows = np.arange(len(tables))
         self.limits_report: dict | None = None     # limits(...) as measured at start-up, for report()
+        self.kimura = Kimura()
         self.ticks = 0
         self.untrained_cell_hits = 0
         self.ticks_with_untrained = 0
@@ -118,10 +161,12 @@ class MatsuokaSource:
         return self.ticks * self.dt_s
 
     def step(self, sensors=None) -> np.ndarray:
-        """Advance the ring one tick; the six CMAC joint angles (rad, JOINTS order) at the new time."""
+        """Advance the ring one tick (with Kimura's feedback into it when it has gains and sensors); the six
+        CMAC joint angles (rad, JOINTS order) at the new time."""
         rp = self.model.ring
+        ext = self.kimura.feed(sensors, self.joint_names) if self.kimura else None
         self.x = mk.network_rk4(rp.osc, self.x, self._a, self.dt_s / self._sub, self._sub,
-                                record_every=self._sub)[-1]
+                                record_every=self._sub, external=ext)[-1]
         self.ticks += 1
         inp = sb.cmac_inputs(self.x[None], rp, self.model.cmac_input)[:, 0]      # (6, 2)
         u = (inp - self._lo) / self._span
@@ -204,15 +249,23 @@ def build(config):
 
     from common.errors import UsageError
     from controller.cpgs import Cpg
+    from controller.feedback import feedback_from_dict
 
     preflight(config)
+    fb = dict(config.controller.feedback)
+    try:
+        reflexes, startup = feedback_from_dict({k: v for k, v in fb.items() if k != "kimura"}, "controller.feedback")
+        kimura = Kimura(fb.get("kimura"))
+    except ValueError as e:
+        raise UsageError(f"config key 'controller.feedback': {e}") from None
     try:
         source = train_source(config.controller.tick_period_s)
     except (sb.SeedBError, ValueError) as e:
         raise UsageError(f"--cpg matsuoka: {e}") from None
     smap, servos = servo_map(config.plant.root), six_servos(config.servos)
     source.limits_report = source.limits(smap, servos)
+    source.kimura = kimura
     logging.getLogger(__name__).info(
         "seed B CA-CMACs trained in %.2f s (ring period %.3f s, servos %s)", source.train_s,
         source.model.ring_period_s, ", ".join(s.name for s in servos))
-    return Cpg(source=source, servo_map=smap, servos=servos, report=source.report)
+    return Cpg(source=source, servo_map=smap, servos=servos, report=source.report, reflexes=reflexes, startup=startup)

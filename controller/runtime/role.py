@@ -49,7 +49,7 @@ def assemble_source(cpg: Cpg, tick_s: float, blend_s: float | None = None):
     else:
         blended = None
     reflexes, startup = cpg.reflexes, cpg.startup
-    if (reflexes is not None and reflexes.active) or (startup is not None and startup.ramp_s > 0):
+    if (reflexes is not None and reflexes.active) or (startup is not None and (startup.ramp_s or startup.preroll_s)):
         from controller.feedback import FeedbackSource, Reflexes, Startup
 
         source = FeedbackSource(source, reflexes or Reflexes(), startup or Startup(), tick_s)

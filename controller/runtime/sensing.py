@@ -39,10 +39,12 @@ class SensorTracker:
         self.fallbacks: list[list] = []   # [start s, length s] of each open-loop period after feedback came
         self._fallback_start = 0
         self.ages = Recorder(1 << 12)  # wall-clock age of the feedback at each command (age_ns)
+        self._sensors: Sensors | None = None   # of the feedback held, rebuilt when a new one comes
 
     def on_feedback(self, fb: Feedback) -> None:
         self.feedback = fb
         self.ticks_since = 0
+        self._sensors = None
 
     def on_body(self, f: BodyStateFrame) -> None:
         b = self.body
@@ -55,6 +57,7 @@ class SensorTracker:
             self.pitch_rate = (f.pitch_deg - b.pitch_deg) * 0.017453292519943295 / dt
             self.speed = (f.x_mm - b.x_mm) / 1000.0 / dt
         self.body = f
+        self._sensors = None
 
     def tick(self) -> Sensors | None:
         """The sensors for this tick, or None (open loop)."""
@@ -72,11 +75,16 @@ class SensorTracker:
                                    round((self.ticks - self._fallback_start) * self.tick_s, 4)])
             self._fallback_start = 0
         self.open_loop = False
-        b = self.body
-        return Sensors(self.servo_names, fb.angles_rad, fb.contact_left, fb.contact_right,
-                       0.0 if b is None else b.pitch_deg * 0.017453292519943295, self.pitch_rate,
-                       0.0 if b is None else b.height_mm / 1000.0, 0.0 if b is None else b.x_mm / 1000.0,
-                       self.speed, (self.ticks_since - 1) * self.tick_s, fb.seq)
+        s = self._sensors
+        if s is None:
+            b = self.body
+            s = self._sensors = Sensors(
+                self.servo_names, fb.angles_rad, fb.contact_left, fb.contact_right,
+                0.0 if b is None else b.pitch_deg * 0.017453292519943295, self.pitch_rate,
+                0.0 if b is None else b.height_mm / 1000.0, 0.0 if b is None else b.x_mm / 1000.0,
+                self.speed, 0.0, fb.seq)
+        s.age_s = (self.ticks_since - 1) * self.tick_s
+        return s
 
     def record_age(self, now_ns: int) -> None:
         if self.feedback is not None and self.feedback.rx_ns:

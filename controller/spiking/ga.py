@@ -170,6 +170,32 @@ class BreederGA:
             np.clip(children, lower, upper, out=children)
         return children, np.minimum(fit[pa], fit[pb])
 
+    # ------------------------------------------------------- ask/tell, for a caller that owns the loop
+    def initial_population(self, trial: np.ndarray, lower=None, upper=None, mutable=None) -> np.ndarray:
+        """Generation 0: the trial plus pop_size - 1 rows of trial * U(init_scale) (clipped to the bounds)."""
+        trial = np.asarray(trial, dtype=np.float64)
+        mask = np.ones(trial.size, dtype=bool) if mutable is None else np.asarray(mutable, dtype=bool)
+        lo_s, hi_s = self.init_scale
+        pop = np.empty((self.pop_size, trial.size))
+        pop[0] = trial
+        pop[1:] = trial * self.rng.uniform(lo_s, hi_s, size=(self.pop_size - 1, trial.size))
+        pop[1:, ~mask] = trial[~mask]
+        if lower is not None or upper is not None:
+            np.clip(pop, lower, upper, out=pop)
+        return pop
+
+    def breed(self, pop: np.ndarray, fit: np.ndarray, rho: float, trial: np.ndarray, lower=None, upper=None,
+              mutable=None) -> tuple[np.ndarray, np.ndarray]:
+        """(pop_size - 1 children, each child's better-parent fitness) of one breeding generation."""
+        mask = np.ones(pop.shape[1], dtype=bool) if mutable is None else np.asarray(mutable, dtype=bool)
+        return self._breed(pop, np.where(np.isfinite(fit), fit, np.inf), rho, mask, np.asarray(trial, float),
+                           lower, upper)
+
+    def adapt(self, rho: float, success: float) -> float:
+        """The 1/5-success rule on the mutation range."""
+        rho = rho / _RHO_FACTOR if success > _SUCCESS_TARGET else rho * _RHO_FACTOR
+        return min(max(rho, self.rho_bounds[0]), self.rho_bounds[1])
+
     # ---------------------------------------------------------------------- run
     def run(
         self,
@@ -220,13 +246,7 @@ class BreederGA:
                 on_generation(rep)
 
         t0 = time.perf_counter()
-        lo_s, hi_s = self.init_scale
-        pop = np.empty((self.pop_size, n))
-        pop[0] = trial
-        pop[1:] = trial * self.rng.uniform(lo_s, hi_s, size=(self.pop_size - 1, n))
-        pop[1:, ~mask] = trial[~mask]
-        if lower is not None or upper is not None:
-            np.clip(pop, lower, upper, out=pop)
+        pop = self.initial_population(trial, lower, upper, mask)
         fit = self._evaluate(fitness, pop)
         rho = self.rho0
         report(0, fit, rho, 0.0, t0)
@@ -242,8 +262,7 @@ class BreederGA:
             pop = np.vstack([pop[elite][None, :], children])
             fit = np.concatenate([[fit[elite]], child_fit])
             report(gen, fit, rho, success, t0)
-            rho = rho / _RHO_FACTOR if success > _SUCCESS_TARGET else rho * _RHO_FACTOR
-            rho = min(max(rho, self.rho_bounds[0]), self.rho_bounds[1])
+            rho = self.adapt(rho, success)
 
         best = int(np.argmin(fit))
         return GAResult(best=pop[best].copy(), best_fitness=float(fit[best]), generations=gen,

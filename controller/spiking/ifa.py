@@ -779,8 +779,13 @@ class Stepper:
 
     def step(self) -> list[tuple[int, float]]:
         """Advance one tick; return [(neuron index, spike time s), ...] for the spikes in this tick."""
+        ev_i, ev_t = self.step_events()
+        return [(int(i), float(t)) for i, t in zip(ev_i, ev_t)]
+
+    def step_events(self) -> tuple[np.ndarray, np.ndarray]:
+        """Advance one tick; (neuron indices, spike times s) of its spikes, as views valid until the next step."""
         k = self._k
         k.n_ev[0] = 0
         k.advance(1)
         n = int(k.n_ev[0])
-        return [(int(i), float(t)) for i, t in zip(k.ev_i[:n], k.ev_t[:n])]
+        return k.ev_i[:n], k.ev_t[:n]

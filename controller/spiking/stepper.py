@@ -55,6 +55,31 @@ class LowPass:
         return self.rate_hz
 
 
+def _filter_and_sum_py(rate, decay, tau, neuron, gain, joint, offset, ev_i, ev_t, t_end, out):
+    """Every term's low-pass filter over one step (LowPass.step's arithmetic, in the same order), then each
+    joint's angle (rad) = offset + the sum of its terms' gain x rate, in term order."""
+    for k in range(rate.size):
+        r = rate[k] * decay[k]
+        for e in range(ev_i.size):
+            if ev_i[e] == neuron[k]:
+                r += math.exp(-(t_end - ev_t[e]) / tau[k]) / tau[k]
+        rate[k] = r
+    for j in range(out.size):
+        out[j] = offset[j]
+    for k in range(rate.size):
+        out[joint[k]] += gain[k] * rate[k]
+    for j in range(out.size):
+        out[j] = math.radians(out[j])
+
+
+try:
+    import numba
+
+    _filter_and_sum = numba.njit(cache=True, nogil=True)(_filter_and_sum_py)
+except ImportError:  # pragma: no cover - numba is a declared dependency
+    _filter_and_sum = _filter_and_sum_py
+
+
 class NetworkStepper:
     """One evolved network stepped one tick at a time: spikes -> LPF -> joint angles (rad).
 
@@ -77,11 +102,17 @@ class NetworkStepper:
         self._core = ifa.Stepper(params.population(), self.dt_s)
         self.inputs = SensoryInputs(getattr(params, "feedback", {}).get("inputs"), self.neuron_names, self.dt_s)
         col = {n: k for k, n in enumerate(self.neuron_names)}
-        self._terms = []
-        for j in params.topology.joints:
-            terms = [(col[n], params.genes[net.gene(f"gain.{g}")], LowPass(j.lpf_tau_s)) for n, g in j.terms]
-            self._terms.append((params.genes[net.gene(f"offset.{j.offset}")], terms))
-        self.spikes: list[tuple[int, float]] = []   # spikes of the last tick
+        rows = [(jk, col[n], params.genes[net.gene(f"gain.{g}")], j.lpf_tau_s)
+                for jk, j in enumerate(params.topology.joints) for n, g in j.terms]
+        # one low-pass filter per (joint, neuron) term, all stepped together (the arithmetic of LowPass)
+        self._term_joint = np.array([r[0] for r in rows], dtype=np.int64)
+        self._term_neuron = np.array([r[1] for r in rows], dtype=np.int64)
+        self._term_gain = np.array([float(r[2]) for r in rows])
+        self._term_tau = np.array([float(r[3]) for r in rows])
+        self._term_decay = np.array([math.exp(-self.dt_s / tau) for tau in self._term_tau])
+        self._rate = np.zeros(len(rows))
+        self._offset = np.array([float(params.genes[net.gene(f"offset.{j.offset}")]) for j in params.topology.joints])
+        self._ev = (np.zeros(0, dtype=np.int64), np.zeros(0))   # spikes of the last tick
 
     @property
     def t_s(self) -> float:
@@ -99,24 +130,23 @@ class NetworkStepper:
             self._core.set_input(self.inputs.currents(sensors))
         if self.substeps == 1:
             return self._step()
-        spikes = []
+        ev_i, ev_t = [], []
         for _ in range(self.substeps):
             out = self._step()
-            spikes += self.spikes
-        self.spikes = spikes
+            ev_i.append(self._ev[0].copy())
+            ev_t.append(self._ev[1].copy())
+        self._ev = (np.concatenate(ev_i), np.concatenate(ev_t))
         return out
 
+    @property
+    def spikes(self) -> list[tuple[int, float]]:
+        """[(neuron index, spike time s), ...] of the last tick."""
+        return [(int(i), float(t)) for i, t in zip(*self._ev)]
+
     def _step(self) -> np.ndarray:
-        self.spikes = self._core.step()
-        t_end = self._core.t_s
-        by_neuron: dict[int, list[float]] = {}
-        for i, ts in self.spikes:
-            by_neuron.setdefault(i, []).append(ts)
-        out = np.empty(len(self._terms))
-        for k, (offset, terms) in enumerate(self._terms):
-            angle = offset
-            for i, gain, lp in terms:
-                angle += gain * lp.step(self.dt_s, t_end, by_neuron.get(i, ()))
-            out[k] = math.radians(angle)
+        self._ev = self._core.step_events()
+        out = np.empty(self._offset.size)
+        _filter_and_sum(self._rate, self._term_decay, self._term_tau, self._term_neuron, self._term_gain,
+                        self._term_joint, self._offset, self._ev[0], self._ev[1], self._core.t_s, out)
         return out
 
