@@ -21,10 +21,12 @@ or 3.0 layer (fmu/src/) they are compiled with, and FMI_LAYER_INCLUDE its includ
 from __future__ import annotations
 
 import hashlib
+import json
 import math
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
 import uuid
 import zipfile
@@ -54,6 +56,10 @@ _BASE_UNITS: dict[str, dict[str, float]] = {
 }
 
 
+# The declared form of a "> 0" rule (FMI has no open bounds): min = the smallest positive normal double, which the
+# C side enforces as `>= min`, so declaration and enforcement are the same closed range.
+POSITIVE_MIN = sys.float_info.min
+
 # Log categories the FMUs built here use (FMI's recommended names for status messages).
 DEFAULT_LOG_CATEGORIES: tuple[tuple[str, str], ...] = (
     ("logEvents", "model built, resets and other events (debug logging)"),
@@ -71,7 +77,9 @@ class Variable:
     """One FMI scalar variable. `type` takes the FMI 2 or FMI 3 name (Real/Float64, Integer/Int32, Boolean).
 
     `initial` defaults by causality: parameter -> exact, output -> calculated (no start), local -> calculated;
-    inputs and parameters need a start value. `value_reference` is what the C code switches on.
+    inputs and parameters need a start value. `value_reference` is what the C code switches on. `min`/`max` are the
+    range the FMU enforces. `depends_on` (outputs): the names of the inputs the output depends on directly, written
+    as its `dependencies` in ModelStructure (() = none); None leaves the attribute out (FMI: depends on all).
     """
 
     name: str
@@ -85,6 +93,7 @@ class Variable:
     initial: Literal["exact", "approx", "calculated"] | None = None
     min: float | int | None = None
     max: float | int | None = None
+    depends_on: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         if self.type not in _TYPE_FMI:
@@ -99,6 +108,13 @@ class Variable:
             raise BuildError(f"variable {self.name!r}: an {self.causality} needs a start value")
         if self.effective_initial == "calculated" and self.start is not None:
             raise BuildError(f"variable {self.name!r}: initial 'calculated' must not have a start value")
+        if self.depends_on is not None and self.causality != "output":
+            raise BuildError(f"variable {self.name!r}: only outputs declare depends_on")
+        if self.min is not None and self.max is not None and not self.min <= self.max:
+            raise BuildError(f"variable {self.name!r}: min {self.min!r} > max {self.max!r}")
+        if self.start is not None and self.type != "Boolean" and (
+                (self.min is not None and self.start < self.min) or (self.max is not None and self.start > self.max)):
+            raise BuildError(f"variable {self.name!r}: start {self.start!r} outside [min, max] = [{self.min}, {self.max}]")
         if not (0 <= int(self.value_reference) < 2**32):
             raise BuildError(f"variable {self.name!r}: value_reference {self.value_reference!r} must be in [0, 2^32)")
 
@@ -118,6 +134,33 @@ class CoSimOptions:
     can_handle_variable_step: bool = True
     can_be_instantiated_only_once_per_process: bool = False
     can_get_and_set_state: bool = False
+    can_serialize_state: bool = False
+
+
+def limits_header(variables: Sequence[Variable], prefix: str) -> str:
+    """C arrays indexed by value reference, generated from the same Variables as modelDescription.xml: the start
+    value, min and max (-DBL_MAX / DBL_MAX where none is declared) and the name of every input and parameter (other
+    value references: empty name), as double for every type. The C side takes its start values and the ranges its
+    setters enforce from here, so what an FMU declares and what it enforces are one table."""
+    settable = [v for v in variables if v.causality in ("input", "parameter")]
+    n = max((int(v.value_reference) for v in variables), default=0) + 1
+    start, lo, hi, name = [0.0] * n, [-sys.float_info.max] * n, [sys.float_info.max] * n, [""] * n
+    for v in settable:
+        k = int(v.value_reference)
+        if v.type == "Boolean":
+            lo[k], hi[k] = 0.0, 1.0
+        if v.min is not None:
+            lo[k] = float(v.min)
+        if v.max is not None:
+            hi[k] = float(v.max)
+        start[k], name[k] = float(v.start), v.name
+
+    def arr(ctype: str, key: str, vals) -> str:
+        body = ", ".join(json.dumps(x) if isinstance(x, str) else repr(float(x)) for x in vals)
+        return f"static const {ctype} {prefix}_{key}[{n}] = {{{body}}};"
+
+    return "\n".join([f"#define {prefix}_N {n}", arr("double", "START", start), arr("double", "MIN", lo),
+                      arr("double", "MAX", hi), arr("char *const", "NAME", name)]) + "\n"
 
 
 def fmi_include_dir() -> Path:
@@ -239,12 +282,13 @@ def model_description_xml(model_name: str, token: str, variables: Sequence[Varia
                    f'canHandleVariableCommunicationStepSize="{b(options.can_handle_variable_step)}" '
                    f'canBeInstantiatedOnlyOncePerProcess="{b(options.can_be_instantiated_only_once_per_process)}" '
                    f'canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="{b(options.can_get_and_set_state)}" '
-                   f'canSerializeFMUstate="false" providesDirectionalDerivative="false"/>')
+                   f'canSerializeFMUstate="{b(options.can_serialize_state)}" providesDirectionalDerivative="false"/>')
     else:
         out.append(f'  <CoSimulation modelIdentifier={quoteattr(model_name)} '
                    f'canHandleVariableCommunicationStepSize="{b(options.can_handle_variable_step)}" '
                    f'canBeInstantiatedOnlyOncePerProcess="{b(options.can_be_instantiated_only_once_per_process)}" '
-                   f'canGetAndSetFMUState="{b(options.can_get_and_set_state)}" canSerializeFMUState="false" '
+                   f'canGetAndSetFMUState="{b(options.can_get_and_set_state)}" '
+                   f'canSerializeFMUState="{b(options.can_serialize_state)}" '
                    f'providesDirectionalDerivatives="false" providesAdjointDerivatives="false" '
                    f'hasEventMode="false" providesIntermediateUpdate="false"/>')
     out += _unit_definitions(variables)
@@ -270,18 +314,29 @@ def model_description_xml(model_name: str, token: str, variables: Sequence[Varia
     out.append("  </ModelVariables>")
     outputs = [(i, v) for i, v in enumerate(variables, 1) if v.causality == "output"]
     initial = [(i, v) for i, v in outputs if v.effective_initial in ("approx", "calculated")]
+    by_name = {v.name: (i, v) for i, v in enumerate(variables, 1)}
+
+    def deps(v: Variable) -> str:
+        if v.depends_on is None:
+            return ""
+        for n in v.depends_on:
+            if n not in by_name or by_name[n][1].causality != "input":
+                raise BuildError(f"variable {v.name!r}: depends_on {n!r} is not an input")
+        refs = [by_name[n][0] if fmi_version == 2 else int(by_name[n][1].value_reference) for n in v.depends_on]
+        return f' dependencies="{" ".join(map(str, refs))}"'
+
     out.append("  <ModelStructure>")
     if fmi_version == 2:
         if outputs:
             out.append("    <Outputs>")
-            out += [f'      <Unknown index="{i}"/>' for i, _ in outputs]
+            out += [f'      <Unknown index="{i}"{deps(v)}/>' for i, v in outputs]
             out.append("    </Outputs>")
         if initial:
             out.append("    <InitialUnknowns>")
             out += [f'      <Unknown index="{i}"/>' for i, _ in initial]
             out.append("    </InitialUnknowns>")
     else:
-        out += [f'    <Output valueReference="{int(v.value_reference)}"/>' for _, v in outputs]
+        out += [f'    <Output valueReference="{int(v.value_reference)}"{deps(v)}/>' for _, v in outputs]
         out += [f'    <InitialUnknown valueReference="{int(v.value_reference)}"/>' for _, v in initial]
     out.append("  </ModelStructure>")
     out.append("</fmiModelDescription>")

@@ -198,15 +198,16 @@ class FmuPlant(Plant):
                  "deadband_us": sp.deadband_us, "delay_s": sp.delay_s, "timeout_s": sp.timeout_s}
         ints = {"root": ROOT_CODES[self._root], "safe_state": 1 if sp.safe_state == "limp" else 2,
                 "queue_len": sp.queue_len, "command_mode": 1}
+        bools = {"ankles_driven": self._ankles}
         for c in self._cals:
             reals.update({f"{c.name}_centre_us": c.centre_us, f"{c.name}_us_per_deg": c.us_per_deg,
                           f"{c.name}_min_us": c.min_us, f"{c.name}_max_us": c.max_us})
-            ints[f"{c.name}_sign"] = int(c.sign)
+            bools[f"{c.name}_reversed"] = c.sign == -1
         f = self._fmu
         set_real, set_int = (f.setReal, f.setInteger) if self.fmi_version == 2 else (f.setFloat64, f.setInt32)
         self._call("set parameters", set_real, [vr[k] for k in reals], list(reals.values()))
         self._call("set parameters", set_int, [vr[k] for k in ints], list(ints.values()))
-        self._call("set parameters", f.setBoolean, [vr["ankles_driven"]], [self._ankles])
+        self._call("set parameters", f.setBoolean, [vr[k] for k in bools], list(bools.values()))
 
     def _initialize(self) -> None:
         f = self._fmu

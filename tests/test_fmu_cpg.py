@@ -164,12 +164,16 @@ def test_calls_out_of_order_and_bad_values_are_errors_with_messages(cpg_fmus, ve
     assert "'osc.tau'" in s.log.errors()[-1] and "finite" in s.log.errors()[-1]
     with pytest.raises(FMICallException):
         s.set_real({"servo.left_hip.pulse_us": 1500.0})   # an output
-    s.set_real({"dt_s": 0.02, "servo.right_knee.min_us": 2400.0})
+    with pytest.raises(FMICallException):  # outside its declared range: refused at the set, nothing stored
+        s.set_real({"servo.right_knee.min_us": 2400.0, "dt_s": 0.02})
+    errs = " | ".join(s.log.errors())
+    assert "'dt_s' = 0.02" in errs and "[2.2250738585072014e-308, 0.01]" in errs and "nothing" in errs
+    assert s.real(["servo.right_knee.min_us", "dt_s"]).tolist() == [700.0, 0.001]
+    s.set_real({"servo.right_knee.min_us": 2400.0})   # in its range, but above max_us: refused at the exit
     with pytest.raises(FMICallException):
         s.exit_init()
-    errs = " | ".join(s.log.errors())
-    assert "'dt_s' = 0.02" in errs and "servo.right_knee.min_us" in errs
-    s.set_real({"dt_s": 0.001, "servo.right_knee.min_us": 700.0})
+    assert "servo.right_knee.min_us" in s.log.errors()[-1]
+    s.set_real({"servo.right_knee.min_us": 700.0})
     s.exit_init()                          # fixed, it initialises
     with pytest.raises(FMICallException):
         s.set_real({"osc.a": 10.0})        # fixed parameter after initialisation
@@ -279,6 +283,6 @@ def test_build_takes_calibrations_and_ignores_undriven_servos(tmp_path):
             ServoCalibration(name="left_ankle", centre_us=1600.0)]           # no joint drives the ankle
     fmu = build_cpg_fmu(None, 3, tmp_path, calibrations=cals)
     start = {v.name: v.start for v in read_model_description(str(fmu)).modelVariables}
-    assert float(start["servo.left_knee.centre_us"]) == 1550.0 and int(start["servo.left_knee.sign"]) == -1
+    assert float(start["servo.left_knee.centre_us"]) == 1550.0 and start["servo.left_knee.reversed"] == "true"
     assert float(start["servo.right_knee.centre_us"]) == 1500.0            # default calibration
     assert not any("ankle" in n for n in start)

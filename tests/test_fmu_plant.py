@@ -25,7 +25,8 @@ from plant.mujoco_plant import servo_params_from_config
 
 pytestmark = pytest.mark.integration   # real processes or FMU builds: `pytest -m "not integration"` skips them
 
-VR_PULSE0, VR_TORSO_HEIGHT, VR_INPUTS_REJECTED, VR_PHYSICS_DT, VR_ROOT = 10, 140, 144, 200, 201
+VR_PULSE0, VR_TORSO_HEIGHT, VR_PULSES_REJECTED, VR_INPUTS_REJECTED = 10, 140, 143, 144
+VR_PHYSICS_DT, VR_ROOT, VR_MIN_US0 = 200, 201, 330
 
 
 def test_fmu_plant_from_config_and_its_constants_match_the_native_ones(fmu2) -> None:
@@ -175,14 +176,26 @@ def test_bad_step_size_is_an_error_with_the_reason_and_the_instance_goes_on(raw)
     assert raw.get_real(0 if raw.version == 3 else VR_TORSO_HEIGHT) > 0.0
 
 
-@pytest.mark.parametrize("value", [float("nan"), float("inf"), 2400.0, 100.0])
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), 2600.0, 100.0])
 def test_nan_or_out_of_range_pulse_is_refused_counted_and_never_applied(raw, value) -> None:
     raw.init()
     raw.set_real(VR_PULSE0, 1600.0)
     assert _fails(raw.set_real, VR_PULSE0, value) == 3 and raw.error_logged("left_hip_pulse_us")
+    assert raw.error_logged("[500, 2500]")                   # the declared range, which the setter enforces
     assert raw.get_real(VR_PULSE0) == 1600.0                 # the last valid value stays
     assert raw.get_int(VR_INPUTS_REJECTED) == 1
     raw.do_step(0.0, 0.02)
+
+
+def test_a_pulse_outside_the_calibration_is_held_and_the_servo_ignores_it(raw) -> None:
+    """Inside the declared envelope but outside [min_us, max_us] (700..2300 by default): the setter stores it, the
+    servo model refuses it as a pulse (pulses_rejected, once per change of the held input), no FMI error."""
+    raw.init()
+    raw.set_real(VR_PULSE0, 2400.0)
+    for k in range(5):
+        raw.do_step(k * 0.02, 0.02)
+    assert raw.get_real(VR_PULSE0) == 2400.0 and raw.get_int(VR_INPUTS_REJECTED) == 0
+    assert raw.get_int(VR_PULSES_REJECTED) == 1
 
 
 def test_calls_out_of_fmi_order_are_errors_with_the_state_named(raw) -> None:
@@ -201,10 +214,12 @@ def test_calls_out_of_fmi_order_are_errors_with_the_state_named(raw) -> None:
 
 
 def test_bad_parameters_are_refused_at_set_or_at_initialization(raw) -> None:
-    assert _fails(raw.set_int, VR_ROOT, 5) == 3 and raw.error_logged("root")
-    raw.set_real(VR_PHYSICS_DT, 0.02)
+    assert _fails(raw.set_int, VR_ROOT, 5) == 3 and raw.error_logged("root = 5")
+    assert _fails(raw.set_real, VR_PHYSICS_DT, 0.02) == 3 and raw.error_logged("physics_dt_s = 0.02")
+    raw.set_real(VR_MIN_US0, 2400.0)                           # in its range, but above max_us: found at the exit
     raw.enter_init()
-    assert _fails(raw.f.exitInitializationMode) == 3 and raw.error_logged("physics_dt_s = 0.02")
+    assert raw.get_real(VR_PHYSICS_DT) == 0.001                 # refused at the set: nothing stored
+    assert _fails(raw.f.exitInitializationMode) == 3 and raw.error_logged("min_us = 2400")
 
 
 @pytest.mark.parametrize("damage, message", [

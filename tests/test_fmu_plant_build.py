@@ -54,7 +54,7 @@ def test_variables_follow_vr_h_and_config_start_values() -> None:
     vr = vr_table()
     cfg = load_config(overrides=['servos=[{name="left_knee", centre_us=1400.0, sign=-1}]', "plant.pwm_hz=100.0"])
     v = {x.name: x for x in plant_variables(2, cfg)}
-    assert v["left_knee_centre_us"].start == 1400.0 and v["left_knee_sign"].start == -1
+    assert v["left_knee_centre_us"].start == 1400.0 and v["left_knee_reversed"].start is True
     assert v["left_hip_centre_us"].start == 1500.0                       # not in the config: default calibration
     assert v["left_knee_pulse_us"].start == 1400.0                        # the input starts at the centre pulse
     assert v["pwm_hz"].start == 100.0

@@ -27,18 +27,25 @@ from controller.spiking.network import GENE_PARAMS
 from controller.spiking.params import NetworkParams, bundled_params_path, load_params
 from fmu.build import (
     FMI_LAYER_INCLUDE,
+    POSITIVE_MIN,
     BuildError,
+    CoSimOptions,
     Variable,
     build_fmu,
     default_token,
     fmi_layer_headers,
     fmi_layer_sources,
+    limits_header,
 )
 
 MODEL_NAME = "SpikingCPG"
 SRC_DIR = Path(__file__).resolve().parent
 CORE_SOURCES = ("cpg_core.c",)
 _GENE_RULE = {"tau": 1, "v_thresh": 1, "b": 2, "ginc": 2}   # 1: > 0, 2: >= 0 (as controller/spiking/params.py)
+_RULE_MIN = {0: None, 1: POSITIVE_MIN, 2: 0.0}              # the declared (and enforced) min of each rule
+SIM_CONST_MAX = 1e6                                         # t_reset_s, tau_s: in (0, 1e6]
+DT_MAX = 0.01
+MAX_STEP_RANGE, DEFAULT_MAX_STEP_S = (0.0, 3600.0), 10.0
 
 
 @dataclass(frozen=True)
@@ -56,7 +63,8 @@ class Layout:
         o["TAU_S"] = o["T_RESET"] + 1
         o["C"] = o["TAU_S"] + 1
         o["DT"] = o["C"] + 1
-        o["JGAIN0"] = o["DT"] + 1
+        o["MAX_STEP"] = o["DT"] + 1
+        o["JGAIN0"] = o["MAX_STEP"] + 1
         o["JOFFSET0"] = o["JGAIN0"] + J
         o["CENTRE0"] = o["JOFFSET0"] + J
         o["USPERDEG0"] = o["CENTRE0"] + J
@@ -66,8 +74,8 @@ class Layout:
         o["ANGLE0"] = o["PULSE0"] + J
         o["LAST0"] = o["ANGLE0"] + J
         o["REAL_END"] = o["LAST0"] + N
-        o["SIGN0"] = o["REAL_END"]
-        o["COUNT0"] = o["SIGN0"] + J
+        o["REVERSED0"] = o["REAL_END"]     # Boolean, kept in the Integer block (0/1)
+        o["COUNT0"] = o["REVERSED0"] + J
         o["END"] = o["COUNT0"] + N
         object.__setattr__(self, "vr", o)
 
@@ -98,14 +106,18 @@ def cpg_variables(params: NetworkParams, calibrations: Sequence[ServoCalibration
     V.append(Variable("time", 0, "independent", "continuous", unit="s", description="simulation time"))
     for k, (name, value) in enumerate(zip(net.gene_names, params.genes)):
         V.append(Variable(name, vr["GENE0"] + k, "parameter", "fixed", start=float(value),
-                          description="evolved gene (controller/spiking/network.py genome)"))
+                          min=_RULE_MIN[_gene_rule(name)], description="evolved gene (controller/spiking/network.py genome)"))
     V.append(Variable("t_reset_s", vr["T_RESET"], "parameter", "fixed", start=params.t_reset_s, unit="s",
+                      min=POSITIVE_MIN, max=SIM_CONST_MAX,
                       description="adaptation reset after this long without a spike (seed A)"))
-    V.append(Variable("tau_s", vr["TAU_S"], "parameter", "fixed", start=params.tau_s, unit="s",
-                      description="synaptic time constant"))
+    V.append(Variable("tau_s", vr["TAU_S"], "parameter", "fixed", start=params.tau_s, unit="s", min=POSITIVE_MIN,
+                      max=SIM_CONST_MAX, description="synaptic time constant"))
     V.append(Variable("c", vr["C"], "parameter", "fixed", start=params.c, description="membrane reset value"))
-    V.append(Variable("dt_s", vr["DT"], "parameter", "fixed", start=params.dt_s, unit="s", min=0.0, max=0.01,
-                      description="internal integration step; a communication step must be a whole multiple"))
+    V.append(Variable("dt_s", vr["DT"], "parameter", "fixed", start=params.dt_s, unit="s", min=POSITIVE_MIN,
+                      max=DT_MAX, description="internal integration step; a communication step must be a whole multiple"))
+    V.append(Variable("max_step_s", vr["MAX_STEP"], "parameter", "tunable", start=DEFAULT_MAX_STEP_S, unit="s",
+                      min=MAX_STEP_RANGE[0], max=MAX_STEP_RANGE[1],
+                      description="a longer communication step is refused (Error)"))
     for k, j in enumerate(joints):
         m = params.servo_map[j]
         V.append(Variable(f"joint.{j}.servo_gain", vr["JGAIN0"] + k, "parameter", "fixed", start=m.gain,
@@ -116,28 +128,36 @@ def cpg_variables(params: NetworkParams, calibrations: Sequence[ServoCalibration
                           start=m.offset_deg, unit="deg", description=f"servo {m.servo} angle offset"))
     env = (robot.PULSE_MIN_US, robot.PULSE_MAX_US)
     for key, field, unit, (lo, hi) in (("CENTRE0", "centre_us", "us", env),
-                                       ("USPERDEG0", "us_per_deg", "us/deg", (None, robot.US_PER_DEG_MAX)),
+                                       ("USPERDEG0", "us_per_deg", "us/deg", (POSITIVE_MIN, robot.US_PER_DEG_MAX)),
                                        ("MIN0", "min_us", "us", env), ("MAX0", "max_us", "us", env)):
         for k, s in enumerate(servos):
             V.append(Variable(f"servo.{s}.{field}", vr[key] + k, "parameter", "fixed", start=getattr(cal[k], field),
                               unit=unit, min=lo, max=hi, description="servo calibration (common.robot.ServoCalibration)"))
+    none: tuple[str, ...] = ()      # no inputs: no output depends on one
     for k, s in enumerate(servos):
-        V.append(Variable(f"servo.{s}.pulse_us", vr["PULSE0"] + k, "output", "discrete", unit="us",
+        V.append(Variable(f"servo.{s}.pulse_us", vr["PULSE0"] + k, "output", "discrete", unit="us", depends_on=none,
                           description="commanded pulse width, 1 us resolution, clamped to [min_us, max_us]"))
     for k, j in enumerate(joints):
-        V.append(Variable(f"joint.{j}.angle_rad", vr["ANGLE0"] + k, "output", "discrete", unit="rad",
+        V.append(Variable(f"joint.{j}.angle_rad", vr["ANGLE0"] + k, "output", "discrete", unit="rad", depends_on=none,
                           description="joint angle: offset + sum gain * low-pass(spikes)"))
     for i, n in enumerate(topo.neurons):
         V.append(Variable(f"neuron.{n}.last_spike_s", vr["LAST0"] + i, "output", "discrete", unit="s",
-                          description="time of the latest spike (-1 before the first)"))
+                          depends_on=none, description="time of the latest spike (-1 before the first)"))
     for k, s in enumerate(servos):
-        V.append(Variable(f"servo.{s}.sign", vr["SIGN0"] + k, "parameter", "fixed", type="Integer",
-                          start=int(cal[k].sign), min=-1, max=1, description="servo direction, -1 or 1"))
+        V.append(Variable(f"servo.{s}.reversed", vr["REVERSED0"] + k, "parameter", "fixed", type="Boolean",
+                          start=cal[k].sign == -1, description="servo direction: true = sign -1"))
     for i, n in enumerate(topo.neurons):
         V.append(Variable(f"neuron.{n}.spike_count", vr["COUNT0"] + i, "output", "discrete", type="Integer",
-                          description="spikes since initialisation"))
+                          depends_on=none, description="spikes since initialisation"))
     assert [v.value_reference for v in V] == list(range(vr["END"])), "layout and variable list disagree"
     return V, lay, servos
+
+
+def _gene_rule(gene: str) -> int:
+    """0: any finite value, 1: > 0, 2: >= 0 (controller/spiking/params.py's rules of a group gene)."""
+    if gene.startswith(("w.", "gain.", "offset.")):
+        return 0
+    return _GENE_RULE.get(gene.split(".", 1)[1], 0)
 
 
 def _c_array(ctype: str, name: str, values) -> str:
@@ -164,8 +184,6 @@ def model_header(params: NetworkParams, variables: list[Variable], lay: Layout) 
     out_starts, out_order = ifa._csr(pop.pre, N)
     neuron_gene = [net.gene(f"{topo.neuron_group[i]}.{p}") for i in range(N) for p in GENE_PARAMS]
     assert GENE_PARAMS == ("a", "b", "ginc", "d", "tau", "v_thresh")
-    gene_rule = [_GENE_RULE.get(g.split(".", 1)[1], 0) if not g.startswith(("w.", "gain.", "offset.")) else 0
-                 for g in net.gene_names]
     term_start, term_neuron, term_gain = [0], [], []
     for j in topo.joints:
         for n, gname in j.terms:
@@ -178,7 +196,7 @@ def model_header(params: NetworkParams, variables: list[Variable], lay: Layout) 
     for v in variables:
         if v.start is None:
             continue
-        if v.type in ("Integer", "Int32"):
+        if v.type in ("Integer", "Int32", "Boolean"):
             int_start[v.value_reference - vr["REAL_END"]] = int(v.start)
         else:
             real_start[v.value_reference] = float(v.start)
@@ -193,7 +211,6 @@ def model_header(params: NetworkParams, variables: list[Variable], lay: Layout) 
         _c_array("int", "cpg_in_starts", in_starts), _c_array("int", "cpg_in_order", in_order),
         _c_array("int", "cpg_out_starts", out_starts), _c_array("int", "cpg_out_order", out_order),
         _c_array("int", "cpg_neuron_gene", neuron_gene), _c_array("double", "cpg_v0", pop.v0[0]),
-        _c_array("int", "cpg_gene_rule", gene_rule),
         _c_array("int", "cpg_joint_offset_gene", [net.gene(f"offset.{j.offset}") for j in topo.joints]),
         _c_array("double", "cpg_joint_lpf_tau_s", [j.lpf_tau_s for j in topo.joints]),
         _c_array("int", "cpg_joint_term_start", term_start), _c_array("int", "cpg_term_neuron", term_neuron),
@@ -201,7 +218,7 @@ def model_header(params: NetworkParams, variables: list[Variable], lay: Layout) 
         _c_array("double", "cpg_real_start", real_start), _c_array("int32_t", "cpg_int_start", int_start),
         _c_array("char *const", "cpg_var_name", [v.name for v in variables]),
     ])
-    return "\n".join(h) + "\n" + src + "#endif\n"
+    return "\n".join(h) + "\n" + src + limits_header(variables, "CPG_LIM") + "#endif\n"
 
 
 def build_cpg_fmu(params_path_or_obj=None, fmi_version: int = 2, out_dir: str | Path = ".",
@@ -229,4 +246,5 @@ def build_cpg_fmu(params_path_or_obj=None, fmi_version: int = 2, out_dir: str | 
         return build_fmu(MODEL_NAME, sources, variables, fmi_version, Path(out_dir), instantiation_token=token,
                          resources={"params.json": Path(tmp) / "params.json"}, include_dirs=[Path(tmp), SRC_DIR, FMI_LAYER_INCLUDE],
                          cflags=["-ffp-contract=off"], default_step_s=params.dt_s * 20, default_stop_s=10.0,
+                         options=CoSimOptions(can_get_and_set_state=True, can_serialize_state=True),
                          description=f"Spiking CPG (IFA network, topology {params.topology.name!r}) -> servo pulses")

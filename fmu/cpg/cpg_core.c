@@ -83,48 +83,23 @@ double model_time(const Model *m) { return m->start_time_s + (double)m->n_steps 
 
 /* ---------------------------------------------------------------- parameter checks */
 
-static int finite_param(Model *m, const char *func, uint32_t vr) {
-    if (isfinite(m->real[vr])) return 1;
-    cpg_error(m, func, "parameter '%s' = %g must be finite", cpg_var_name[vr], m->real[vr]);
+/* The declared range of a parameter (cpg_model.h's CPG_LIM table, generated with modelDescription.xml): the
+ * value is finite and within [min, max]. */
+static int in_range(uint32_t vr, double x) { return x >= CPG_LIM_MIN[vr] && x <= CPG_LIM_MAX[vr]; }
+
+static int range_error(Model *m, const char *func, uint32_t vr, double x) {
+    cpg_error(m, func, "parameter '%s' = %.17g must be finite and in [%.17g, %.17g]", cpg_var_name[vr], x,
+              CPG_LIM_MIN[vr], CPG_LIM_MAX[vr]);
     return 0;
 }
 
-static int check_range(Model *m, const char *func, uint32_t vr, double lo, int lo_open, double hi) {
-    double x = m->real[vr];
-    if (!finite_param(m, func, vr)) return 0;
-    if ((lo_open ? !(x > lo) : !(x >= lo)) || !(x <= hi)) {
-        cpg_error(m, func, "parameter '%s' = %g must be in %s%g, %g]", cpg_var_name[vr], x, lo_open ? "(" : "[",
-                  lo, hi);
-        return 0;
-    }
-    return 1;
-}
-
-/* Everything params.py and common.config.ServoCalibration reject is rejected here, naming the variable. */
+/* Everything params.py and common.robot.ServoCalibration reject is rejected here, naming the variable: each Real
+ * parameter's declared range, then what one variable's range cannot say (min_us < max_us, centre_us inside). */
 static int check_params(Model *m, const char *func) {
     int ok = 1;
-    for (int k = 0; k < CPG_NG; k++) {
-        uint32_t vr = CPG_VR_GENE0 + k;
-        if (!finite_param(m, func, vr)) { ok = 0; continue; }
-        if (cpg_gene_rule[k] == 1 && !(m->real[vr] > 0)) {
-            cpg_error(m, func, "parameter '%s' = %g must be > 0", cpg_var_name[vr], m->real[vr]);
-            ok = 0;
-        } else if (cpg_gene_rule[k] == 2 && m->real[vr] < 0) {
-            cpg_error(m, func, "parameter '%s' = %g must be >= 0", cpg_var_name[vr], m->real[vr]);
-            ok = 0;
-        }
-    }
-    ok &= check_range(m, func, CPG_VR_T_RESET, 0.0, 1, 1e6);
-    ok &= check_range(m, func, CPG_VR_TAU_S, 0.0, 1, 1e6);
-    ok &= finite_param(m, func, CPG_VR_C);
-    ok &= check_range(m, func, CPG_VR_DT, 0.0, 1, 0.01);
+    for (uint32_t vr = CPG_VR_GENE0; vr < CPG_VR_PULSE0; vr++)
+        if (!in_range(vr, m->real[vr])) ok = range_error(m, func, vr, m->real[vr]);
     for (int k = 0; k < CPG_NJ; k++) {
-        ok &= finite_param(m, func, CPG_VR_JGAIN0 + k);
-        ok &= finite_param(m, func, CPG_VR_JOFFSET0 + k);
-        ok &= check_range(m, func, CPG_VR_CENTRE0 + k, 500.0, 0, 2500.0);
-        ok &= check_range(m, func, CPG_VR_USPERDEG0 + k, 0.0, 1, 50.0);
-        ok &= check_range(m, func, CPG_VR_MIN0 + k, 500.0, 0, 2500.0);
-        ok &= check_range(m, func, CPG_VR_MAX0 + k, 500.0, 0, 2500.0);
         double lo = m->real[CPG_VR_MIN0 + k], hi = m->real[CPG_VR_MAX0 + k], ce = m->real[CPG_VR_CENTRE0 + k];
         if (!(lo < hi)) {
             cpg_error(m, func, "parameter '%s' = %g must be < '%s' = %g", cpg_var_name[CPG_VR_MIN0 + k], lo,
@@ -134,11 +109,6 @@ static int check_params(Model *m, const char *func) {
             cpg_error(m, func, "parameter '%s' = %g must lie in ['%s', '%s'] = [%g, %g]",
                       cpg_var_name[CPG_VR_CENTRE0 + k], ce, cpg_var_name[CPG_VR_MIN0 + k],
                       cpg_var_name[CPG_VR_MAX0 + k], lo, hi);
-            ok = 0;
-        }
-        int32_t sg = m->ints[CPG_VR_SIGN0 + k - CPG_VR_REAL_END];
-        if (sg != 1 && sg != -1) {
-            cpg_error(m, func, "parameter '%s' = %d must be -1 or 1", cpg_var_name[CPG_VR_SIGN0 + k], (int)sg);
             ok = 0;
         }
     }
@@ -192,7 +162,8 @@ static void compute_outputs(Model *m) {
         m->real[CPG_VR_ANGLE0 + k] = rad;
         double deg = rad * RAD_TO_DEG;
         double servo_deg = m->real[CPG_VR_JGAIN0 + k] * deg + m->real[CPG_VR_JOFFSET0 + k];
-        double scale = (double)m->ints[CPG_VR_SIGN0 + k - CPG_VR_REAL_END] * m->real[CPG_VR_USPERDEG0 + k];
+        double sign = m->ints[CPG_VR_REVERSED0 + k - CPG_VR_REAL_END] ? -1.0 : 1.0;
+        double scale = sign * m->real[CPG_VR_USPERDEG0 + k];
         double centre = m->real[CPG_VR_CENTRE0 + k];
         double pulse = centre + scale * servo_deg;
         if (isnan(pulse)) pulse = centre;
@@ -374,6 +345,11 @@ ModelStatus model_do_step(Model *m, double current_s, double step_s) {
         cpg_error(m, F, "communicationStepSize = %g must be > 0 and finite", step_s);
         return MODEL_ERROR;
     }
+    if (step_s > m->real[CPG_VR_MAX_STEP]) {
+        cpg_error(m, F, "communicationStepSize = %.17g s is longer than max_step_s = %g s (a parameter)", step_s,
+                  m->real[CPG_VR_MAX_STEP]);
+        return MODEL_ERROR;
+    }
     double ratio = step_s / m->dt;
     double n = nearbyint(ratio);
     if (n < 1.0 || fabs(ratio - n) > 1e-6 || n > 1e9) {
@@ -386,6 +362,10 @@ ModelStatus model_do_step(Model *m, double current_s, double step_s) {
     if (!isfinite(current_s) || fabs(current_s - now) > 0.25 * m->dt) {
         cpg_error(m, F, "currentCommunicationPoint = %.17g s differs from the FMU's time %.17g s "
                   "(the CPG steps forward from its start time only)", current_s, now);
+        return MODEL_ERROR;
+    }
+    if ((int64_t)n > INT64_C(9007199254740992) - m->n_steps) { /* 2^53: step counts and times stay exact */
+        cpg_error(m, F, "%.0f more internal steps would pass the 2^53 steps this FMU counts exactly", n);
         return MODEL_ERROR;
     }
     for (int64_t k = 0; k < (int64_t)n; k++) network_step(m);
@@ -404,13 +384,16 @@ ModelStatus model_reset(Model *m) {
 /* ---------------------------------------------------------------- variable access */
 
 static int is_output_real(ValueReference vr) { return vr >= CPG_VR_PULSE0 && vr < CPG_VR_REAL_END; }
-static int is_output_int(ValueReference vr) { return vr >= CPG_VR_COUNT0 && vr < CPG_VR_END; }
+static int is_reversed(ValueReference vr) { return vr >= CPG_VR_REVERSED0 && vr < CPG_VR_REVERSED0 + CPG_NJ; }
 
-/* Parameters are fixed: settable until initialization ends. */
-static int settable(Model *m, const char *op, ValueReference vr, ModelPhase phase) {
-    if (phase == PHASE_INSTANTIATED || phase == PHASE_INITIALIZATION) return 1;
-    cpg_error(m, op, "parameter '%s' is fixed: set it before exitInitializationMode", cpg_var_name[vr]);
-    return 0;
+/* Parameters are fixed (settable until initialization ends), except max_step_s (tunable); values within the
+ * declared range only. */
+static int settable(Model *m, const char *op, ValueReference vr, double x, ModelPhase phase) {
+    if (phase != PHASE_INSTANTIATED && phase != PHASE_INITIALIZATION && vr != CPG_VR_MAX_STEP) {
+        cpg_error(m, op, "parameter '%s' is fixed: set it before exitInitializationMode", cpg_var_name[vr]);
+        return 0;
+    }
+    return in_range(vr, x) || range_error(m, op, vr, x);
 }
 
 ModelStatus model_get_float64(Model *m, ValueReference vr, double *value) {
@@ -422,23 +405,19 @@ ModelStatus model_get_float64(Model *m, ValueReference vr, double *value) {
     return MODEL_OK;
 }
 
-ModelStatus model_set_float64(Model *m, ValueReference vr, double value, ModelPhase phase) {
+ModelStatus model_set_float64(Model *m, ValueReference vr, double value, ModelPhase phase, bool store) {
     static const char *F = "setReal/setFloat64";
     if (vr >= CPG_VR_REAL_END || vr == CPG_VR_TIME || is_output_real(vr)) {
         cpg_error(m, F, "value reference %u is not a settable Real/Float64 parameter", (unsigned)vr);
         return MODEL_ERROR;
     }
-    if (!settable(m, F, vr, phase)) return MODEL_ERROR;
-    if (!isfinite(value)) {
-        cpg_error(m, F, "parameter '%s' = %g must be finite", cpg_var_name[vr], value);
-        return MODEL_ERROR;
-    }
-    m->real[vr] = value;
+    if (!settable(m, F, vr, value, phase)) return MODEL_ERROR;
+    if (store) m->real[vr] = value;
     return MODEL_OK;
 }
 
 ModelStatus model_get_int32(Model *m, ValueReference vr, int32_t *value) {
-    if (vr < CPG_VR_REAL_END || vr >= CPG_VR_END) {
+    if (vr < CPG_VR_REAL_END || vr >= CPG_VR_END || is_reversed(vr)) {
         cpg_error(m, "getInteger/getInt32", "value reference %u is not an Integer/Int32 variable", (unsigned)vr);
         return MODEL_ERROR;
     }
@@ -446,27 +425,53 @@ ModelStatus model_get_int32(Model *m, ValueReference vr, int32_t *value) {
     return MODEL_OK;
 }
 
-ModelStatus model_set_int32(Model *m, ValueReference vr, int32_t value, ModelPhase phase) {
-    static const char *F = "setInteger/setInt32";
-    if (vr < CPG_VR_REAL_END || vr >= CPG_VR_END || is_output_int(vr)) {
-        cpg_error(m, F, "value reference %u is not a settable Integer/Int32 parameter", (unsigned)vr);
-        return MODEL_ERROR;
-    }
-    if (!settable(m, F, vr, phase)) return MODEL_ERROR;
-    if (value != 1 && value != -1) {
-        cpg_error(m, F, "parameter '%s' = %d must be -1 or 1", cpg_var_name[vr], (int)value);
-        return MODEL_ERROR;
-    }
-    m->ints[vr - CPG_VR_REAL_END] = value;
-    return MODEL_OK;
+ModelStatus model_set_int32(Model *m, ValueReference vr, int32_t value, ModelPhase phase, bool store) {
+    cpg_error(m, "setInteger/setInt32", "value reference %u is not a settable Integer/Int32 variable (the Integers "
+              "are outputs)", (unsigned)vr);
+    return MODEL_ERROR;
 }
 
 ModelStatus model_get_boolean(Model *m, ValueReference vr, bool *value) {
-    cpg_error(m, "getBoolean", "SpikingCPG has no Boolean variables (value reference %u)", (unsigned)vr);
-    return MODEL_ERROR;
+    if (!is_reversed(vr)) {
+        cpg_error(m, "getBoolean", "value reference %u is not a Boolean variable", (unsigned)vr);
+        return MODEL_ERROR;
+    }
+    *value = m->ints[vr - CPG_VR_REAL_END] != 0;
+    return MODEL_OK;
 }
 
-ModelStatus model_set_boolean(Model *m, ValueReference vr, bool value, ModelPhase phase) {
-    cpg_error(m, "setBoolean", "SpikingCPG has no Boolean variables (value reference %u)", (unsigned)vr);
-    return MODEL_ERROR;
+ModelStatus model_set_boolean(Model *m, ValueReference vr, bool value, ModelPhase phase, bool store) {
+    static const char *F = "setBoolean";
+    if (!is_reversed(vr)) {
+        cpg_error(m, F, "value reference %u is not a settable Boolean parameter", (unsigned)vr);
+        return MODEL_ERROR;
+    }
+    if (!settable(m, F, vr, value ? 1.0 : 0.0, phase)) return MODEL_ERROR;
+    if (store) m->ints[vr - CPG_VR_REAL_END] = value;
+    return MODEL_OK;
+}
+
+/* ---------------------------------------------------------------- FMU state
+ *
+ * The whole Model: every variable (parameters, outputs, the spike event log: counts and last spike times), the
+ * derived values, the network state (v, g, t_last, synaptic traces) and the low-pass filters, and the time
+ * keeping. The logger pointer is this instance's and is kept (written as NULL). */
+
+size_t model_state_size(const Model *m) { return sizeof *m; }
+
+void model_state_write(const Model *m, unsigned char *out) {
+    Model copy;
+    memcpy(&copy, m, sizeof copy);
+    copy.log = NULL;
+    memcpy(out, &copy, sizeof copy);
+}
+
+ModelStatus model_state_read(Model *m, const unsigned char *in, size_t n) {
+    if (n != sizeof *m)
+        return model_error(m->log, "setFMUstate: the state's model part has %zu bytes, this network's has %zu", n,
+                           sizeof *m);
+    const ModelLogger *log = m->log;
+    memcpy(m, in, sizeof *m);
+    m->log = log;
+    return MODEL_OK;
 }

@@ -31,6 +31,7 @@ struct FmuInstance {
     double start_time_s;
     ModelLogger model_log;
     Model *model;
+    struct FmuState *states; /* the FMU states this instance handed out (freed with it) */
 };
 
 #define FMU_MASK(phase) (1u << (phase))
@@ -77,6 +78,19 @@ ModelStatus fmu_get(void *c, const char *fn, const ValueReference vr[], size_t n
                     FmuValueType type);
 ModelStatus fmu_set(void *c, const char *fn, const ValueReference vr[], size_t n_vr, const void *values,
                     size_t n_values, FmuValueType type);
+/* FMU state (fmi2/fmi3 Get, Set, Free, SerializedSize, Serialize, Deserialize). A state is the serialized form
+ * itself: a versioned envelope (model identifier, instantiation token, FMI phase, start time, size, checksum) around
+ * the model's bytes (model_state_write), so Get/Set and Serialize/Deserialize share one checked path. A state from
+ * another FMU, another build or version of this one, a truncated or corrupted one, or a pointer that is not one of
+ * our states is refused with MODEL_ERROR and a logged reason. get: *state NULL gets a new state, else the caller's
+ * earlier state is overwritten. */
+ModelStatus fmu_get_state(void *c, const char *fn, void **state);
+ModelStatus fmu_set_state(void *c, const char *fn, void *state);
+ModelStatus fmu_free_state(void *c, const char *fn, void **state);
+ModelStatus fmu_serialized_state_size(void *c, const char *fn, void *state, size_t *size);
+ModelStatus fmu_serialize_state(void *c, const char *fn, void *state, unsigned char *bytes, size_t size);
+ModelStatus fmu_deserialize_state(void *c, const char *fn, const unsigned char *bytes, size_t size, void **state);
+
 /* A getter or setter of a type the FMU has no variables of: fine for no value references, else an error. */
 ModelStatus fmu_no_variables(void *c, const char *fn, size_t n_vr, const char *type_name);
 /* A function the capability flags exclude: an error naming it. */

@@ -9,6 +9,7 @@
 #define FMU_MODEL_H
 
 #include <stdbool.h>
+#include <stddef.h>
 #include <stdint.h>
 
 typedef enum { MODEL_OK = 0, MODEL_WARNING = 1, MODEL_DISCARD = 2, MODEL_ERROR = 3, MODEL_FATAL = 4 } ModelStatus;
@@ -55,12 +56,24 @@ ModelStatus model_do_step(Model *m, double current_s, double step_s);
 double model_time(const Model *m);
 
 /* Single values per FMI base type. A value reference of another type, or an unknown one, is an error. Setters get
- * the phase so the model can refuse what may not change in it (fixed parameters after initialization). */
+ * the phase so the model can refuse what may not change in it (fixed parameters after initialization), and `store`:
+ * false only checks the value (a refusal is logged and counted as usual), true stores a value that passed the check.
+ * The layer checks every element of a vector set before it stores any, so a refused set stores nothing. */
 ModelStatus model_get_float64(Model *m, ValueReference vr, double *value);
-ModelStatus model_set_float64(Model *m, ValueReference vr, double value, ModelPhase phase);
+ModelStatus model_set_float64(Model *m, ValueReference vr, double value, ModelPhase phase, bool store);
 ModelStatus model_get_int32(Model *m, ValueReference vr, int32_t *value);
-ModelStatus model_set_int32(Model *m, ValueReference vr, int32_t value, ModelPhase phase);
+ModelStatus model_set_int32(Model *m, ValueReference vr, int32_t value, ModelPhase phase, bool store);
 ModelStatus model_get_boolean(Model *m, ValueReference vr, bool *value);
-ModelStatus model_set_boolean(Model *m, ValueReference vr, bool value, ModelPhase phase);
+ModelStatus model_set_boolean(Model *m, ValueReference vr, bool value, ModelPhase phase, bool store);
+
+/* FMU state (get/set/serialize): the model's part of it as plain bytes. The layer (instance.c) wraps them in a
+ * versioned envelope naming the model and its instantiation token, with the size and a checksum, and checks that
+ * envelope before model_state_read sees the bytes, so a model only ever reads bytes this very build wrote. */
+size_t model_state_size(const Model *m);
+/* Writes exactly model_state_size(m) bytes. */
+void model_state_write(const Model *m, unsigned char *out);
+/* Back to the state in `in` (n bytes from model_state_write of this build), parameters and inputs included. A
+ * refusal (wrong size, a model that cannot be rebuilt) is an error with a logged reason. */
+ModelStatus model_state_read(Model *m, const unsigned char *in, size_t n);
 
 #endif

@@ -30,8 +30,9 @@
 #define VR_X_M 142
 #define VR_PULSES_REJECTED 143    /* Integer */
 #define VR_INPUTS_REJECTED 144    /* Integer: values refused by a setter (not finite, out of range) */
+#define VR_SERVOS_TIMED_OUT 145   /* Integer: servos in their safe state after a timeout (no new pulse for timeout_s) */
 
-/* parameters (fixed: set before the end of initialization) */
+/* parameters (fixed: set before the end of initialization; tunable: also between steps) */
 #define VR_PHYSICS_DT_S 200
 #define VR_ROOT 201               /* Integer: 0 boom, 1 planar */
 #define VR_ANKLES_DRIVEN 202      /* Boolean */
@@ -39,14 +40,15 @@
 #define VR_SPEED_RAD_S 204
 #define VR_DEADBAND_US 205
 #define VR_DELAY_S 206
-#define VR_TIMEOUT_S 207
+#define VR_TIMEOUT_S 207          /* 0: off */
 #define VR_SAFE_STATE 208         /* Integer: 1 limp, 2 hold */
 #define VR_QUEUE_LEN 209          /* Integer */
-#define VR_COMMAND_MODE 210       /* Integer: 0 held (inputs applied every doStep), 1 counted (on command_seq) */
+#define VR_COMMAND_MODE 210       /* Integer: 0 held (a changed input is a new pulse), 1 counted (on command_seq) */
+#define VR_MAX_STEP_S 211         /* longest communication step accepted */
 
 #define VR_CENTRE_US 300          /* + servo */
 #define VR_US_PER_DEG 310         /* + servo */
-#define VR_SIGN 320               /* + servo, Integer: 1 or -1 */
+#define VR_REVERSED 320           /* + servo, Boolean: sign -1 (the pulse falls as the angle rises) */
 #define VR_MIN_US 330             /* + servo */
 #define VR_MAX_US 340             /* + servo */
 

@@ -1,6 +1,8 @@
 /* FMI 2.0 co-simulation entry points, for any model of the model interface (model.h), over the shared instance
  * (instance.c). What is particular to FMI 2 is here: the callback struct and its printf-style logger, the
- * resource location as a file: URI, setupExperiment, the status getters. Model exchange is not supported.
+ * resource location as a file: URI, setupExperiment, the status getters, the FMU state. Every function of the FMI 2.0
+ * standard is exported (strict importers resolve them all); those of model exchange, and the others the capability
+ * flags exclude, return fmi2Error with a logged reason.
  */
 #include "fmi2Functions.h"
 #include "instance.h"
@@ -98,6 +100,27 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
     return ST(fmu_last_successful_time(c, "fmi2GetRealStatus", value));
 }
 
+/* ---------------------------------------------------------------- FMU state */
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
+    return ST(fmu_get_state(c, "fmi2GetFMUstate", state));
+}
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
+    return ST(fmu_set_state(c, "fmi2SetFMUstate", state));
+}
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
+    return ST(fmu_free_state(c, "fmi2FreeFMUstate", state));
+}
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size) {
+    return ST(fmu_serialized_state_size(c, "fmi2SerializedFMUstateSize", state, size));
+}
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size) {
+    return ST(fmu_serialize_state(c, "fmi2SerializeFMUstate", state, (unsigned char *)bytes, size));
+}
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state) {
+    return ST(fmu_deserialize_state(c, "fmi2DeSerializeFMUstate", (const unsigned char *)bytes, size, state));
+}
+
 /* ---------------------------------------------------------------- excluded by the capability flags */
 
 #define UNSUPPORTED(name) { return ST(fmu_unsupported(c, name)); }
@@ -111,15 +134,6 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
     UNSUPPORTED("fmi2GetBooleanStatus")
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
     UNSUPPORTED("fmi2GetStringStatus")
-fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) UNSUPPORTED("fmi2GetFMUstate")
-fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) UNSUPPORTED("fmi2SetFMUstate")
-fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) UNSUPPORTED("fmi2FreeFMUstate")
-fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size)
-    UNSUPPORTED("fmi2SerializedFMUstateSize")
-fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size)
-    UNSUPPORTED("fmi2SerializeFMUstate")
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state)
-    UNSUPPORTED("fmi2DeSerializeFMUstate")
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference unknowns[], size_t nUnknown,
                                         const fmi2ValueReference knowns[], size_t nKnown, const fmi2Real dvKnown[],
                                         fmi2Real dvUnknown[]) UNSUPPORTED("fmi2GetDirectionalDerivative")
@@ -129,3 +143,21 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                         const fmi2Integer order[], fmi2Real value[])
     UNSUPPORTED("fmi2GetRealOutputDerivatives")
+
+/* Model exchange (fmuType fmi2ModelExchange is refused at instantiation) */
+#define ME_ONLY(name) UNSUPPORTED(name " (model exchange; this FMU is co-simulation only)")
+
+fmi2Status fmi2EnterEventMode(fmi2Component c) ME_ONLY("fmi2EnterEventMode")
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo) ME_ONLY("fmi2NewDiscreteStates")
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) ME_ONLY("fmi2EnterContinuousTimeMode")
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation)
+    ME_ONLY("fmi2CompletedIntegratorStep")
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) ME_ONLY("fmi2SetTime")
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) ME_ONLY("fmi2SetContinuousStates")
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) ME_ONLY("fmi2GetDerivatives")
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni)
+    ME_ONLY("fmi2GetEventIndicators")
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) ME_ONLY("fmi2GetContinuousStates")
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx)
+    ME_ONLY("fmi2GetNominalsOfContinuousStates")

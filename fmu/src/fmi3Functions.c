@@ -2,7 +2,7 @@
  * (instance.c). What is particular to FMI 3 is here: logMessage, the instantiation options (no event mode, no
  * intermediate update), doStep's output arguments, the typed getters and setters of types no model has. Every
  * FMI 3.0 function is exported (importers resolve them all); those the capability flags exclude (model exchange,
- * scheduled execution, event mode, FMU state, derivatives, clocks, configuration mode) return fmi3Error.
+ * scheduled execution, event mode, derivatives, clocks, configuration mode) return fmi3Error.
  */
 #include "fmi3Functions.h"
 #include "instance.h"
@@ -167,6 +167,27 @@ fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance c, size_t *n) {
     return fmi3OK;
 }
 
+/* ---------------------------------------------------------------- FMU state */
+
+fmi3Status fmi3GetFMUState(fmi3Instance c, fmi3FMUState *state) {
+    return ST(fmu_get_state(c, "fmi3GetFMUState", state));
+}
+fmi3Status fmi3SetFMUState(fmi3Instance c, fmi3FMUState state) {
+    return ST(fmu_set_state(c, "fmi3SetFMUState", state));
+}
+fmi3Status fmi3FreeFMUState(fmi3Instance c, fmi3FMUState *state) {
+    return ST(fmu_free_state(c, "fmi3FreeFMUState", state));
+}
+fmi3Status fmi3SerializedFMUStateSize(fmi3Instance c, fmi3FMUState state, size_t *size) {
+    return ST(fmu_serialized_state_size(c, "fmi3SerializedFMUStateSize", state, size));
+}
+fmi3Status fmi3SerializeFMUState(fmi3Instance c, fmi3FMUState state, fmi3Byte bytes[], size_t size) {
+    return ST(fmu_serialize_state(c, "fmi3SerializeFMUState", state, bytes, size));
+}
+fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte bytes[], size_t size, fmi3FMUState *state) {
+    return ST(fmu_deserialize_state(c, "fmi3DeserializeFMUState", bytes, size, state));
+}
+
 /* ---------------------------------------------------------------- excluded by the capability flags */
 
 #define UNSUPPORTED(name) { return ST(fmu_unsupported(c, name)); }
@@ -179,15 +200,6 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance c, fmi3ValueReference depend
                                        fmi3ValueReference independents[], size_t elementIndicesOfIndependents[],
                                        fmi3DependencyKind dependencyKinds[], size_t nDependencies)
     UNSUPPORTED("fmi3GetVariableDependencies")
-fmi3Status fmi3GetFMUState(fmi3Instance c, fmi3FMUState *state) UNSUPPORTED("fmi3GetFMUState")
-fmi3Status fmi3SetFMUState(fmi3Instance c, fmi3FMUState state) UNSUPPORTED("fmi3SetFMUState")
-fmi3Status fmi3FreeFMUState(fmi3Instance c, fmi3FMUState *state) UNSUPPORTED("fmi3FreeFMUState")
-fmi3Status fmi3SerializedFMUStateSize(fmi3Instance c, fmi3FMUState state, size_t *size)
-    UNSUPPORTED("fmi3SerializedFMUStateSize")
-fmi3Status fmi3SerializeFMUState(fmi3Instance c, fmi3FMUState state, fmi3Byte bytes[], size_t size)
-    UNSUPPORTED("fmi3SerializeFMUState")
-fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte bytes[], size_t size, fmi3FMUState *state)
-    UNSUPPORTED("fmi3DeserializeFMUState")
 fmi3Status fmi3GetDirectionalDerivative(fmi3Instance c, const fmi3ValueReference unknowns[], size_t nUnknowns,
                                         const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
                                         size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity)

@@ -114,7 +114,7 @@ def test_parameters_set_by_the_importer_act_like_python_params(cpg_fmus, version
     worst_t, n, worst_map, _, _ = _run_both(s, changed, seconds=2.0)
     s.free()
     assert n > 1000 and worst_t < 1e-9 and worst_map == 0.0
-    # calibration (sign as an Integer parameter) and servo map: the controller's ServoMapper with the same
+    # calibration (sign -1 as the Boolean parameter reversed) and servo map: the controller's ServoMapper with the same
     cal = ServoCalibration(name="left_hip", centre_us=1400.0, us_per_deg=12.5, sign=-1, min_us=900.0, max_us=1450.0)
     servo_map = dict(base.servo_map)
     servo_map["right_knee"] = dataclasses.replace(servo_map["right_knee"], gain=-0.7, offset_deg=15.0)
@@ -124,7 +124,7 @@ def test_parameters_set_by_the_importer_act_like_python_params(cpg_fmus, version
     s.set_real({"servo.left_hip.centre_us": 1400.0, "servo.left_hip.us_per_deg": 12.5, "servo.left_hip.min_us": 900.0,
                 "servo.left_hip.max_us": 1450.0, "joint.right_knee.servo_gain": -0.7,
                 "joint.right_knee.servo_offset_deg": 15.0})
-    (s.fmu.setInteger if s.version == 2 else s.fmu.setInt32)([s.vr["servo.left_hip.sign"]], [-1])
+    s.fmu.setBoolean([s.vr["servo.left_hip.reversed"]], [True])
     s.exit_init()
     _, _, worst_map, _, _ = _run_both(s, mapped, seconds=1.0, cals=[cal])
     hip = s.real(["servo.left_hip.pulse_us"])[0]
