@@ -59,6 +59,7 @@ _BASE_UNITS: dict[str, dict[str, float]] = {
 # The declared form of a "> 0" rule (FMI has no open bounds): min = the smallest positive normal double, which the
 # C side enforces as `>= min`, so declaration and enforcement are the same closed range.
 POSITIVE_MIN = sys.float_info.min
+INT32_RANGE = (-2**31, 2**31 - 1)     # an Integer without a declared bound: any int32
 
 # Log categories the FMUs built here use (FMI's recommended names for status messages).
 DEFAULT_LOG_CATEGORIES: tuple[tuple[str, str], ...] = (
@@ -78,7 +79,7 @@ class Variable:
 
     `initial` defaults by causality: parameter -> exact, output -> calculated (no start), local -> calculated;
     inputs and parameters need a start value. `value_reference` is what the C code switches on. `min`/`max` are the
-    range the FMU enforces. `depends_on` (outputs): the names of the inputs the output depends on directly, written
+    range the FMU enforces (a Real input or parameter without them is declared finite: see declared_range). `depends_on` (outputs): the names of the inputs the output depends on directly, written
     as its `dependencies` in ModelStructure (() = none); None leaves the attribute out (FMI: depends on all).
     """
 
@@ -139,20 +140,16 @@ class CoSimOptions:
 
 def limits_header(variables: Sequence[Variable], prefix: str) -> str:
     """C arrays indexed by value reference, generated from the same Variables as modelDescription.xml: the start
-    value, min and max (-DBL_MAX / DBL_MAX where none is declared) and the name of every input and parameter (other
-    value references: empty name), as double for every type. The C side takes its start values and the ranges its
+    value, the declared min and max (declared_range; an unbounded Integer: int32's) and the name of every input and
+    parameter (other value references: empty name), as double for every type. The C side takes its start values and the ranges its
     setters enforce from here, so what an FMU declares and what it enforces are one table."""
     settable = [v for v in variables if v.causality in ("input", "parameter")]
     n = max((int(v.value_reference) for v in variables), default=0) + 1
-    start, lo, hi, name = [0.0] * n, [-sys.float_info.max] * n, [sys.float_info.max] * n, [""] * n
+    start, lo, hi, name = [0.0] * n, [0.0] * n, [0.0] * n, [""] * n
     for v in settable:
         k = int(v.value_reference)
-        if v.type == "Boolean":
-            lo[k], hi[k] = 0.0, 1.0
-        if v.min is not None:
-            lo[k] = float(v.min)
-        if v.max is not None:
-            hi[k] = float(v.max)
+        bounds = (0, 1) if v.type == "Boolean" else declared_range(v)
+        lo[k], hi[k] = (float(b) if b is not None else float(d) for b, d in zip(bounds, INT32_RANGE))
         start[k], name[k] = float(v.start), v.name
 
     def arr(ctype: str, key: str, vals) -> str:
@@ -232,14 +229,23 @@ def _common_attrs(v: Variable) -> str:
     return a
 
 
+def declared_range(v: Variable) -> tuple[float | int | None, float | int | None]:
+    """(min, max) as declared: a Real input or parameter without a bound declares -DBL_MAX / DBL_MAX (finite),
+    which is what the setters enforce (limits_header); other types: as given."""
+    if v.type in ("Real", "Float64") and v.causality in ("input", "parameter"):
+        return (-sys.float_info.max if v.min is None else v.min, sys.float_info.max if v.max is None else v.max)
+    return v.min, v.max
+
+
 def _type_attrs(v: Variable) -> str:
     a = ""
+    lo, hi = declared_range(v)
     if v.type in ("Real", "Float64") and v.unit:
         a += f" unit={quoteattr(v.unit)}"
-    if v.min is not None and v.type != "Boolean":
-        a += f' min="{_fmt(v.min, v.type)}"'
-    if v.max is not None and v.type != "Boolean":
-        a += f' max="{_fmt(v.max, v.type)}"'
+    if lo is not None and v.type != "Boolean":
+        a += f' min="{_fmt(lo, v.type)}"'
+    if hi is not None and v.type != "Boolean":
+        a += f' max="{_fmt(hi, v.type)}"'
     if v.start is not None:
         a += f' start="{_fmt(v.start, v.type)}"'
     return a

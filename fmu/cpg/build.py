@@ -46,6 +46,7 @@ _RULE_MIN = {0: None, 1: POSITIVE_MIN, 2: 0.0}              # the declared (and 
 SIM_CONST_MAX = 1e6                                         # t_reset_s, tau_s: in (0, 1e6]
 DT_MAX = 0.01
 MAX_STEP_RANGE, DEFAULT_MAX_STEP_S = (0.0, 3600.0), 10.0
+LEAD_RANGE = (0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -64,7 +65,8 @@ class Layout:
         o["C"] = o["TAU_S"] + 1
         o["DT"] = o["C"] + 1
         o["MAX_STEP"] = o["DT"] + 1
-        o["JGAIN0"] = o["MAX_STEP"] + 1
+        o["LEAD"] = o["MAX_STEP"] + 1
+        o["JGAIN0"] = o["LEAD"] + 1
         o["JOFFSET0"] = o["JGAIN0"] + J
         o["CENTRE0"] = o["JOFFSET0"] + J
         o["USPERDEG0"] = o["CENTRE0"] + J
@@ -118,6 +120,9 @@ def cpg_variables(params: NetworkParams, calibrations: Sequence[ServoCalibration
     V.append(Variable("max_step_s", vr["MAX_STEP"], "parameter", "tunable", start=DEFAULT_MAX_STEP_S, unit="s",
                       min=MAX_STEP_RANGE[0], max=MAX_STEP_RANGE[1],
                       description="a longer communication step is refused (Error)"))
+    V.append(Variable("lead_s", vr["LEAD"], "parameter", "fixed", start=0.0, unit="s", min=LEAD_RANGE[0],
+                      max=LEAD_RANGE[1], description="the network runs this far ahead: the outputs at time t are the "
+                                                     "network's at t + lead_s (a whole multiple of dt_s)"))
     for k, j in enumerate(joints):
         m = params.servo_map[j]
         V.append(Variable(f"joint.{j}.servo_gain", vr["JGAIN0"] + k, "parameter", "fixed", start=m.gain,

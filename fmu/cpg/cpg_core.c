@@ -29,6 +29,7 @@ struct Model {
 
     double start_time_s;
     int64_t n_steps; /* internal steps done since initialisation */
+    int64_t n_lead;  /* of which the network ran ahead at initialisation (lead_s) */
 
     /* derived at exitInitializationMode (as controller/spiking/network.py Network.population) */
     double dt, tau_s, c, t_reset, dec_s, f_avg;
@@ -79,7 +80,7 @@ Model *model_create(const char *resource_dir, const ModelLogger *log) {
 
 void model_free(Model *m) { free(m); }
 
-double model_time(const Model *m) { return m->start_time_s + (double)m->n_steps * m->dt; }
+double model_time(const Model *m) { return m->start_time_s + (double)(m->n_steps - m->n_lead) * m->dt; }
 
 /* ---------------------------------------------------------------- parameter checks */
 
@@ -149,7 +150,7 @@ static void reset_network(Model *m) {
         m->ints[CPG_VR_COUNT0 + i - CPG_VR_REAL_END] = 0;
     }
     for (int q = 0; q < CPG_NT; q++) m->lp[q] = 0.0;
-    m->n_steps = 0;
+    m->n_steps = m->n_lead = 0;
 }
 
 /* Joint angle (deg) -> rad output -> servo pulse (us): NetworkStepper.step + ServoMapper.pulses_us. */
@@ -330,10 +331,23 @@ void model_update_initial_outputs(Model *m) {
     compute_outputs(m);
 }
 
+/* lead_s in internal steps, or -1 (logged) when it is not a whole multiple of dt_s. */
+static int64_t lead_steps(Model *m, const char *func) {
+    double ratio = m->real[CPG_VR_LEAD] / m->real[CPG_VR_DT], n = nearbyint(ratio);
+    if (fabs(ratio - n) <= 1e-6) return (int64_t)n;
+    cpg_error(m, func, "parameter 'lead_s' = %g must be a whole multiple of dt_s = %g", m->real[CPG_VR_LEAD],
+              m->real[CPG_VR_DT]);
+    return -1;
+}
+
 ModelStatus model_exit_initialization(Model *m) {
     if (!check_params(m, "exitInitializationMode")) return MODEL_ERROR;
+    int64_t lead = lead_steps(m, "exitInitializationMode");
+    if (lead < 0) return MODEL_ERROR;
     derive(m);
     reset_network(m);
+    for (int64_t k = 0; k < lead; k++) network_step(m); /* the network runs lead_s ahead of the FMU's time */
+    m->n_lead = lead;
     compute_outputs(m);
     model_log(m->log, MODEL_OK, "logEvents", "initialised: %d neurons, %d edges, dt_s = %g", CPG_N, CPG_E, m->dt);
     return MODEL_OK;
@@ -352,12 +366,17 @@ ModelStatus model_do_step(Model *m, double current_s, double step_s) {
     }
     double ratio = step_s / m->dt;
     double n = nearbyint(ratio);
-    if (n < 1.0 || fabs(ratio - n) > 1e-6 || n > 1e9) {
+    if (!(ratio <= 1e9)) { /* a bound on the work of one call (max_step_s bounds the time) */
+        cpg_error(m, F, "communicationStepSize = %.17g s takes %.17g internal steps of dt_s = %g s (at most 1e9)",
+                  step_s, ratio, m->dt);
+        return MODEL_ERROR;
+    }
+    if (n < 1.0 || fabs(ratio - n) > 1e-6) {
         cpg_error(m, F, "communicationStepSize = %.17g s is not a whole multiple of the internal step dt_s = %.17g s",
                   step_s, m->dt);
         return MODEL_ERROR;
     }
-    double now = m->start_time_s + (double)m->n_steps * m->dt;
+    double now = model_time(m);
     /* a master's summed time drifts by rounding over long runs: within a quarter step it is the same point */
     if (!isfinite(current_s) || fabs(current_s - now) > 0.25 * m->dt) {
         cpg_error(m, F, "currentCommunicationPoint = %.17g s differs from the FMU's time %.17g s "
@@ -376,7 +395,7 @@ ModelStatus model_do_step(Model *m, double current_s, double step_s) {
 ModelStatus model_reset(Model *m) {
     load_start_values(m);
     memset(m->v, 0, sizeof m->v);
-    m->n_steps = 0;
+    m->n_steps = m->n_lead = 0;
     m->start_time_s = 0.0;
     return MODEL_OK;
 }

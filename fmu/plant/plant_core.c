@@ -342,12 +342,13 @@ ModelStatus model_do_step(Model *c, double t_s, double h_s) {
     if (h_s > v->max_step_s)
         return ERR(c, "communicationStepSize = %.17g s is longer than max_step_s = %g s (a parameter)", h_s, v->max_step_s);
     double ratio = h_s / dt;
-    double k = (isfinite(ratio) && ratio <= (double)STEPS_MAX) ? nearbyint(ratio) : 0.0;
+    if (!(ratio <= (double)(STEPS_MAX - v->steps)))
+        return ERR(c, "doStep: %.17g s takes %.17g physics steps of %g s: past the 2^53 steps this FMU counts exactly",
+                   h_s, ratio, dt);
+    double k = nearbyint(ratio);
     if (!(k >= 1.0) || fabs(ratio - k) > 1e-6)
         return ERR(c, "communicationStepSize = %.17g s: must be a positive whole multiple of the physics step %g s", h_s, dt);
     long long n = (long long)k;
-    if (n > STEPS_MAX - v->steps)
-        return ERR(c, "doStep: %lld more physics steps would pass the 2^53 steps this FMU counts exactly", n);
     double now = v->start_time_s + plant_time(c);
     /* a master that skips or repeats a step is off by >= one physics step; float drift of a summed time is far less */
     if (!isfinite(t_s) || fabs(t_s - now) > 0.01 * dt)
