@@ -1,11 +1,12 @@
-"""`redbot-hil fmu build [--out DIR] [--params FILE] [--config FILE] [--fmi 2|3] [--json]`.
+"""`redbot-hil fmu build [--out DIR] [--params FILE] [--config FILE] [--fmi 2|3] [--ssp] [--json]`.
 
 Builds RedBotPlant.fmu (fmu/plant/) and, when fmu/cpg/ provides `build_cpg_fmu`, SpikingCPG.fmu, with the system
 gcc, into DIR/fmi2/ and DIR/fmi3/ (both versions unless --fmi says one). After each build it checks the archive:
 fmpy's validation of modelDescription.xml and that every shared library the binary needs is inside the FMU or the
-C runtime (so it loads without Python, MuJoCo or this repo). Prints one line per FMU, or with --json one object
-{"ok": bool, "fmus": [{"name", "fmi_version", "path", "bytes", "problems", "unresolved", "ok"}]}.
-Exit code 0 when every FMU was built and passed its checks, 1 when a build or a check failed, 2 for bad arguments.
+C runtime (so it loads without Python, MuJoCo or this repo). --ssp also writes DIR/fmi<v>/RedBotLoop.ssp, the SSP
+1.0 file of the closed loop (fmu/ssp.py). Prints one line per file, or with --json one object
+{"ok": bool, "fmus": [{"name", "fmi_version", "path", "bytes", "problems", "unresolved", "ok"}]} (the SSP files are
+entries too). Exit code 0 when every file was built and passed its checks, 1 when one failed, 2 for bad arguments.
 """
 from __future__ import annotations
 
@@ -34,6 +35,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--config", metavar="FILE", help="config TOML whose servo calibration and plant settings become "
                    "the plant FMU's start values (default: the default config)")
     b.add_argument("--fmi", choices=("2", "3"), help="FMI version to build (default: both)")
+    b.add_argument("--ssp", action="store_true", help="also write DIR/fmi<v>/RedBotLoop.ssp: the closed loop "
+                   "SpikingCPG -> RedBotPlant as an SSP 1.0 file (both FMUs inside, a lock-step parameter set)")
     b.add_argument("--json", action="store_true", help="print paths and checks as one JSON object")
     b.set_defaults(func=run_build)
 
@@ -57,6 +60,18 @@ def check_fmu(path: Path) -> dict:
             "ok": not problems and not unresolved}
 
 
+def write_ssp(d: Path) -> Path:
+    """DIR/fmi<v>/RedBotLoop.ssp from the two FMUs just built there."""
+    from fmu.ssp import write_closed_loop_ssp
+
+    return write_closed_loop_ssp(d / "SpikingCPG.fmu", d / "RedBotPlant.fmu", d / "RedBotLoop.ssp")
+
+
+def check_ssp(path: Path) -> dict:
+    """The SSP's entry: it was written (its FMUs were checked on their own)."""
+    return {"path": str(path), "bytes": path.stat().st_size, "problems": [], "unresolved": [], "ok": True}
+
+
 def run_build(args: argparse.Namespace) -> int:
     from common.config import load_config
     from fmu.build import BuildError
@@ -74,17 +89,21 @@ def run_build(args: argparse.Namespace) -> int:
         raise UsageError(f"--out {args.out!r}: {e.strerror or e}") from None
     versions = (int(args.fmi),) if args.fmi else (2, 3)
     build_cpg = cpg_builder()
+    if args.ssp and build_cpg is None:
+        raise UsageError("--ssp: needs SpikingCPG.fmu, and fmu/cpg/build.py with build_cpg_fmu is not present")
     jobs = []
     for v in versions:
         d = out / f"fmi{v}"
-        jobs.append(("RedBotPlant", v, lambda v=v, d=d: build_plant_fmu(d, v, config)))
+        jobs.append(("RedBotPlant", v, lambda v=v, d=d: build_plant_fmu(d, v, config), check_fmu))
         if build_cpg is not None:
-            jobs.append(("SpikingCPG", v, lambda v=v, d=d: build_cpg(args.params, fmi_version=v, out_dir=d)))
+            jobs.append(("SpikingCPG", v, lambda v=v, d=d: build_cpg(args.params, fmi_version=v, out_dir=d), check_fmu))
+        if args.ssp:
+            jobs.append(("RedBotLoop.ssp", v, lambda d=d: write_ssp(d), check_ssp))
     results = []
-    for name, v, build in jobs:
+    for name, v, build, check in jobs:
         entry = {"name": name, "fmi_version": v}
         try:
-            entry.update(check_fmu(Path(build())))
+            entry.update(check(Path(build())))
         except (BuildError, ValueError, OSError) as e:
             entry.update({"path": None, "problems": [f"build failed: {e}"], "unresolved": [], "ok": False})
         results.append(entry)

@@ -1,6 +1,8 @@
 """Third-party checks of SpikingCPG.fmu and RedBotPlant.fmu: fmutool -check (fmu-manipulation-toolbox),
 OSP libcosim (libcosimpy, FMI 2.0) and Vico (ecospy, FMI 2.0 and 3.0) import and run each FMU, and the closed
-loop SpikingCPG -> RedBotPlant in libcosim and Vico walks as far as our own lock-step run.
+loop SpikingCPG -> RedBotPlant in libcosim and Vico walks as far as our own lock-step run. The SSP of the closed
+loop (`redbot-hil fmu build --ssp`), run from the SSP file alone by ecospy (FMI 2.0, 3.0) and libcosimpy (FMI 2.0),
+walks within 0.5 % of the lock-step figure.
 
 Each master runs in a child process (this file run as a script), so a crash inside a master's native library
 fails one test instead of killing the session; the child is waited for (or killed on timeout) by
@@ -33,7 +35,6 @@ CHILD_TIMEOUT_S = 180
 
 def _libcosim(spec: dict) -> dict:
     """Run spec's FMUs in libcosim with a fixed step; returns the last values of spec['read'] and the time."""
-    from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
@@ -55,15 +56,67 @@ def _libcosim(spec: dict) -> dict:
     ex.add_observer(observer=obs)
     if not ex.simulate_until(target_time=int(round(spec["seconds"] * 1e9))):
         raise RuntimeError(f"libcosim simulate_until failed: {ex.status()}")
-    out = {"time_s": ex.status().current_time * 1e-9}
-    for key in spec["read"]:
+    return {"time_s": ex.status().current_time * 1e-9, **_libcosim_read(ex, obs, spec["read"])}
+
+
+def _libcosim_read(ex, obs, keys: list[str]) -> dict:
+    """The last values of "instance::variable" keys from a libcosim execution's last-value observer."""
+    from libcosimpy.CosimEnums import CosimVariableType
+
+    out = {}
+    for key in keys:
         inst, name = key.split("::")
-        ref, vtype = var[inst][name]
+        idx = ex.slave_index_from_instance_name(inst)
+        ref, vtype = {v.name.decode(): (v.reference, v.type) for v in ex.slave_variables(idx)}[name]
         if vtype == CosimVariableType.INTEGER.value:
-            out[key] = obs.last_integer_values(idx[inst], [ref])[0]
+            out[key] = obs.last_integer_values(idx, [ref])[0]
         else:
-            out[key] = obs.last_real_values(idx[inst], [ref])[0]
+            out[key] = obs.last_real_values(idx, [ref])[0]
     return out
+
+
+def _ssp_experiment(path: str) -> dict:
+    """What the SSP itself says: its stop time, fixed step (the OSP annotation) and parameter set's name."""
+    import xml.etree.ElementTree as ET
+    import zipfile
+
+    ns = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+          "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations"}
+    with zipfile.ZipFile(path) as z:
+        root = ET.fromstring(z.read("SystemStructure.ssd"))
+        binding = root.find(".//ssd:ParameterBinding", ns).get("source")
+        set_name = ET.fromstring(z.read(binding)).get("name")
+    return {"stop_s": float(root.find("ssd:DefaultExperiment", ns).get("stopTime")),
+            "step_s": float(root.find(".//osp:FixedStepAlgorithm", ns).get("baseStepSize")), "parameter_set": set_name}
+
+
+def _ecos_ssp(spec: dict) -> dict:
+    """Vico's ecos runs the SSP file: its step, stop time and parameter set, nothing else."""
+    from ecospy import EcosSimulation
+
+    ex = _ssp_experiment(spec["ssp"])
+    with EcosSimulation(ssp_path=spec["ssp"], step_size=ex["step_s"]) as sim:
+        sim.init(parameter_set=ex["parameter_set"])
+        sim.step(int(round(ex["stop_s"] / ex["step_s"])))
+        out = {"time_s": sim.get_time(), **{k: sim.get_real(k) for k in spec["read"]}}
+        sim.terminate()
+    return out
+
+
+def _libcosim_ssp(spec: dict) -> dict:
+    """OSP libcosim runs the SSP file: its fixed-step annotation and (libcosim's default) its first parameter set."""
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.WARNING)
+    stop_ns = int(round(_ssp_experiment(spec["ssp"])["stop_s"] * 1e9))
+    ex = CosimExecution.from_ssp_file(spec["ssp"])
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(observer=obs)
+    if not ex.simulate_until(target_time=stop_ns):
+        raise RuntimeError(f"libcosim simulate_until failed: {ex.status()}")
+    return {"time_s": ex.status().current_time * 1e-9, **_libcosim_read(ex, obs, spec["read"])}
 
 
 def _ecos(spec: dict) -> dict:
@@ -86,7 +139,7 @@ def _ecos(spec: dict) -> dict:
     return out
 
 
-MASTERS = {"libcosim": _libcosim, "ecos": _ecos}
+MASTERS = {"libcosim": _libcosim, "ecos": _ecos, "libcosim_ssp": _libcosim_ssp, "ecos_ssp": _ecos_ssp}
 
 
 def _child_main(argv: list[str]) -> int:
@@ -122,8 +175,13 @@ def _package(dist: str, module: str) -> None:
 
 def run_master(master: str, fmus: dict[str, Path], seconds: float, read: list[str], connect=()) -> tuple[dict, str]:
     """Run one master in a child process; returns (values read, the child's stderr)."""
-    spec = {"master": master, "fmus": {k: str(v) for k, v in fmus.items()}, "seconds": seconds, "step_s": STEP_S,
-            "read": read, "connect": [list(c) for c in connect]}
+    return run_child({"master": master, "fmus": {k: str(v) for k, v in fmus.items()}, "seconds": seconds,
+                      "step_s": STEP_S, "read": read, "connect": [list(c) for c in connect]})
+
+
+def run_child(spec: dict) -> tuple[dict, str]:
+    """Run spec's master (MASTERS) in a child process; returns (values read, the child's stderr)."""
+    master = spec["master"]
     env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parent.parent))
     proc = subprocess.run([sys.executable, __file__, json.dumps(spec)], capture_output=True, text=True,
                           timeout=CHILD_TIMEOUT_S, env=env)
@@ -229,6 +287,65 @@ def test_closed_loop_in_libcosimpy_walks_like_lockstep(fmus, lockstep_distance_m
 def test_closed_loop_in_ecospy_walks_like_lockstep(fmus, lockstep_distance_m, version):
     _package("ecospy", "ecospy")
     _closed_loop("ecos", fmus, version, lockstep_distance_m)
+
+
+# ----------------------------------------------------------------------------- the SSP of the closed loop
+
+SSP_TOLERANCE = 0.005    # the issue's bound: within 0.5 % of the lock-step distance
+
+
+@pytest.fixture(scope="module")
+def ssp_files(tmp_path_factory) -> dict[int, Path]:
+    """{2: path, 3: path} of RedBotLoop.ssp from `redbot-hil fmu build --ssp`."""
+    out = tmp_path_factory.mktemp("ssp")
+    proc = subprocess.run([sys.executable, "-m", "redbot_hil", "fmu", "build", "--ssp", "--out", str(out), "--json"],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    report = json.loads(proc.stdout)
+    return {f["fmi_version"]: Path(f["path"]) for f in report["fmus"] if f["name"] == "RedBotLoop.ssp"}
+
+
+def test_fmu_build_ssp_writes_an_ssp_1_0_of_the_closed_loop(ssp_files):
+    import xml.etree.ElementTree as ET
+    import zipfile
+
+    ns = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+          "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues"}
+    for version, path in ssp_files.items():
+        with zipfile.ZipFile(path) as z:
+            names = set(z.namelist())
+            root = ET.fromstring(z.read("SystemStructure.ssd"))
+            for fmu in ("SpikingCPG.fmu", "RedBotPlant.fmu"):      # the FMUs built beside it, byte for byte
+                assert z.read(f"resources/{fmu}") == (path.parent / fmu).read_bytes()
+            cpg_set = ET.fromstring(z.read("resources/cpg.ssv"))
+        assert {"SystemStructure.ssd", "resources/cpg.ssv", "resources/plant.ssv"} <= names
+        assert root.get("version") == "1.0"
+        links = {(c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
+                 for c in root.iter(f"{{{ns['ssd']}}}Connection")}
+        assert links == {("cpg", f"servo.{s}.pulse_us", "plant", f"{s}_pulse_us") for s in SERVOS}, version
+        lead = cpg_set.find(".//ssv:Parameter[@name='lead_s']/ssv:Real", ns)
+        assert cpg_set.get("name") == "lockstep" and float(lead.get("value")) == STEP_S
+
+
+def _ssp_distance(master: str, path: Path, reference_m: float) -> float:
+    got, _ = run_child({"master": master, "ssp": str(path), "read": ["plant::x_m", "plant::torso_height_m"]})
+    x = got["plant::x_m"]
+    print(f"{master} {path.parent.name}: x at {got['time_s']:.3f} s = {x:.4f} m; lock-step run: {reference_m:.3f} m")
+    assert math.isclose(got["time_s"], LOOP_S, abs_tol=1e-6)
+    assert reference_m > 1.0 and got["plant::torso_height_m"] > 0.08
+    return abs(x - reference_m) / reference_m
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_ecospy_runs_the_ssp_alone_within_half_a_percent_of_lockstep(ssp_files, lockstep_distance_m, version):
+    _package("ecospy", "ecospy")
+    assert _ssp_distance("ecos_ssp", ssp_files[version], lockstep_distance_m) <= SSP_TOLERANCE
+
+
+def test_libcosimpy_runs_the_ssp_alone_within_half_a_percent_of_lockstep(ssp_files, lockstep_distance_m):
+    """FMI 2.0 only: libcosim 0.0.6 crashes on FMI 3.0 FMUs."""
+    _package("libcosimpy", "libcosimpy.CosimExecution")
+    assert _ssp_distance("libcosim_ssp", ssp_files[2], lockstep_distance_m) <= SSP_TOLERANCE
 
 
 if __name__ == "__main__":
