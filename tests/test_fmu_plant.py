@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fmu_slave import Slave
 from parity.test_plant_fmu_vs_mujoco import gait
 
 from common.config import load_config
@@ -362,3 +363,72 @@ def test_the_fmu_runs_in_a_clean_venv_without_mujoco(clean_venv, plant_fmu_build
         r = simulate_fmu(path, stop_time=1.0, step_size=0.02, output=["x_m", "torso_height_m", "left_knee_angle_rad"])
         assert got[path] == [float(r[-1][k]) for k in ("x_m", "torso_height_m", "left_knee_angle_rad")]
         assert got[path][1] > 0.19
+
+
+# --- held inputs (command_mode 0, the start value) ------------------------------------------------------------------
+
+SERVOS = ("left_hip", "right_hip", "left_knee", "right_knee")
+
+
+def _pulses(t: float) -> dict:
+    return {f"{s}_pulse_us": float(p) for s, p in zip(SERVOS, gait(int(round(t / 0.02))))}
+
+
+def test_standing_through_half_second_steps_keeps_the_servos_powered(plant_fmu) -> None:
+    """Inputs are held between communication points: no step length makes a servo time out."""
+    _, fmu = plant_fmu
+    s = Slave(fmu).start()
+    for k in range(10):
+        s.step(k * 0.5, 0.5)
+        height, timed_out, *status = s.get(["torso_height_m", "servos_timed_out", *(f"{n}_status" for n in SERVOS)])
+        assert height > 0.19 and timed_out == 0 and status == [0] * 4, (k, height, status)
+    s.free()
+
+
+def test_long_steps_give_the_motion_of_short_steps_with_the_same_held_inputs(plant_fmu) -> None:
+    """A gait whose inputs change every 0.1 s, stepped at 0.1 s and at 0.02 s: the same trajectory, bit for bit."""
+    _, fmu = plant_fmu
+    out = {}
+    for h in (0.1, 0.02):
+        s = Slave(fmu, name=f"h{h}").start()
+        per, rows = int(round(0.1 / h)), []
+        for k in range(int(round(5.0 / h))):
+            if k % per == 0:
+                s.set(_pulses((k // per) * 0.1))
+            s.step(k * h, h)
+            if (k + 1) % per == 0:
+                rows.append(s.outputs())
+        out[h] = rows
+        s.free()
+    assert out[0.1] == out[0.02]
+    assert abs(out[0.1][-1][0] - out[0.1][0][0]) > 0.1          # it walked (first output: left_hip_angle_rad)
+
+
+def test_a_configured_timeout_counts_from_the_last_input_change_and_is_reported(plant_fmu) -> None:
+    _, fmu = plant_fmu
+    s = Slave(fmu).start({"timeout_s": 0.1})
+    for k in range(20):                                          # inputs changing every 0.05 s: never stale
+        s.set(_pulses(k * 0.05))
+        s.step(k * 0.05, 0.05)
+    assert s.get(["servos_timed_out"]) == [0]
+    s.step(1.0, 0.3)                                             # held unchanged for 0.3 s
+    assert s.get(["servos_timed_out", *(f"{n}_status" for n in SERVOS)]) == [4, 1, 1, 1, 1]
+    warnings = [m for st, m in s.log if st == 1]
+    assert len(warnings) == 4 and all("input unchanged" in m and "timeout_s = 0.1" in m for m in warnings), warnings
+    s.set({"left_hip_pulse_us": 1501.0})                         # a change: that servo gets a pulse again
+    s.step(1.3, 0.04)
+    assert s.get(["servos_timed_out", "left_hip_status", "right_hip_status"]) == [3, 0, 1]
+    s.free()
+
+
+def test_force_safe_then_the_held_inputs_again(plant_fmu) -> None:
+    _, fmu = plant_fmu
+    s = Slave(fmu).start()
+    s.step(0.0, 0.1)
+    s.set({"force_safe": 2})
+    s.step(0.1, 0.1)
+    assert s.get([f"{n}_status" for n in SERVOS] + ["servos_timed_out"]) == [1, 1, 1, 1, 0]  # forced, not timed out
+    s.set({"force_safe": 0})                                     # unchanged inputs: every servo gets its pulse again
+    s.step(0.2, 0.1)
+    assert s.get([f"{n}_status" for n in SERVOS]) == [0] * 4
+    s.free()
