@@ -286,3 +286,27 @@ def test_build_takes_calibrations_and_ignores_undriven_servos(tmp_path):
     assert float(start["servo.left_knee.centre_us"]) == 1550.0 and start["servo.left_knee.reversed"] == "true"
     assert float(start["servo.right_knee.centre_us"]) == 1500.0            # default calibration
     assert not any("ankle" in n for n in start)
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_lead_s_runs_the_network_ahead_of_the_fmu_time(cpg_fmus, version):
+    """The outputs at t with lead_s = 20 ms are those at t + 20 ms without; a lead that is no multiple of dt_s is
+    refused at exitInitializationMode."""
+    names = ["servo.left_hip.pulse_us", "servo.right_knee.pulse_us", "joint.left_knee.angle_rad"]
+    plain, ahead = Slave(cpg_fmus[version], "plain"), Slave(cpg_fmus[version], "ahead")
+    plain.start()
+    ahead.start(lead_s=0.02)
+    plain.step(0.0, 0.02)
+    for k in range(50):
+        plain.step(0.02 * (k + 1), 0.02)
+        ahead.step(0.02 * k, 0.02)
+        assert np.array_equal(plain.real(names), ahead.real(names)), k
+    plain.free()
+    ahead.free()
+    s = Slave(cpg_fmus[version])
+    s.init()
+    s.set_real({"lead_s": 0.0015})
+    with pytest.raises(FMICallException):
+        s.exit_init()
+    assert "'lead_s' = 0.0015 must be a whole multiple of dt_s" in s.log.errors()[-1]
+    s.free()
