@@ -109,6 +109,9 @@ def test_steps_longer_than_max_step_are_refused_at_once(fmus, kind, version):
         assert fails(s.step, 0.0, h) == 3
         assert time.perf_counter() - t0 < 1.0
         assert "max_step_s" in s.errors()[-1]
+    for t, h in ((0.0, math.nan), (0.0, math.inf), (math.nan, 0.02), (math.inf, 0.02), (0.0, -math.inf)):
+        assert fails(s.step, t, h) == 3, (t, h)     # NaN and infinity: refused with a reason, as any bad step
+        assert "communication" in s.errors()[-1].lower(), s.errors()[-1]
     s.set({"max_step_s": 0.05})                                  # tunable: between steps
     assert fails(s.step, 0.0, 0.1) == 3
     s.step(0.0, 0.04)

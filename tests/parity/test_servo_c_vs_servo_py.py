@@ -90,3 +90,26 @@ def test_c_servo_check_names_the_bad_field(servo_lib) -> None:
     p.pwm_hz = 50.0
     c[2].sign = 0.5
     assert servo_lib.servo_check(ctypes.byref(p), c, 4, err, 256) == 0 and b"servo 2 sign" in err.value
+
+
+def test_the_fmus_declared_servo_parameter_ranges_are_servo_params_rules() -> None:
+    """fmu/plant/build.py's SERVO_PARAM_RANGES (what RedBotPlant.fmu declares and its setters enforce) vs
+    plant/servo.py ServoParams: each bound is accepted, the next value beyond it refused. Two differences, both
+    documented: a "> 0" rule is declared as >= the smallest normal double (so the FMU refuses the subnormals), and
+    timeout_s = 0 means off in the FMU (held inputs), which ServoParams refuses."""
+    import math
+
+    from fmu.build import POSITIVE_MIN
+    from fmu.plant.build import SERVO_PARAM_RANGES
+
+    for name, (lo, hi) in SERVO_PARAM_RANGES.items():
+        step = (lambda x, d: x + d) if name == "queue_len" else (lambda x, d: math.nextafter(x, d * math.inf))
+        for bound, direction in ((lo, -1), (hi, 1)):
+            if bound is None:
+                continue
+            if (name, bound) != ("timeout_s", 0.0):
+                ServoParams(**{name: bound})
+            with pytest.raises(ValueError):
+                ServoParams(**{name: 0.0 if bound == POSITIVE_MIN else step(bound, direction)})
+    with pytest.raises(ValueError):
+        ServoParams(timeout_s=0.0)
