@@ -754,6 +754,12 @@ class Stepper:
         self.pop = pop
         self.dt_s = float(dt_s)
         self._k = _Kernel(pop, self.dt_s, kmax=2 ** 62, log_capacity=4 * pop.n_neurons)
+        self._a0 = self._k.Q[0, A, :, 0].copy()
+
+    def set_input(self, current) -> None:
+        """An external input current into each neuron (in a's units), held from the next step on until the
+        next call (sensory input: it adds to the neuron's constant drive a)."""
+        self._k.Q[0, A, :, 0] = self._a0 + current
 
     # state views (network 0), for inspection and tests
     v = property(lambda self: self._k.Z[0, V, :, 0])
@@ -773,8 +779,13 @@ class Stepper:
 
     def step(self) -> list[tuple[int, float]]:
         """Advance one tick; return [(neuron index, spike time s), ...] for the spikes in this tick."""
+        ev_i, ev_t = self.step_events()
+        return [(int(i), float(t)) for i, t in zip(ev_i, ev_t)]
+
+    def step_events(self) -> tuple[np.ndarray, np.ndarray]:
+        """Advance one tick; (neuron indices, spike times s) of its spikes, as views valid until the next step."""
         k = self._k
         k.n_ev[0] = 0
         k.advance(1)
         n = int(k.n_ev[0])
-        return [(int(i), float(t)) for i, t in zip(k.ev_i[:n], k.ev_t[:n])]
+        return k.ev_i[:n], k.ev_t[:n]
