@@ -27,7 +27,6 @@ DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 BIN = Path(sys.executable).parent
 BLOCK = re.compile(r"^<!-- test: ([a-z-]+) -->\n```[a-z]*\n(.*?)^```", re.S | re.M)
 SHORT_S = 2
-INTERPRETER = {"python3", "python3-venv"}   # README's fresh machine needs them; CI's image has them already
 
 
 def _apt(text: str, where: str) -> set[str]:
@@ -39,7 +38,7 @@ def _apt(text: str, where: str) -> set[str]:
 def test_readme_installs_the_debian_packages_ci_installs():
     readme = _apt((ROOT / "README.md").read_text(), "README.md")
     ci = _apt((ROOT / ".ci" / "run").read_text(), ".ci/run")
-    assert readme - INTERPRETER == ci, (readme - INTERPRETER) ^ ci
+    assert readme == ci, readme ^ ci
     for pkg in ci:   # and README says what each is for
         assert f"`{pkg}`" in (ROOT / "README.md").read_text(), pkg
 
