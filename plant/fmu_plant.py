@@ -373,8 +373,11 @@ def preflight(config: Config) -> None:
     """plant.kind = "fmu": plant.fmu_path names a readable co-simulation FMU."""
     if not config.plant.fmu_path:
         raise UsageError("--plant fmu:PATH: plant.fmu_path is not set")
-    if not Path(config.plant.fmu_path).is_file():
-        raise UsageError(f"--plant fmu:{config.plant.fmu_path}: file {config.plant.fmu_path!r} does not exist")
+    path = Path(config.plant.fmu_path)
+    if path.is_dir():
+        raise UsageError(f"--plant fmu:{path}: is a directory; give the .fmu file (redbot-hil fmu build writes one)")
+    if not path.is_file():
+        raise UsageError(f"--plant fmu:{path}: file {str(path)!r} does not exist")
     try:
         read_fmu(Path(config.plant.fmu_path))
     except FmuError as e:

@@ -199,6 +199,7 @@ def nan_params(tmp_path) -> Path:
     (["plant", "--plant", "bullet"], ["--plant", "bullet", "mujoco"]),
     (["run", "--plant", "gazebo"], ["--plant", "gazebo"]),
     (["run", "--plant", "fmu:/nonexistent/robot.fmu"], ["fmu", "does not exist"]),
+    (["run", "--plant", "fmu:/tmp"], ["fmu", "is a directory"]),
     (["run", "-o", "plant.watchdog_periods=0"], ["plant.watchdog_periods"]),
     (["evolve", "--freq", "1.5", "--phase", "45", "--topology", "nonesuch"], ["unknown topology"]),
     (["seedb", "--osc", "w=abc"], ["--osc", "abc"]),
