@@ -23,13 +23,14 @@ import numpy as np
 
 from bus.codec import seq_of
 from bus.frames import SEQ_MOD
-from bus.ids import topic_of
+from bus.ids import Function, topic_of
 from bus.raw import RawFrame
 from common.clock import now_ns
 from common.errors import UsageError
 
 PATHS = {"cmd": "servo/cmd", "fb": "servo/state"}     # fault path -> the topic its frames travel on
 KINDS = ("loss", "delay_ms", "jitter_ms", "burst")
+LOST_SEQS_MAX = 20_000        # lost frames remembered by stream and seq (a long run at 10 % loss: ~40 min)
 
 
 @dataclass
@@ -39,10 +40,24 @@ class FaultCounters:
     burst_lost: int = 0      # lost inside a burst
     delayed: int = 0         # sent later than they were handed over
     delay_ns_total: int = 0
+    lost_seqs: dict[str, list[int]] = field(default_factory=dict)   # stream (bus.ids.Function name) -> wire seqs
+
+    def note_lost(self, frame: RawFrame) -> None:
+        """Keep which frame was lost (its stream and seq, up to LOST_SEQS_MAX), so that a receiver's seq gaps can
+        be compared with what was injected frame by frame."""
+        seq = seq_of(frame)
+        if seq is None or sum(len(v) for v in self.lost_seqs.values()) >= LOST_SEQS_MAX:
+            return
+        try:
+            name = Function(frame.can_id >> 4).name
+        except ValueError:
+            return
+        self.lost_seqs.setdefault(name, []).append(seq)
 
     def as_dict(self) -> dict:
         return {"frames": self.frames, "lost": self.lost, "burst_lost": self.burst_lost, "delayed": self.delayed,
-                "mean_delay_ms": round(self.delay_ns_total / self.delayed / 1e6, 3) if self.delayed else 0.0}
+                "mean_delay_ms": round(self.delay_ns_total / self.delayed / 1e6, 3) if self.delayed else 0.0,
+                "lost_seqs": self.lost_seqs}
 
 
 class FaultInjector:
@@ -78,9 +93,11 @@ class FaultInjector:
             t = self._loop_time_s(frame)
             if t is not None and any(start <= t < start + length for start, length in f.bursts):
                 c.burst_lost += 1
+                c.note_lost(frame)
                 return None
         if f.loss and self.rng.random() < f.loss:
             c.lost += 1
+            c.note_lost(frame)
             return None
         delay_ms = f.delay_ms + (self.rng.random() * f.jitter_ms if f.jitter_ms else 0.0)
         if delay_ms <= 0:

@@ -162,6 +162,10 @@ class ControllerConfig(_Model):
         return self.command_period_ns / 1e9
 
 
+SLOPE_MAX_DEG = 10.0              # ground slope either way; beyond it the rounded feet slip at friction 1
+FRICTION_RANGE = (0.05, 5.0)      # the ground's sliding friction coefficient
+
+
 class PlantConfig(_Model):
     kind: str = Field("mujoco", min_length=1)   # a name of plant.plants.PLANTS
     fmu_path: str | None = None                 # kind "fmu": the FMU file
@@ -170,8 +174,8 @@ class PlantConfig(_Model):
     # The world (plant.disturbances): pushes on the torso as (time_s, impulse N s, + forward), the ground's
     # slope (uphill along +x) and its sliding friction.
     pushes: tuple[tuple[float, float], ...] = ()
-    slope_deg: float = Field(0.0, ge=-10.0, le=10.0)
-    friction: float = Field(1.0, ge=0.05, le=5.0)
+    slope_deg: float = Field(0.0, ge=-SLOPE_MAX_DEG, le=SLOPE_MAX_DEG)
+    friction: float = Field(1.0, ge=FRICTION_RANGE[0], le=FRICTION_RANGE[1])
     # A training aid of the free planar root (walk evolution's curriculum): a spring (N m/rad) and damper
     # (N m s/rad) that pull the torso towards assist_pitch_deg, like a soft boom. 0: none (every HIL run).
     pitch_assist_nm_per_rad: float = Field(0.0, ge=0.0, le=100.0)

@@ -303,6 +303,23 @@ class KeyValue(_Type):
         return text
 
 
+class Spec(_Type):
+    """A small spec language of one flag (e.g. IMPULSE_NS@TIME_S), parsed by `parse`, which raises UsageError;
+    `bad` are inputs it refuses (tests/test_cli_inputs.py feeds them)."""
+
+    kind = "spec"
+
+    def __init__(self, parse, bad: tuple[str, ...]):
+        self.parse, self.bad = parse, bad
+
+    def __call__(self, text: str) -> str:
+        try:
+            self.parse(text)
+        except UsageError as e:
+            raise argparse.ArgumentTypeError(re.sub(r"^--[\w-]+ '.*?': ", f"{text!r}: ", str(e), count=1)) from None
+        return text
+
+
 # -- the shared flags ---------------------------------------------------------------------------------
 
 

@@ -16,7 +16,6 @@ from dataclasses import dataclass
 from common.errors import UsageError
 
 PUSH_DURATION_S = 0.01
-SLOPE_MAX_DEG = 10.0        # beyond this the rounded feet slip at the model's friction (and config refuses it)
 
 
 @dataclass(frozen=True)

@@ -378,6 +378,14 @@ class PlantRole(BusRole):
     def run(self, stop: threading.Event, seconds: float | None = None) -> None:
         (self.run_lockstep if self.mode == "lockstep" else self.run_realtime)(stop, seconds)
 
+    def _world(self) -> dict:
+        """The disturbances the plant ran with: pushes as applied (time_s, impulse N s), slope, friction."""
+        p = self.config.plant
+        applied = getattr(self.plant, "pushes_applied", None)
+        return {"root": p.root, "slope_deg": p.slope_deg, "friction": p.friction,
+                "pushes_planned": [list(x) for x in p.pushes],
+                "pushes_applied": None if applied is None else [list(x) for x in applied]}
+
     def report(self) -> dict:
         """What the role did. loop_*: from the first command's arrival to the last answer (in lock step: the
         closed loop's physics steps per wall second)."""
@@ -389,6 +397,7 @@ class PlantRole(BusRole):
                "estop": self.estop, "watchdog_events": self.watchdog.events, "rejected": self.decoder.rejected,
                "rejected_by_kind": {k: v for k, v in self.decoder.counters.items() if k != "ok" and v},
                "assembler": {k: v for k, v in self.assembler.counters.items() if v},
-               "faults": self.transport.faults_report() if self.transport is not None else None}
+               "faults": self.transport.faults_report() if self.transport is not None else None,
+               "world": self._world()}
         out.update(asdict(self.counters))
         return out

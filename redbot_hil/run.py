@@ -89,6 +89,10 @@ class RunOptions:
     cpg: str | None = None                # ifa | matsuoka (default: config controller.cpg); matsuoka: plant --ankles
     trajectory: str | None = None         # keep the plant's per-command qpos/qvel dump (.npz) here
     run_dir: str | None = None            # write the run file there while the roles run (None: no run file)
+    pushes: list[str] = field(default_factory=list)     # IMPULSE_NS@TIME_S each (plant.disturbances.parse_push)
+    slope_deg: float | None = None        # ground slope, uphill along +x
+    friction: float | None = None         # ground sliding friction
+    faults: list[str] = field(default_factory=list)     # [cmd:|fb:]KIND=VALUE each (bus.faults.parse_fault)
 
 
 @dataclass
@@ -168,6 +172,7 @@ def compose(opts: RunOptions) -> Config:
         overrides["controller.cpg"] = opts.cpg
     if opts.params is not None:
         overrides["controller.params"] = opts.params
+    overrides.update(_world_overrides(opts))
     cfg = load_config(opts.config, overrides)          # ConfigError names the key
     implied = dict(CPGS.entry(cfg.controller.cpg).implies)
     if implied:
@@ -177,6 +182,31 @@ def compose(opts: RunOptions) -> Config:
     PLANTS.preflight(cfg.plant.kind, cfg)
     CPGS.preflight(cfg.controller.cpg, cfg)
     return cfg
+
+
+def _world_overrides(opts: RunOptions) -> dict:
+    """--push, --slope-deg, --friction and --fault as config overrides; one UsageError naming the flag each."""
+    from bus.faults import merge_faults
+    from common.config import FRICTION_RANGE, SLOPE_MAX_DEG
+    from plant.disturbances import parse_push
+
+    out: dict = {}
+    if opts.pushes:
+        pushes = [parse_push(text) for text in opts.pushes]
+        for text, (t, _) in zip(opts.pushes, pushes):
+            if t >= opts.seconds:
+                raise UsageError(f"--push {text!r}: at {t:g} s, but the run ends at {opts.seconds:g} s")
+        out["plant.pushes"] = [list(p) for p in pushes]
+    for flag, value, (low, high), key, unit in (
+            ("--slope-deg", opts.slope_deg, (-SLOPE_MAX_DEG, SLOPE_MAX_DEG), "plant.slope_deg", " deg"),
+            ("--friction", opts.friction, FRICTION_RANGE, "plant.friction", "")):
+        if value is None:
+            continue
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and low <= value <= high):
+            raise UsageError(f"{flag} {value!r}: the model takes {low:g}..{high:g}{unit}")
+        out[key] = float(value)
+    out.update(merge_faults(opts.faults))
+    return out
 
 
 def _check_ports(ports: tuple[int, int, int]) -> list[int]:
@@ -525,6 +555,7 @@ def run(opts: RunOptions, plan: Plan | None = None, progress=None, stop: threadi
     `progress(stage, role=, elapsed_s=, total_s=)`: called with "start", "running", "stopping" (a display);
     `announce(plan)`: called once every role is READY and the run file is written.
     `stop` set meanwhile: the roles are stopped and the partial report has "interrupted"."""
+    from supervisor.closedloop import summarize
     from supervisor.report import fell_at_s
 
     plan = plan or prepare(opts)
@@ -556,6 +587,7 @@ def run(opts: RunOptions, plan: Plan | None = None, progress=None, stop: threadi
     rep["run"] = settings(plan)
     rep["endpoints"] = endpoints(plan)
     rep["fell_at_s"] = fell_at_s(rep)
+    rep.update(summarize(rep, plan.config.faults.model_dump(), rep["fell_at_s"]))
     if opts.video and plan.trajectory_path is not None and not interrupted:
         from plant.video import render_gif
 

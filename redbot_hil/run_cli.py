@@ -35,10 +35,23 @@ _ports.kind = "ports"   # type: ignore[attr-defined]
 
 def register(sub: argparse._SubParsersAction) -> None:
     from bus.args import add_transport_args
-    from common.roleargs import MODES, OutputDir, OutputFile, add_command, add_config_file_args, robot_id, seconds
+    from bus.faults import parse_fault
+    from common.config import FRICTION_RANGE, SLOPE_MAX_DEG
+    from common.roleargs import (
+        MODES,
+        Number,
+        OutputDir,
+        OutputFile,
+        Spec,
+        add_command,
+        add_config_file_args,
+        robot_id,
+        seconds,
+    )
     from controller.cli import ParamsFile
     from controller.cpgs import CPGS
     from plant.cli import ROOTS
+    from plant.disturbances import parse_push
     from plant.plants import PLANTS
 
     p = add_command(sub, "run", help="run supervisor, plant and controller as separate processes; print the report",
@@ -48,6 +61,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                                 f"started in the same directory find its roles (./{RUN_FILE}).",
                     examples=["redbot-hil run --seconds 10", "redbot-hil run --mode lockstep --seconds 5 --json",
                               "redbot-hil run --params gait.json --plot out/",
+                              "redbot-hil run --root planar --push 0.3@5 --fault cmd:loss=0.1 --json",
                               "redbot-hil set --freq 2.0 --phase 45 --wait 10     # beside a running run"],
                     func=run_command)
     p.add_argument("--seconds", type=seconds, default=10.0, metavar="S", help="run length (default 10)")
@@ -64,6 +78,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--params", metavar="FILE", type=ParamsFile(),
                    help="evolved parameter file (default: the bundled 1.5 Hz human gait)")
     g.add_argument("--ports", type=_ports, metavar="S,P,C", help="Zenoh listen ports (default: free ones)")
+    g = p.add_argument_group("disturbances and faults")
+    g.add_argument("--push", dest="pushes", action="append", default=[], metavar="IMPULSE_NS@TIME_S",
+                   type=Spec(parse_push, ("0.5", "x@5", "0@5", "0.5@-1", "nan@5", "500@5")),
+                   help="a horizontal push on the torso, e.g. 0.5@5 (0.5 N s forward at 5 s; negative: backward); "
+                        "repeatable")
+    g.add_argument("--slope-deg", type=Number(-SLOPE_MAX_DEG, SLOPE_MAX_DEG, unit="deg"), metavar="DEG",
+                   help=f"ground slope, uphill + (default 0; the model takes +-{SLOPE_MAX_DEG:g})")
+    g.add_argument("--friction", type=Number(*FRICTION_RANGE), metavar="MU", help="ground sliding friction (default 1.0)")
+    g.add_argument("--fault", dest="faults", action="append", default=[], metavar="[cmd:|fb:]KIND=VALUE",
+                   type=Spec(parse_fault, ("loss", "loss=2", "loss=-0.1", "delay_ms=x", "burst=50ms", "wobble=1",
+                                           "up:loss=0.1", "jitter_ms=nan")),
+                   help="a fault on the bus: loss=0.1, delay_ms=5, jitter_ms=2, burst=50ms@10s; cmd: the command "
+                        "path, fb: the feedback path, no prefix: both; repeatable")
     g = p.add_argument_group("output")
     g.add_argument("--plot", metavar="DIR", type=OutputDir(), help="write the supervisor's PNG plots here")
     g.add_argument("--baseline", action="store_true", help="run cyclictest in the same window, print beside ours")
@@ -126,7 +153,8 @@ def run_command(args: argparse.Namespace) -> int:
     opts = RunOptions(seconds=args.seconds, transport=args.transport, plant=args.plant, mode=args.mode,
                       params=args.params, config=args.config, overrides=overrides, plot=args.plot,
                       baseline=args.baseline, viewer=args.viewer, video=args.video, root=args.root, ports=args.ports,
-                      cpg=args.cpg, trajectory=args.trajectory, run_dir=args.run_dir,
+                      cpg=args.cpg, trajectory=args.trajectory, run_dir=args.run_dir, pushes=args.pushes,
+                      slope_deg=args.slope_deg, friction=args.friction, faults=args.faults,
                       ready_timeout_s=READY_TIMEOUT_S if args.ready_timeout is None else args.ready_timeout)
     plan = prepare(opts)
     stop = threading.Event()

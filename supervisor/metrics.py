@@ -112,7 +112,7 @@ class SeqStream:
 
     def as_dict(self) -> dict:
         return {"received": self.received, "missing": self.missing, "gaps": self.gaps, "late": self.late,
-                "restarts": self.restarts, "first_seq": self.first_seq}
+                "restarts": self.restarts, "first_seq": self.first_seq, "last_seq": self.last_seq}
 
 
 
@@ -174,6 +174,7 @@ class LoopMetrics:
         self.min_height_mm: float | None = None
         self.fell = False
         self.fell_at_ns: int | None = None
+        self.fell_at_command: int | None = None
         self.pitch_min_deg: float | None = None
         self.pitch_max_deg: float | None = None
         self.gait_set: list[dict] = []
@@ -269,7 +270,8 @@ class LoopMetrics:
                 self._fb_early.popitem(last=False)
 
     def _on_body(self, f: BodyStateFrame, rx: int) -> None:
-        self._stream("BODY_STATE", SEQ_BITS, self.command_period_ns).add(f.seq, rx)
+        body = self._stream("BODY_STATE", SEQ_BITS, self.command_period_ns)
+        body.add(f.seq, rx)
         self.body_frames += 1
         if self._x_first_mm is None:
             self._x_first_mm = f.x_mm
@@ -282,6 +284,7 @@ class LoopMetrics:
         if h < self.fall_height_mm and not self.fell:
             self.fell = True
             self.fell_at_ns = rx
+            self.fell_at_command = body.received + body.missing   # command periods of plant time (lock step)
 
     def _new_plant_epoch(self) -> None:
         """The plant restarted (its sim time went back): close the distance of the previous run."""
@@ -397,6 +400,7 @@ class LoopMetrics:
             "distance_m": self.distance_m,
             "fell": self.fell,
             "fell_at_ns": self.fell_at_ns,
+            "fell_at_command": self.fell_at_command,
             "min_height_m": None if self.min_height_mm is None else self.min_height_mm / 1000.0,
             "pitch_deg": {"min": self.pitch_min_deg, "max": self.pitch_max_deg},
             "ticks": ticks,

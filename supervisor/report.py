@@ -56,11 +56,15 @@ def _mode(report: dict) -> str:
 
 
 def fell_at_s(report: dict) -> float | None:
-    """When the torso fell below supervisor.fall_height_m, in seconds after the controller's first tick (real
-    time, `redbot-hil run`) or after the supervisor's first frame; None when it did not fall."""
+    """When the torso fell below supervisor.fall_height_m: in lock step, in plant time (the body states seen up
+    to the fall, one per command period); in real time, in seconds after the controller's first tick (`redbot-hil
+    run`) or after the supervisor's first frame; None when it did not fall."""
     at = report.get("fell_at_ns")
     if at is None:
         return None
+    hz = (report.get("config") or {}).get("command_hz")
+    if _mode(report) == "lockstep" and report.get("fell_at_command") is not None and hz:
+        return round(report["fell_at_command"] / hz, 6)
     t0 = _role_report(report, "controller").get("tick0_ns") or report.get("first_rx_ns")
     return None if not t0 else max(0.0, (at - t0) / 1e9)
 

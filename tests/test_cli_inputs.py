@@ -123,6 +123,8 @@ def bad_values(a: argparse.Action, d: Path) -> list[str]:
         return ["bad host!", "999.1.1.1", "-leading.dash"]
     if kind == "key_value":
         return ["novalue", "=1"] + (["nokey=1"] if getattr(t, "keys", None) else [])
+    if kind == "spec":
+        return list(t.bad)
     if kind == "ports":
         return ["1,2", "0,1,2", "a,b,c", "70000,1,2"]
     return []

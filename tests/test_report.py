@@ -62,6 +62,12 @@ def test_a_fall_is_in_seconds_after_the_controllers_first_tick():
     assert fell_at_s(_rt()) is None
 
 
+def test_a_lock_step_fall_is_in_plant_time():
+    r = _rt(fell=True, fell_at_ns=40 * S, fell_at_command=123, run={"mode": "lockstep"},
+            roles={"controller": {"report": {"tick0_ns": 7 * S}}})
+    assert fell_at_s(r) == 123 / 50.0            # the wall clock (33 s here) says nothing in lock step
+
+
 def test_lock_step_reports_plant_and_wall_time_apart_and_no_deadline_figures():
     r = _rt(duration_s=0.66, ticks=0, config={"mode": "lockstep", "transport": "zenoh", "tick_hz": 1000.0,
                                               "command_hz": 50.0, "robot_id": 1, "plant_root": "boom"},
