@@ -120,6 +120,7 @@ class FeedbackSource:
         self._stand = [startup.stand_hip_deg if k == "hip" else startup.stand_knee_deg if k == "knee" else 0.0
                        for k in kind]
         self.ticks = 0
+        self._sensors = self._delta = None   # the sensors the reflexes last read, and what they added
         for _ in range(int(round(startup.preroll_s / tick_s))):
             source.step(None)
 
@@ -127,7 +128,11 @@ class FeedbackSource:
         import numpy as np
 
         deg = np.degrees(self.inner.step(sensors))
-        deg = self.reflexes.apply(deg, self.joint_names, sensors)
+        if sensors is not None and self.reflexes.active:
+            if sensors is not self._sensors:      # the reflexes read the sensors only: once per new feedback
+                zero = np.zeros(len(self.joint_names))
+                self._delta, self._sensors = self.reflexes.apply(zero, self.joint_names, sensors), sensors
+            deg += self._delta
         self.ticks += 1
         ramp = self.startup.ramp_s
         if ramp > 0 and self.ticks * self.tick_s < ramp:
