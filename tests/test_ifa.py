@@ -1,4 +1,5 @@
-"""IFA population simulation: seed A's neuron, exact spike times, numba == numpy == Stepper."""
+"""IFA population simulation: seed A's neuron with a refractory period, exact spike times, numba == numpy ==
+Stepper, and the 1 ms step against the 0.1 ms reference."""
 from __future__ import annotations
 
 import numpy as np
@@ -16,15 +17,17 @@ def single(**kw) -> ifa.Population:
 
 
 def half_centre(P: int = 1, rng=None, **kw) -> ifa.Population:
-    """SEED-NOTES 1.2 sanity network: two neurons, mutual inhibition -400, tau 1 s, ginc 3, t_reset 0.5 s."""
-    base = dict(a=130.0, b=1.0, ginc=3.0, d=-1.0, tau=1.0, v_thresh=1.0, c=0.0, t_reset=0.5)
+    """SEED-NOTES 1.2 sanity network: two neurons, mutual inhibition -400, tau 1 s, ginc 3, t_reset 0.5 s
+    (the notes' model has no refractory period: t_ref 0 unless given)."""
+    base = dict(a=130.0, b=1.0, ginc=3.0, d=-1.0, tau=1.0, v_thresh=1.0, c=0.0, t_reset=0.5, t_ref=0.0)
     base.update(kw)
     arr = {k: np.full((P, 2), float(v)) for k, v in base.items()}
     if rng is not None:
         for k in ("a", "ginc", "tau"):
             arr[k] *= rng.uniform(0.8, 1.2, (P, 1))
     arr["v0"] = np.tile([0.0, -1.0], (P, 1))
-    return ifa.Population(**arr, pre=[0, 1], post=[1, 0], w=np.full((P, 2), -400.0))
+    t_ref = arr.pop("t_ref")
+    return ifa.Population(**arr, pre=[0, 1], post=[1, 0], w=np.full((P, 2), -400.0), t_ref=t_ref)
 
 
 def test_uncoupled_default_neuron_fires_125_hz():
@@ -48,13 +51,40 @@ def test_half_centre_alternates_at_about_1_hz():
         assert np.sum((on[1] > a) & (on[1] < b)) == 1
 
 
-def test_numba_and_numpy_give_the_same_spikes():
-    pop = half_centre(P=6, rng=np.random.default_rng(3))
+@pytest.mark.parametrize("t_ref", [0.0, D.t_ref, 2.5e-3])
+def test_numba_and_numpy_give_the_same_spikes(t_ref):
+    pop = half_centre(P=6, rng=np.random.default_rng(3), t_ref=t_ref)
     s1 = ifa.simulate(pop, 3.0, backend="numba")
     s2 = ifa.simulate(pop, 3.0, backend="numpy")
     assert s1.counts.sum() > 100
     np.testing.assert_array_equal(s1.counts, s2.counts)
     np.testing.assert_allclose(s1.times, s2.times, atol=1e-6, equal_nan=True)
+
+
+@pytest.mark.parametrize("dt", [1e-3, 1e-4, 1e-5])
+def test_refractory_period_caps_the_rate_whatever_the_step(dt):
+    # a neuron driven far above threshold: without the refractory period it fires once per step (the ceiling)
+    pop = single(a=1e6, ginc=0.0)
+    t = ifa.simulate(pop, 0.2, dt_s=dt).train(0, 0)
+    isi = np.diff(t)
+    assert isi.min() >= D.t_ref - 1e-12
+    assert isi.mean() == pytest.approx(D.t_ref + np.log(1e6 / (1e6 - 1.0)), rel=1e-6)   # t_ref + charge time
+    ceiling = ifa.simulate(single(a=1e6, ginc=0.0, t_ref=0.0), 0.2, dt_s=dt).train(0, 0)
+    assert np.diff(ceiling).mean() == pytest.approx(dt, rel=1e-3)   # what the step alone would allow
+
+
+def test_refractory_neuron_ignores_input_until_its_period_ends():
+    # neuron 0 fires at t = 0 (v0 above threshold); neuron 1's strong excitation arrives during its refractory
+    # period and only acts after it: the second spike comes t_ref + its charge time later
+    base = dict(a=0.0, b=0.0, ginc=0.0, d=-1.0, tau=1.0, v_thresh=1.0, c=0.0, t_reset=10.0)
+    arr = {k: np.full((1, 2), v) for k, v in base.items()}
+    arr["v0"] = np.array([[2.0, 2.0]])
+    for dt in (1e-3, 1e-4):
+        pop = ifa.Population(**arr, pre=[1], post=[0], w=np.array([[500.0]]), t_ref=2e-3)
+        t0 = ifa.simulate(pop, 0.02, dt_s=dt).train(0, 0)
+        assert t0[0] == 0.0 and t0[1] > 2e-3
+        # after t_ref the input 500 exp(-t / tau_s) charges v from 0: 500 tau_s (exp(-t_ref / tau_s) - exp(-t / tau_s)) = 1
+        assert t0[1] == pytest.approx(-0.010 * np.log(np.exp(-2e-3 / 0.010) - 1.0 / (500.0 * 0.010)), abs=1e-4)
 
 
 def test_compact_trains_and_the_dense_times_agree():
@@ -88,7 +118,8 @@ def test_spike_times_are_sub_step_exact_for_constant_drive():
     fine = ifa.simulate(single(ginc=0.0), 0.5, dt_s=1e-5).train(0, 0)
     assert coarse.size == fine.size > 50
     np.testing.assert_allclose(coarse, fine, atol=1e-9)
-    isi_s = np.log(1.0 / (1.0 - 1.0 / D.a))  # analytic: v' = a - v charges from 0 to 1 in ln(a / (a - 1))
+    # analytic: v held at 0 for t_ref, then v' = a - v charges from 0 to 1 in ln(a / (a - 1))
+    isi_s = D.t_ref + np.log(1.0 / (1.0 - 1.0 / D.a))
     assert np.diff(coarse).mean() == pytest.approx(isi_s, rel=1e-9)
 
 
@@ -132,6 +163,7 @@ def test_1_ms_steps_match_the_0p1_ms_reference_on_a_half_centre_with_a_knee():
     arr["a"][0, 2], arr["ginc"][0, 2], arr["tau"][0, 2] = 0.5, 1.0, 0.5
     arr["v0"] = np.array([[0.0, -1.0, 0.0]])
     pop = ifa.Population(**arr, pre=[0, 1, 0], post=[1, 0, 2], w=np.array([[-400.0, -400.0, 6.0]]))
+    assert pop.t_ref[0, 0] == D.t_ref   # the model's refractory period by default
     res = {}
     for dt in (1e-3, 1e-4):
         sp = ifa.simulate(pop, 6.0, dt_s=dt)

@@ -2,8 +2,9 @@
 
 Neuron i (seed A, SEED-NOTES 1.2), with an exponential synapse as the coupling [C]:
 
-    v_i' = sum_j w_ji s_j + a_i - b_i v_i + g_i (d_i - v_i)
-    if v_i > v_thresh_i:  v_i <- c_i, g_i <- g_i + ginc_i, s_i <- s_i + 1, spike time recorded
+    v_i' = sum_j w_ji s_j + a_i - b_i v_i + g_i (d_i - v_i)      (except while refractory: v_i = c_i)
+    if v_i > v_thresh_i:  v_i <- c_i, g_i <- g_i + ginc_i, s_i <- s_i + 1, spike time recorded,
+                          and v_i is held at c_i for t_ref_i (absolute refractory period [C])
     g_i' = -g_i / tau_i                      (ginc = e/tau is the jump per spike)
     s_i' = -s_i / tau_s
     if (time since neuron i last fired) > t_reset_i:  g_i <- 0      (seed A's modification)
@@ -16,8 +17,11 @@ threshold in the step; the crossings (solved in closed form, so spike times are 
 in time order: the neuron fires, its path restarts from c, and its targets' inputs rise at once for the
 rest of the step (by w times the mean of the new synaptic kernel over the remainder), which moves their
 end-of-step values and crossings (superposition on their held paths). So a spike acts within the step it
-happens in, as in continuous time, and a neuron's path depends only on its own inputs. At most one spike
-per neuron per step. g itself decays exactly (its jump from a spike decayed over the rest of the step).
+happens in, as in continuous time, and a neuron's path depends only on its own inputs. A refractory
+neuron's path starts where its refractory period ends (inside a step if need be), and input arriving before
+then does not move it. At most one spike per neuron per step: with dt <= t_ref that is the model's own
+limit (1 / t_ref), not the integrator's. g itself decays exactly (its jump from a spike decayed over the rest
+of the step).
 With this, 1 ms steps stay close to the 0.1 ms reference (tests/test_ifa.py, bench/bench_stages.py). All
 networks of a population share one topology (edge list) and are integrated in one call, so one GA
 generation is one simulation.
@@ -28,9 +32,9 @@ Signature and array layout (P networks, N neurons, E edges; float64 unless noted
              max_rate_hz: float = 600.0) -> Spikes
 
     Population fields
-      a, b, ginc, d, tau, v_thresh, c, t_reset, v0 : (P, N)   per-neuron parameters, SI units
-                                                             (a, b, ginc in 1/s; tau, t_reset in s;
-                                                              v, v_thresh, c, d dimensionless)
+      a, b, ginc, d, tau, v_thresh, c, t_reset, v0, t_ref : (P, N)   per-neuron parameters, SI units
+                                                             (a, b, ginc in 1/s; tau, t_reset, t_ref in s;
+                                                              v, v_thresh, c, d dimensionless; c < v_thresh)
       pre, post : (E,) int64     edge j -> i is (pre=j, post=i), same for every network
       w         : (P, E)         weight of each edge (1/s per unit of s_pre); < 0 inhibits
       tau_s     : float          synaptic time constant, s (shared)
@@ -42,7 +46,7 @@ Signature and array layout (P networks, N neurons, E edges; float64 unless noted
     simulate() keeps the times compactly (flat, per network and neuron) and builds the dense `times` on
     first access; train() reads the compact store, so a caller that only needs trains never pays for it.
 
-Initial state: v = v0, g = 0, s = 0, time of last spike = 0.
+Initial state: v = v0, g = 0, s = 0, no spike yet (time of last spike -inf: not refractory).
 
 `backend="numba"` (default, compiled, cached) and `backend="numpy"` (pure NumPy, vectorised over the
 population and neurons, loops over time) run the same arithmetic and give the same spikes (their exp and
@@ -78,15 +82,18 @@ class IFADefaults:
     b: float = 1.0           # [C] 1/s membrane leak (slow leak: the neuron is nearly a perfect integrator)
     ginc: float = 0.05       # [C] 1/s jump of g per spike: weak adaptation for the tonic default
     tau: float = 0.5         # [C] s adaptation decay
-    a: float = 130.0         # [C] 1/s tonic drive; with the values above the uncoupled neuron settles at
+    a: float = 172.0         # [C] 1/s tonic drive; with the values above (and t_ref) the uncoupled neuron settles at
                              #     about 125 spikes/s (seed A, initial condition; claim A9, tested)
     t_reset: float = 0.5     # s, seed A: ~50 % of the walking period (0.5 s for 1 Hz)
+    t_ref: float = 2e-3      # [C] s absolute refractory period after each spike (v held at c): caps every
+                             #     neuron at 1 / t_ref = 500 spikes/s, a property of the model, so no
+                             #     step dt <= t_ref ever meets the one-spike-per-step ceiling
     tau_s: float = 0.010     # [C] s exponential synapse (seed gives no coupling form)
     dt_s: float = 1e-3       # [C] 1 ms step for GA speed; 0.1 ms is the reference (docs/reproduction.md)
 
 
 DEFAULTS = IFADefaults()
-NEURON_FIELDS = ("a", "b", "ginc", "d", "tau", "v_thresh", "c", "t_reset", "v0")
+NEURON_FIELDS = ("a", "b", "ginc", "d", "tau", "v_thresh", "c", "t_reset", "v0", "t_ref")
 
 
 @dataclass
@@ -106,6 +113,7 @@ class Population:
     post: np.ndarray
     w: np.ndarray
     tau_s: float = DEFAULTS.tau_s
+    t_ref: np.ndarray | float = DEFAULTS.t_ref
 
     def __post_init__(self) -> None:
         shape = np.shape(self.a)
@@ -128,6 +136,8 @@ class Population:
         for name in ("tau", "t_reset"):
             if np.any(~(getattr(self, name) > 0)):
                 raise ValueError(f"Population.{name} must be > 0 and finite")
+        if np.any(~(self.t_ref >= 0)) or np.any(~np.isfinite(self.t_ref)):
+            raise ValueError("Population.t_ref must be >= 0 and finite")
         if not self.tau_s > 0:
             raise ValueError(f"Population.tau_s must be > 0, got {self.tau_s}")
 
@@ -205,9 +215,9 @@ def _csr(key: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
 # and go four at a time, elsewhere they fire in time order. The transcendentals (exp of every neuron's held
 # k each step, and the log and exps of each spike) are vector calls into glibc's libmvec
 # (controller.spiking.vecmath). A call to _run integrates a chunk of steps, as many as the event log has room for.
-# Rows of the packed state Z (blocks, 9, N, lanes) and parameters Q (blocks, 9, N, lanes):
+# Rows of the packed state Z (blocks, 9, N, lanes) and parameters Q (blocks, 10, N, lanes):
 V, G, TLAST, S, EFF, IN, VEND, GADD, SADD = range(9)
-A, B, GINC, D, TAU, VTH, C, TRESET, DECG = range(9)
+A, B, GINC, D, TAU, VTH, C, TRESET, DECG, TREF = range(10)
 S_R, S_T, S_K, S_VI, S_X1, S_X2 = 0, 4, 8, 12, 16, 20   # offsets of the 4-lane rows of the event scratch
 K_MIN = 1e-12   # below this leak + adaptation the membrane path is integrated as linear
 LANES = 256     # networks per block (one block for a GA population)
@@ -233,9 +243,20 @@ def _cross(ve, drive, k, vth, dt, t0):
     return x
 
 
-def _project(z, q, ex, masks, dt):
-    """Dense, one block: each neuron's end-of-step value on its held path; bit i of masks[i // BITS, lane]
-    set if it may cross threshold in this step."""
+def _free_time(t_last, t_ref, t, dt):
+    """Time of the step [t, t + dt] after the neuron's refractory period (which ends at t_last + t_ref)."""
+    r0 = t_last + t_ref - t
+    if r0 <= 0.0:
+        return dt
+    if r0 >= dt:
+        return 0.0
+    return dt - r0
+
+
+def _project(z, q, ex, masks, dt, t):
+    """Dense, one block: each neuron's end-of-step value on its held path (which starts at the end of its
+    refractory period, v held at c until then); bit i of masks[i // BITS, lane] set if it may cross
+    threshold in this step."""
     N, L = z.shape[1], z.shape[2]
     for i in range(N):
         wd = i // BITS
@@ -245,12 +266,15 @@ def _project(z, q, ex, masks, dt):
             k = q[B, i, p] + g
             dr = q[A, i, p] + z[IN, i, p] + g * q[D, i, p]
             vi = z[V, i, p]
+            te = _FREE_TIME(z[TLAST, i, p], q[TREF, i, p], t, dt)
             v_inf = dr / k
             ve = v_inf + (vi - v_inf) * ex[i, p]
             if not k > K_MIN:
-                ve = vi + dr * dt
+                ve = vi + dr * te
+            if not te > 0.0:
+                ve = vi
             z[VEND, i, p] = ve
-            if (vi >= q[VTH, i, p]) or (ve > q[VTH, i, p]):
+            if (vi >= q[VTH, i, p] and te >= dt) or (ve > q[VTH, i, p]):
                 masks[wd, p] |= bit
 
 
@@ -329,16 +353,19 @@ def _events(stp, z, q, masks, w, post, has_out, out_mask, out_starts, out_order,
             g_path = zf[G, mj] + qf[GINC, mj]      # held for the rest of the step
             kj = qf[B, mj] + g_path
             dj = qf[A, mj] + zf[IN, mj] + g_path * qf[D, mj]
-            sc[S_X2] = -kj * rem          # the three exps of this spike, in one vector call
+            rf = rem - qf[TREF, mj]       # the rest of the step after its refractory period
+            sc[S_X2] = -kj * rf if rf > 0.0 else 0.0   # the three exps of this spike, in one vector call
             sc[S_X2 + 1] = -rem / qf[TAU, mj]
             sc[S_X2 + 2] = -rem / tau_s
             sc[S_X2 + 3] = 0.0
             exp4(sc, sc, S_X2)
-            if kj > K_MIN:
+            if not rf > 0.0:
+                zf[VEND, mj] = qf[C, mj]
+            elif kj > K_MIN:
                 v_inf = dj / kj
                 zf[VEND, mj] = v_inf + (qf[C, mj] - v_inf) * sc[S_X2]
             else:
-                zf[VEND, mj] = qf[C, mj] + dj * rem
+                zf[VEND, mj] = qf[C, mj] + dj * rf
             zf[GADD, mj] = qf[GINC, mj] * sc[S_X2 + 1]
             if not has_out[j]:
                 continue
@@ -356,7 +383,11 @@ def _events(stp, z, q, masks, w, post, has_out, out_mask, out_starts, out_order,
                     mi = np.uint64(i * L + p)
                     gi = zf[G, mi] + qf[GINC, mi] if fired[i] else zf[G, mi]
                     sc[S_K + u] = qf[B, mi] + gi
-                    sc[S_X1 + u] = -sc[S_K + u] * rem
+                    ri = rem   # the input acts on the target's path only after its refractory period
+                    if qf[TREF, mi] > 0.0:
+                        ri = min(rem, max(t + dt - (zf[TLAST, mi] + qf[TREF, mi]), 0.0))
+                    sc[S_T + u] = ri
+                    sc[S_X1 + u] = -sc[S_K + u] * ri
                 expm1_4(sc, sc, S_X1)
                 for u in range(g4):
                     e = out_order[c0 + u]
@@ -368,7 +399,7 @@ def _events(stp, z, q, masks, w, post, has_out, out_mask, out_starts, out_order,
                     if ki > K_MIN:
                         zf[VEND, mi] += -dI * sc[S_X1 + u] / ki
                     else:
-                        zf[VEND, mi] += dI * rem
+                        zf[VEND, mi] += dI * sc[S_T + u]
                     if fired[i] or zf[V, mi] >= qf[VTH, mi]:   # fired, or due at t_loc = 0 whatever the input
                         continue
                     qi = -1
@@ -431,16 +462,19 @@ def _events(stp, z, q, masks, w, post, has_out, out_mask, out_starts, out_order,
             g_path = zf[G, m] + qf[GINC, m]      # held for the rest of the step
             kj = qf[B, m] + g_path
             dj = qf[A, m] + zf[IN, m] + g_path * qf[D, m]
+            rf = rem - qf[TREF, m]               # the rest of the step after its refractory period
             sc[S_K + u] = kj
             sc[S_VI + u] = dj / kj if kj > K_MIN else dj
-            sc[S_T + u] = rem
-            sc[S_X1 + u] = -kj * rem
+            sc[S_T + u] = rf
+            sc[S_X1 + u] = -kj * rf if rf > 0.0 else 0.0
             sc[S_X2 + u] = -rem / qf[TAU, m]
         exp4(sc, sc, S_X1)
         exp4(sc, sc, S_X2)
         for u in range(g4):
             m = np.uint64(leaf[c0 + u])
-            if sc[S_K + u] > K_MIN:
+            if not sc[S_T + u] > 0.0:
+                zf[VEND, m] = qf[C, m]
+            elif sc[S_K + u] > K_MIN:
                 zf[VEND, m] = sc[S_VI + u] + (qf[C, m] - sc[S_VI + u]) * sc[S_X1 + u]
             else:
                 zf[VEND, m] = qf[C, m] + sc[S_VI + u] * sc[S_T + u]
@@ -465,7 +499,7 @@ def _finish_start(stp, z, q, x, has_out, w, pre, post, in_starts, in_order, dt, 
         for p in range(L):
             z[GADD, i, p] = 0.0
         for p in range(L):
-            x[i, p] = -(q[B, i, p] + z[G, i, p]) * dt
+            x[i, p] = -(q[B, i, p] + z[G, i, p]) * _FREE_TIME(z[TLAST, i, p], q[TREF, i, p], t, dt)
         if has_out[i]:
             for p in range(L):
                 z[S, i, p] = z[S, i, p] * dec_s + z[SADD, i, p]
@@ -497,7 +531,7 @@ def _run(stp0, n_steps, Z, Q, X, E, masks, has_out, out_mask, w, pre, post, in_s
         vexp(xf, ef)
         for blk in range(Z.shape[0]):
             z, q = Z[blk], Q[blk]
-            _PROJECT(z, q, E[blk], masks[blk], dt)
+            _PROJECT(z, q, E[blk], masks[blk], dt, stp * dt)
             _EVENTS(stp, z, q, masks[blk], w[blk], post, has_out, out_mask, out_starts, out_order, dt, tau_s,
                     counts[blk], kmax, ev_p, ev_i, ev_t, n_ev, blk * L, p_real, fired, cand, delta, done, leaf, sc)
             _FINISH_START(stp, z, q, X[blk], has_out, w[blk], pre, post, in_starts, in_order, dt, dec_s, f_avg)
@@ -522,11 +556,11 @@ def _compact(counts, kmax, ev_p, ev_i, ev_t, n, starts, flat):
 
 if numba is not None:
     _jit = numba.njit(cache=True, error_model="numpy")   # numpy: x / 0 is inf or nan, as in the NumPy path
-    _CROSS, _PROJECT, _EVENTS, _FINISH_START, _RUN, _COMPACT = (
-        _jit(f) for f in (_cross, _project, _events, _finish_start, _run, _compact))
+    _CROSS, _FREE_TIME, _PROJECT, _EVENTS, _FINISH_START, _RUN, _COMPACT = (
+        _jit(f) for f in (_cross, _free_time, _project, _events, _finish_start, _run, _compact))
 else:  # pragma: no cover - exercised only on a broken install
-    _CROSS, _PROJECT, _EVENTS, _FINISH_START, _RUN, _COMPACT = (
-        _cross, _project, _events, _finish_start, _run, _compact)
+    _CROSS, _FREE_TIME, _PROJECT, _EVENTS, _FINISH_START, _RUN, _COMPACT = (
+        _cross, _free_time, _project, _events, _finish_start, _run, _compact)
 
 
 _POOL = threading.local()
@@ -563,12 +597,13 @@ class _Kernel:
         self.P, self.N, self.dt, self.kmax, self._pooled = P, N, float(dt), int(kmax), pooled
         L = min(LANES, P)
         nb = -(-P // L)
-        self.Q = np.empty((nb, 9, N, L))
+        self.Q = np.empty((nb, 10, N, L))
         for row, arr in ((A, pop.a), (B, pop.b), (GINC, pop.ginc), (D, pop.d), (TAU, pop.tau), (VTH, pop.v_thresh),
-                         (C, pop.c), (TRESET, pop.t_reset), (DECG, np.exp(-self.dt / pop.tau))):
+                         (C, pop.c), (TRESET, pop.t_reset), (DECG, np.exp(-self.dt / pop.tau)), (TREF, pop.t_ref)):
             self.Q[:, row] = _blocked(arr, nb, L)
         self.Z = np.zeros((nb, 9, N, L))
         self.Z[:, V] = _blocked(pop.v0, nb, L)
+        self.Z[:, TLAST] = -np.inf                  # never fired: not refractory
         self.X = -self.Q[:, B] * self.dt            # step 0: g = 0, no input yet
         self.E = np.empty_like(self.X)
         self.masks = np.zeros((nb, (N + BITS - 1) // BITS, L), dtype=np.int64)
@@ -636,10 +671,11 @@ def _simulate_numpy(pop: Population, n_steps: int, dt: float, times: np.ndarray,
     P, N = pop.a.shape
     kmax = times.shape[2]
     a, b, ginc, d, tau, vth, c, t_reset = pop.a, pop.b, pop.ginc, pop.d, pop.tau, pop.v_thresh, pop.c, pop.t_reset
+    t_ref = pop.t_ref
     tau_s = pop.tau_s
     v = pop.v0.copy()
     g = np.zeros((P, N))
-    t_last = np.zeros((P, N))
+    t_last = np.full((P, N), -np.inf)
     s = np.zeros((P, N))
     eff = np.zeros((P, N))
     dec_g = np.exp(-dt / tau)
@@ -664,12 +700,14 @@ def _simulate_numpy(pop: Population, n_steps: int, dt: float, times: np.ndarray,
                 I[:, pop.post[e]] += pop.w[:, e] * eff[:, pop.pre[e]]
             g = np.where(t - t_last > t_reset, 0.0, g)
             k = b + g
-            E = np.exp(-k * dt)
+            r0 = t_last + t_ref - t
+            te = np.where(r0 <= 0.0, dt, np.where(r0 >= dt, 0.0, dt - r0))   # the step after the refractory period
+            E = np.exp(-k * te)
             drive = a + I + g * d
             v_inf = drive / k
-            vend = np.where(k > K_MIN, v_inf + (v - v_inf) * E, v + drive * dt)
+            vend = np.where(te > 0.0, np.where(k > K_MIN, v_inf + (v - v_inf) * E, v + drive * te), v)
             above = v >= vth
-            delta = np.where(above, 0.0, np.where(vend > vth, cross(vend, drive, k, vth, 0.0), np.inf))
+            delta = np.where(above & (te >= dt), 0.0, np.where(vend > vth, cross(vend, drive, k, vth, 0.0), np.inf))
             fired = np.zeros((P, N), dtype=bool)
             g_held = g.copy()                      # g of each neuron's path: g, or g + ginc once it fired
             rem = np.zeros((P, N))
@@ -697,7 +735,10 @@ def _simulate_numpy(pop: Population, n_steps: int, dt: float, times: np.ndarray,
                 k[pa, jj] = kj
                 g_held[pa, jj] = g_path
                 vij = dj / kj
-                vend[pa, jj] = np.where(kj > K_MIN, vij + (c[pa, jj] - vij) * np.exp(-kj * r), c[pa, jj] + dj * r)
+                rf = r - t_ref[pa, jj]
+                rfp = np.maximum(rf, 0.0)
+                vend[pa, jj] = np.where(rf > 0.0, np.where(kj > K_MIN, vij + (c[pa, jj] - vij) * np.exp(-kj * rfp),
+                                                           c[pa, jj] + dj * rfp), c[pa, jj])
                 h = np.where(r > 0.0, -tau_s / r * np.expm1(-r / tau_s), 0.0)
                 for e in out_order:
                     m = (jj == pop.pre[e]) & (r > 0.0)
@@ -707,7 +748,9 @@ def _simulate_numpy(pop: Population, n_steps: int, dt: float, times: np.ndarray,
                     rm, dI = r[m], pop.w[pm, e] * h[m]
                     I[pm, i] += dI
                     ki = k[pm, i]
-                    vend[pm, i] += np.where(ki > K_MIN, -dI * np.expm1(-ki * rm) / ki, dI * rm)
+                    tr = t_ref[pm, i]   # the input acts on the target's path only after its refractory period
+                    ri = np.where(tr > 0.0, np.minimum(rm, np.maximum(t + dt - (t_last[pm, i] + tr), 0.0)), rm)
+                    vend[pm, i] += np.where(ki > K_MIN, -dI * np.expm1(-ki * ri) / ki, dI * ri)
                     free = ~fired[pm, i] & ~above[pm, i]
                     ve = vend[pm, i]
                     tl = t_loc[pm]

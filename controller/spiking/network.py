@@ -249,7 +249,7 @@ class Network:
                         dtype=np.int64)
 
     def population(self, genes: np.ndarray, t_reset_s: float, neurons=None, tau_s: float = ifa.DEFAULTS.tau_s,
-                   c: float = ifa.DEFAULTS.c) -> tuple[ifa.Population, list[str]]:
+                   c: float = ifa.DEFAULTS.c, t_ref_s: float = ifa.DEFAULTS.t_ref) -> tuple[ifa.Population, list[str]]:
         """An ifa.Population for a (P, n_genes) batch, restricted to `neurons` (default: all).
 
         Returns the population and the neuron names in its column order."""
@@ -275,7 +275,8 @@ class Network:
         w = genes[:, [e[2] for e in edges]] if edges else np.zeros((P, 0))
         v0 = np.array([t.v0[t.index(n)] for n in names])
         pop = ifa.Population(**arrays, c=np.full((P, N), c), t_reset=np.full((P, N), t_reset_s),
-                             v0=np.broadcast_to(v0, (P, N)), pre=pre, post=post, w=w, tau_s=tau_s)
+                             v0=np.broadcast_to(v0, (P, N)), pre=pre, post=post, w=w, tau_s=tau_s,
+                             t_ref=np.full((P, N), t_ref_s))
         return pop, names
 
     def joint_neurons(self, joints=None) -> list[str]:
