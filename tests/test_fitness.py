@@ -42,14 +42,28 @@ def test_no_oscillation_scores_worse_than_any_oscillation(train1):
 
 def test_gait_phase_and_knee_lead_penalty():
     hc = fit.half_centre(bursts(ON1, 0.5), bursts(ON1 + 0.5, 0.5), T, 2.0, 8.0)
-    knee = bursts(ON1 + 0.125, 0.2)                 # 45 deg after the hip
+    knee = bursts(ON1 + 0.125, 0.375)               # 45 deg after the hip, bursting until the hip burst ends
     phase, leads = fit.knee_phase_deg(hc, knee, T, 2.0, 8.0)
     assert phase == pytest.approx(45.0) and not leads
     assert fit.gait_fitness(phase, leads, 45.0) == pytest.approx(0.0, abs=1e-18)
     assert fit.gait_fitness(phase, leads, 30.0) == pytest.approx(225.0)
-    early = bursts(ON1 - 0.05, 0.2)                  # knee 18 deg BEFORE the hip
+    early = bursts(ON1 - 0.05, 0.55)                 # knee 18 deg BEFORE the hip
     phase, leads = fit.knee_phase_deg(hc, early, T, 2.0, 8.0)
     assert leads and fit.gait_fitness(phase, leads, 45.0) >= fit.KNEE_LEADS_DEG2
+
+
+def test_a_knee_burst_that_stops_before_its_hip_burst_or_has_too_few_spikes_is_no_burst():
+    # CPG3 drives the knee pool: its burst must last while the hip drives it, and be more than a spike or two
+    hc = fit.half_centre(bursts(ON1, 0.5), bursts(ON1 + 0.5, 0.5), T, 2.0, 8.0)
+    for knee in (bursts(ON1 + 0.125, 0.2), bursts(ON1 + 0.125, 0.005)):
+        phase, leads = fit.knee_phase_deg(hc, knee, T, 2.0, 8.0)
+        assert np.isnan(phase) and fit.gait_fitness(phase, leads, 45.0) > fit.KNEE_LEADS_DEG2
+
+
+def test_gait_fitness_of_every_period_is_seed_a_for_a_periodic_knee_and_penalises_drift():
+    assert fit.gait_fitness(np.array([44.0, 44.0, 44.0]), False, 45.0) == pytest.approx(1.0)
+    # a mean of 45 deg from 40 and 50 deg is not a 45 deg gait
+    assert fit.gait_fitness(np.array([40.0, 50.0]), False, 45.0) == pytest.approx(25.0)
 
 
 def test_silent_or_double_knee_gets_the_largest_gait_penalty():

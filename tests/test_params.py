@@ -2,12 +2,25 @@
 from __future__ import annotations
 
 import json
+import logging
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from common.errors import UsageError
 from controller.spiking.network import Network, load_topology
-from controller.spiking.params import NetworkParams, ParamsError, load_params, params_from_dict, save_params
+from controller.spiking.params import (
+    PARAMS_VERSION,
+    NetworkParams,
+    ParamsError,
+    load_params,
+    params_from_dict,
+    save_params,
+    topology_hash,
+)
+
+DATA = Path(__file__).parent / "data"
 
 
 @pytest.fixture
@@ -43,7 +56,7 @@ def corrupt(params, fn) -> dict:
 
 
 @pytest.mark.parametrize("fn, field", [
-    (lambda d: d.update(version=2), "version"),
+    (lambda d: d.update(version=3), "version"),
     (lambda d: d.update(format="other"), "format"),
     (lambda d: d["genes"].update({"osc.tau": -1.0}), "osc.tau"),
     (lambda d: d["genes"].update({"knee.ginc": -0.1}), "knee.ginc"),
@@ -95,3 +108,53 @@ def test_bundled_1p5hz_human_file_walks_at_1p5hz_with_legs_half_a_period_apart()
     assert abs(1.0 / period_s - 1.5) / 1.5 < 0.02            # claim A10: periodic at the commanded 1.5 Hz
     lag = np.argmax([np.dot(x[:-k], (hip_r - hip_r.mean())[k:]) for k in range(1, 700)]) + 1
     assert abs(lag * 1e-3 - period_s / 2) < 0.02             # right hip follows half a period later
+
+
+def test_an_inline_topology_with_its_hash_is_self_contained(tmp_path, params):
+    params.topology_ref = None
+    path = tmp_path / "p.json"
+    save_params(params, path)
+    d = json.loads(path.read_text())
+    assert isinstance(d["topology"], dict) and d["topology_sha256"] == topology_hash(params.topology)
+    assert d["t_ref_s"] == params.t_ref_s and d["version"] == PARAMS_VERSION
+
+
+@pytest.mark.parametrize("fn, words", [
+    (lambda d: d.update(topology_sha256="0" * 64), "does not match"),
+    (lambda d: d.pop("topology_sha256"), "topology_sha256' is missing"),
+    (lambda d: d.update(topology="redbot_v1"), "does not match"),
+])
+def test_a_file_that_cannot_be_re_simulated_is_refused_in_one_line(params, fn, words):
+    with pytest.raises(ParamsError, match=words) as e:
+        params_from_dict(corrupt(params, fn))
+    assert isinstance(e.value, UsageError) and "\n" not in str(e.value)
+
+
+def test_an_edited_inline_topology_no_longer_matches_its_hash(params):
+    params.topology_ref = None
+    d = corrupt(params, lambda d: d["topology"]["groups"]["osc"].update(a=1.0))
+    with pytest.raises(ParamsError, match="does not match"):
+        params_from_dict(d)
+
+
+def test_a_version_1_file_loads_with_one_warning_line_naming_the_figures(caplog):
+    # the bundled gait as it was before version 2 (tests/data): knee pools fed by the hips, no refractory period
+    with caplog.at_level(logging.WARNING):
+        p = load_params(DATA / "params_v1_gait_1p5hz_human.json")
+    assert p.topology.name == "redbot_v1" and p.t_ref_s == 0.0
+    lines = [r.getMessage() for r in caplog.records]
+    assert len(lines) == 1 and "\n" not in lines[0]
+    assert "version 1" in lines[0] and "mse_hip_deg2_at_reference_dt" in lines[0] and "max_rate_hz" in lines[0]
+
+
+def test_a_network_at_the_step_ceiling_loads_with_a_warning_naming_max_rate_hz(params, caplog):
+    d = corrupt(params, lambda d: d["achieved"].update(reference_dt_s=1e-4, frequency_hz_at_reference_dt=1.5,
+                                                       phase_deg_at_reference_dt=45.0, max_rate_hz=1000.0))
+    with caplog.at_level(logging.WARNING):
+        params_from_dict(d)
+    lines = [r.getMessage() for r in caplog.records]
+    assert len(lines) == 1 and "max_rate_hz 1000" in lines[0]
+    caplog.clear()
+    d["achieved"]["max_rate_hz"] = 480.0
+    params_from_dict(d)
+    assert not caplog.records

@@ -24,6 +24,10 @@ NO_OSCILLATION_S2 = 10000.0   # seed A error3
 KNEE_LEADS_DEG2 = 100000.0    # seed A gait error2
 NO_KNEE_BURST_DEG2 = KNEE_LEADS_DEG2 + 10000.0  # [C] knee silent, tonic, or not one burst per hip cycle
 N_PROFILE = 67                # seed A: n = 67 samples per period
+KNEE_MIN_SPIKES = 3           # [C] a knee burst is >= 3 spikes: CPG3 drives the knee pool, one spike cannot
+KNEE_END_SLACK = 0.05         # [C] a knee burst lasts until its hip burst ends, to within 5 % of the period
+FREQUENCY_TOLERANCE = 0.02    # claim A1: |f - f_d| < 2 % f_d
+DUTY_TOLERANCE = 0.05         # claim A1: |pulse_width(CPG1) - T/2| < 5 % T
 
 
 @dataclass(frozen=True)
@@ -37,6 +41,8 @@ class HalfCentre:
     period_s: float            # mean interval of CPG1 onsets
     onsets1_s: np.ndarray
     resolved: bool = True      # False: some inter-spike interval is shorter than the integrator resolves
+    delays12_s: np.ndarray | None = None   # every scored CPG1 -> CPG2 onset delay
+    widths1_s: np.ndarray | None = None    # every scored CPG1 burst width (ends: onsets1_s + widths1_s)
 
     @property
     def frequency_paper_hz(self) -> float:
@@ -76,7 +82,7 @@ def half_centre(train1: np.ndarray, train2: np.ndarray, target_period_s: float, 
     if not delays:
         return HalfCentre(False, nan, nan, nan, nan, b1.onset_s)
     return HalfCentre(True, float(b1.width_s.mean()), float(b2.width_s.mean()), float(np.mean(delays)),
-                      float(np.diff(b1.onset_s).mean()), b1.onset_s, resolved)
+                      float(np.diff(b1.onset_s).mean()), b1.onset_s, resolved, np.array(delays), b1.width_s)
 
 
 def frequency_fitness(hc: HalfCentre, target_period_s: float, period_term: bool = False) -> float:
@@ -90,37 +96,67 @@ def frequency_fitness(hc: HalfCentre, target_period_s: float, period_term: bool 
     if not hc.oscillates:
         return NO_OSCILLATION_S2 + target_period_s ** 2
     half = target_period_s / 2.0
-    out = (half - hc.delay12_s) ** 2 + (half - hc.pulse_width1_s) ** 2
+    if hc.delays12_s is not None:   # [C] the mean squared error of every scored burst: seed A's for a periodic
+        out = float(np.mean((half - hc.delays12_s) ** 2) + np.mean((half - hc.widths1_s) ** 2))   # network
+    else:
+        out = (half - hc.delay12_s) ** 2 + (half - hc.pulse_width1_s) ** 2
     if period_term:
         out += (target_period_s - hc.period_s) ** 2
     return out
 
 
+def within_tolerance(hc: HalfCentre, target_period_s: float) -> bool:
+    """Claim A1's tolerances: onset-to-onset frequency within 2 % of the target, CPG1's duty within 5 % of T/2."""
+    if not (hc.oscillates and hc.resolved):
+        return False
+    f_err = abs(target_period_s / hc.period_s - 1.0)   # |f - f_d| / f_d
+    return bool(f_err < FREQUENCY_TOLERANCE and abs(hc.pulse_width1_s - target_period_s / 2) < DUTY_TOLERANCE
+                * target_period_s)
+
+
 def knee_phase_deg(hc: HalfCentre, knee_train: np.ndarray, target_period_s: float, t_from_s: float,
-                   t_end_s: float) -> tuple[float, bool]:
+                   t_end_s: float, min_spikes: int = KNEE_MIN_SPIKES) -> tuple[float, bool]:
     """Mean hip-to-knee onset phase (deg) and whether the knee ever leads; NaN phase if no clean knee burst.
 
-    For each CPG1 burst the knee must have exactly one burst onset within half a period of it."""
+    For each CPG1 burst the knee must have exactly one burst onset (of >= min_spikes spikes) within half a
+    period of it."""
+    phases, leads = knee_phases_deg(hc, knee_train, target_period_s, t_from_s, t_end_s, min_spikes)
+    return (float(phases.mean()) if phases.size else float("nan")), leads
+
+
+def knee_phases_deg(hc: HalfCentre, knee_train: np.ndarray, target_period_s: float, t_from_s: float,
+                    t_end_s: float, min_spikes: int = KNEE_MIN_SPIKES) -> tuple[np.ndarray, bool]:
+    """knee_phase_deg's phase of every scored CPG1 burst (deg; empty if no clean knee burst) and the lead flag.
+
+    A clean knee burst [C] has >= min_spikes spikes and lasts while its hip burst drives it (it ends no more
+    than KNEE_END_SLACK of the period before the hip burst does): the knee pool takes its timing from it."""
+    empty = np.zeros(0)
     if not hc.oscillates:
-        return float("nan"), False
+        return empty, False
     kb = detect_bursts(knee_train, GAP_FRACTION * target_period_s, t_from_s - target_period_s, t_end_s,
-                       min_spikes=1)
+                       min_spikes=min_spikes)
     half = hc.period_s / 2.0
+    ends1 = hc.onsets1_s + hc.widths1_s if hc.widths1_s is not None else None
     delays = []
-    for o1 in hc.onsets1_s:
-        near = kb.onset_s[(kb.onset_s >= o1 - half) & (kb.onset_s < o1 + half)]
-        if near.size != 1:
-            return float("nan"), False
-        delays.append(near[0] - o1)
+    for k, o1 in enumerate(hc.onsets1_s):
+        sel = (kb.onset_s >= o1 - half) & (kb.onset_s < o1 + half)
+        if sel.sum() != 1:
+            return empty, False
+        if ends1 is not None and kb.end_s[sel][0] < ends1[k] - KNEE_END_SLACK * hc.period_s:
+            return empty, False
+        delays.append(kb.onset_s[sel][0] - o1)
     delays = np.array(delays)
-    return float(delays.mean() / hc.period_s * 360.0), bool((delays < 0).any())
+    return delays / hc.period_s * 360.0, bool((delays < 0).any())
 
 
-def gait_fitness(phase_deg: float, knee_leads: bool, desired_phase_deg: float) -> float:
-    """Seed A gait fitness [deg^2]."""
-    if not np.isfinite(phase_deg):
+def gait_fitness(phase_deg, knee_leads: bool, desired_phase_deg: float) -> float:
+    """Seed A gait fitness [deg^2]: (desired - phase)^2 plus the knee-leads penalty. Given the phase of
+    every scored period (an array), the mean of their squared errors [C]: the same for a periodic network,
+    and a network whose knee drifts from period to period cannot pass on its mean."""
+    ph = np.atleast_1d(np.asarray(phase_deg, dtype=np.float64))
+    if ph.size == 0 or not np.isfinite(ph).all():
         return NO_KNEE_BURST_DEG2
-    return (desired_phase_deg - phase_deg) ** 2 + (KNEE_LEADS_DEG2 if knee_leads else 0.0)
+    return float(np.mean((desired_phase_deg - ph) ** 2)) + (KNEE_LEADS_DEG2 if knee_leads else 0.0)
 
 
 def profile_mse(profile_deg: np.ndarray, desired_deg: np.ndarray, shift: int | None = None) -> tuple[float, int]:
@@ -166,3 +202,46 @@ def fit_gains(rates_hz: np.ndarray, desired_deg: np.ndarray, shifts=None, ridge:
     coefs = np.zeros((shifts.size, K + 1))
     coefs[:, np.concatenate([live, [True]])] = (B / scale[:, None]).T
     return mse, coefs
+
+
+def apply_gains(rates_hz: np.ndarray, coefs: np.ndarray) -> np.ndarray:
+    """Joint angle (deg) of (K, n) filtered rates with coefs = (gain_1..gain_K, offset), as fit_gains returns."""
+    return coefs[-1] + coefs[:-1] @ np.nan_to_num(rates_hz)
+
+
+def rise_phase(wave: np.ndarray, smooth: int = 1) -> float:
+    """Where (fraction of the period, 0..1) a one-period waveform rises fastest (the peak of its circular
+    central difference after a centred moving average over `smooth` samples, refined by a parabola through
+    the three samples around it); NaN if flat or not finite. Threshold- and amplitude-free: for a sinusoid it
+    is the upward crossing of the mean, for a low-pass-filtered burst the burst's onset (whatever the burst's
+    length), for a joint angle the moment of fastest flexion."""
+    w = np.asarray(wave, dtype=np.float64)
+    n = w.size
+    if n < 3 or not np.isfinite(w).all() or np.ptp(w) <= 1e-9 * max(1.0, np.abs(w).max()):
+        return float("nan")
+    if smooth > 1:   # the spikes' saw-tooth on a filtered rate would otherwise decide where the peak is
+        k = np.arange(smooth) - (smooth - 1) / 2.0
+        w = np.mean([np.interp((np.arange(n) + x) % n, np.arange(n + 1), np.append(w, w[0])) for x in k], axis=0)
+    dw = np.roll(w, -1) - np.roll(w, 1)
+    k = int(np.argmax(dw))
+    y0, y1, y2 = dw[k - 1], dw[k], dw[(k + 1) % n]
+    den = y0 - 2.0 * y1 + y2
+    off = 0.5 * (y0 - y2) / den if den < 0 else 0.0
+    return ((k + off) / n) % 1.0
+
+
+def angle_lag_deg(hip_wave: np.ndarray, knee_wave: np.ndarray, smooth: int = 1) -> float:
+    """Hip-to-knee phase on the joint angles (deg, 0..360): how long after the hip angle's fastest rise
+    (flexion) the knee angle makes its own, in degrees of the period; the angle-level twin of knee_phase_deg."""
+    return float(((rise_phase(knee_wave, smooth) - rise_phase(hip_wave, smooth)) % 1.0) * 360.0)
+
+
+def max_rate_hz(trains, t_from_s: float) -> float:
+    """The fastest instantaneous rate (1 / shortest inter-spike interval) among trains, after t_from_s (0 if
+    no train has two spikes there)."""
+    best = 0.0
+    for tr in trains:
+        t = tr[tr >= t_from_s]
+        if t.size > 1:
+            best = max(best, 1.0 / float(np.diff(t).min()))
+    return best
