@@ -26,6 +26,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--period-term", action="store_true",
                    help="extension beyond seed A: also score the measured period, so the onset-to-onset "
                         "frequency matches the target more closely")
+    p.add_argument("--no-adaptation-reset", action="store_true",
+                   help="claim A11's ablation: no adaptation reset after t_reset of silence (t_reset = 1000 s)")
     p.add_argument("--json", action="store_true", help="print one JSON object with the result on stdout")
     p.add_argument("--plot", metavar="DIR", help="write Fig. 3/5/6/7b PNGs (runs the frequency and phase sweeps)")
     p.set_defaults(func=run_evolve)
@@ -95,7 +97,8 @@ def run_evolve(args: argparse.Namespace) -> int:
     try:
         with _Progress(show) as progress:
             res = evolve(args.freq, args.phase, profile=profile, seed=args.seed, topology=args.topology,
-                         on_generation=progress, period_term=args.period_term, dt_s=args.dt_ms * 1e-3)
+                         on_generation=progress, period_term=args.period_term, dt_s=args.dt_ms * 1e-3,
+                         adaptation_reset=not args.no_adaptation_reset)
     except TopologyError as e:
         raise UsageError(str(e)) from None
     except EvolutionError as e:
@@ -118,11 +121,17 @@ def run_evolve(args: argparse.Namespace) -> int:
         for s in res.stages:
             print(f"{s.name:<13} generations {s.generations:>2}  fitness {s.fitness:.3g}  "
                   f"{'converged' if s.converged else 'NOT converged'}  {s.wall_s:.2f} s")
-        line = f"frequency {res.frequency_hz:.3f} Hz (seed A formula {res.frequency_paper_hz:.3f} Hz), phase {res.phase_deg:.2f} deg"
-        if res.mse_hip_deg2 is not None:
-            line += f", MSE hip {res.mse_hip_deg2:.2f} deg^2, knee {res.mse_knee_deg2:.2f} deg^2"
-        print(line)
-        print(f"wrote {args.out}")
+        for suffix, label in (("", f"dt {args.dt_ms:g} ms"), ("_at_reference_dt", f"dt {out['reference_dt_s'] * 1e3:g} ms")):
+            def num(key: str, fmt: str, suffix: str = suffix) -> str:
+                v = out.get(key + suffix)
+                return "-" if v is None else format(v, fmt)
+            line = (f"{label}: frequency {num('frequency_hz', '.3f')} Hz (seed A formula {num('frequency_paper_hz', '.3f')}"
+                    f" Hz), duty {num('duty', '.3f')}, phase {num('phase_deg', '.2f')} deg (joint angles "
+                    f"{num('angle_phase_deg', '.2f')} deg), fastest joint neuron {num('max_rate_hz', '.0f')} Hz")
+            if res.mse_hip_deg2 is not None:
+                line += f", MSE hip {num('mse_hip_deg2', '.2f')} deg^2, knee {num('mse_knee_deg2', '.2f')} deg^2"
+            print(line)
+        print(f"{'accepted' if out['accepted'] else 'NOT accepted'} (the seed's targets at both steps); wrote {args.out}")
     return 0
 
 
