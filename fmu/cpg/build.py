@@ -56,7 +56,8 @@ class Layout:
         o["TAU_S"] = o["T_RESET"] + 1
         o["C"] = o["TAU_S"] + 1
         o["DT"] = o["C"] + 1
-        o["JGAIN0"] = o["DT"] + 1
+        o["T_REF"] = o["DT"] + 1
+        o["JGAIN0"] = o["T_REF"] + 1
         o["JOFFSET0"] = o["JGAIN0"] + J
         o["CENTRE0"] = o["JOFFSET0"] + J
         o["USPERDEG0"] = o["CENTRE0"] + J
@@ -106,6 +107,8 @@ def cpg_variables(params: NetworkParams, calibrations: Sequence[ServoCalibration
     V.append(Variable("c", vr["C"], "parameter", "fixed", start=params.c, description="membrane reset value"))
     V.append(Variable("dt_s", vr["DT"], "parameter", "fixed", start=params.dt_s, unit="s", min=0.0, max=0.01,
                       description="internal integration step; a communication step must be a whole multiple"))
+    V.append(Variable("t_ref_s", vr["T_REF"], "parameter", "fixed", start=params.t_ref_s, unit="s", min=0.0, max=1.0,
+                      description="absolute refractory period: v held at c this long after each spike"))
     for k, j in enumerate(joints):
         m = params.servo_map[j]
         V.append(Variable(f"joint.{j}.servo_gain", vr["JGAIN0"] + k, "parameter", "fixed", start=m.gain,

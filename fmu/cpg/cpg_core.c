@@ -31,7 +31,7 @@ struct Model {
     int64_t n_steps; /* internal steps done since initialisation */
 
     /* derived at exitInitializationMode (as controller/spiking/network.py Network.population) */
-    double dt, tau_s, c, t_reset, dec_s, f_avg;
+    double dt, tau_s, c, t_reset, t_ref, dec_s, f_avg;
     double a[CPG_N], b[CPG_N], ginc[CPG_N], d[CPG_N], tau[CPG_N], vth[CPG_N], dec_g[CPG_N];
     double w[CPG_E > 0 ? CPG_E : 1];
     double lp_dec[CPG_NJ];
@@ -118,6 +118,7 @@ static int check_params(Model *m, const char *func) {
     ok &= check_range(m, func, CPG_VR_TAU_S, 0.0, 1, 1e6);
     ok &= finite_param(m, func, CPG_VR_C);
     ok &= check_range(m, func, CPG_VR_DT, 0.0, 1, 0.01);
+    ok &= check_range(m, func, CPG_VR_T_REF, 0.0, 0, 1.0);
     for (int k = 0; k < CPG_NJ; k++) {
         ok &= finite_param(m, func, CPG_VR_JGAIN0 + k);
         ok &= finite_param(m, func, CPG_VR_JOFFSET0 + k);
@@ -153,6 +154,7 @@ static void derive(Model *m) {
     m->tau_s = m->real[CPG_VR_TAU_S];
     m->c = m->real[CPG_VR_C];
     m->t_reset = m->real[CPG_VR_T_RESET];
+    m->t_ref = m->real[CPG_VR_T_REF];
     for (int i = 0; i < CPG_N; i++) {
         const int *gi = cpg_neuron_gene + 6 * i; /* a, b, ginc, d, tau, v_thresh */
         /* Network.population's physical constraints */
@@ -173,7 +175,8 @@ static void derive(Model *m) {
 static void reset_network(Model *m) {
     for (int i = 0; i < CPG_N; i++) {
         m->v[i] = cpg_v0[i];
-        m->g[i] = m->t_last[i] = m->s[i] = m->eff[i] = 0.0;
+        m->g[i] = m->s[i] = m->eff[i] = 0.0;
+        m->t_last[i] = -INFINITY; /* never fired: not refractory */
         m->gadd[i] = m->sadd[i] = 0.0;
         m->real[CPG_VR_LAST0 + i] = -1.0;
         m->ints[CPG_VR_COUNT0 + i - CPG_VR_REAL_END] = 0;
@@ -220,6 +223,14 @@ static double cross(double ve, double drive, double k, double vth, double dt, do
     return x;
 }
 
+/* The part of the step [t, t + dt] after the refractory period that ends at t_last + t_ref: ifa.py _free_time. */
+static double free_time(double t_last, double t_ref, double t, double dt) {
+    double r0 = t_last + t_ref - t;
+    if (r0 <= 0.0) return dt;
+    if (r0 >= dt) return 0.0;
+    return dt - r0;
+}
+
 /* One step of dt: controller/spiking/ifa.py's compiled per-network step (_project, _events, _finish_start for one
  * network; the start-of-step part of _finish_start runs here at the start of the step, with the same t),
  * then the low-pass filters. Over the step I is the step average of the presynaptic traces and g is held,
@@ -246,7 +257,9 @@ static void network_step(Model *m) {
     }
     /* projection (_project) and the first crossings (head of _events) */
     for (int i = 0; i < CPG_N; i++) {
-        double x = -(m->b[i] + g[i]) * dt;
+        /* the held path starts where the refractory period ends (v is c until then) */
+        double te = free_time(m->t_last[i], m->t_ref, t, dt);
+        double x = -(m->b[i] + g[i]) * te;
         double E = exp(x);
         double k = m->b[i] + g[i];
         double dr = m->a[i] + I[i] + g[i] * m->d[i];
@@ -255,10 +268,11 @@ static void network_step(Model *m) {
             double v_inf = dr / k;
             ve = v_inf + (v[i] - v_inf) * E;
         } else {
-            ve = v[i] + dr * dt;
+            ve = v[i] + dr * te;
         }
+        if (!(te > 0.0)) ve = v[i];
         vend[i] = ve;
-        if (v[i] >= m->vth[i] || ve > m->vth[i]) {
+        if ((v[i] >= m->vth[i] && te >= dt) || ve > m->vth[i]) {
             delta[i] = v[i] >= m->vth[i] ? 0.0 : cross(ve, dr, k, m->vth[i], dt, 0.0);
             cand[i] = 1;
             nc += 1;
@@ -286,11 +300,14 @@ static void network_step(Model *m) {
         double g_path = g[j] + m->ginc[j]; /* held for the rest of the step */
         double kj = m->b[j] + g_path;
         double dj = m->a[j] + I[j] + g_path * m->d[j];
-        if (kj > K_MIN) {
+        const double rf = rem - m->t_ref; /* the rest of the step after its refractory period */
+        if (!(rf > 0.0)) {
+            vend[j] = m->c;
+        } else if (kj > K_MIN) {
             double v_inf = dj / kj;
-            vend[j] = v_inf + (m->c - v_inf) * exp(-kj * rem);
+            vend[j] = v_inf + (m->c - v_inf) * exp(-kj * rf);
         } else {
-            vend[j] = m->c + dj * rem;
+            vend[j] = m->c + dj * rf;
         }
         gadd[j] = m->ginc[j] * exp(-rem / m->tau[j]);
         if (cpg_out_starts[j + 1] == cpg_out_starts[j]) continue;
@@ -304,10 +321,12 @@ static void network_step(Model *m) {
             I[i] += dI;
             double gi = fired[i] ? g[i] + m->ginc[i] : g[i];
             double ki = m->b[i] + gi;
+            double ri = rem; /* the input acts on the target's path only after its refractory period */
+            if (m->t_ref > 0.0) ri = fmin(rem, fmax(t + dt - (m->t_last[i] + m->t_ref), 0.0));
             if (ki > K_MIN)
-                vend[i] += -dI * expm1(-ki * rem) / ki;
+                vend[i] += -dI * expm1(-ki * ri) / ki;
             else
-                vend[i] += dI * rem;
+                vend[i] += dI * ri;
             if (fired[i] || v[i] >= m->vth[i]) continue; /* fired, or due at t_loc = 0 whatever the input */
             if (vend[i] > m->vth[i]) {
                 delta[i] = cross(vend[i], m->a[i] + I[i] + gi * m->d[i], ki, m->vth[i], dt, t_loc);
