@@ -8,7 +8,8 @@ It prints figures and never asserts on time.
 
 brian2 model (SEED-NOTES 1.2 with controller.spiking.ifa's choices):
 
-    dv/dt = I_syn + a - b v + g_eff (d - v)       exponential Euler, like ours
+    dv/dt = I_syn + a - b v + g_eff (d - v)       exponential Euler, like ours; (unless refractory): v stays at
+                                                  c for t_ref after a spike (brian2's refractory = t_ref)
     dg/dt = -g / tau ;  g_eff = g * [t - t_last <= t_reset]   (seed A's adaptation reset)
     ds/dt = -s / tau_s ;  I_syn = sum_j w_ji s_j   (summed variable of a Synapses object)
     on v > v_thresh:  v <- c, g <- g [t - t_last <= t_reset] + ginc, s <- s + 1, t_last <- t
@@ -127,7 +128,7 @@ def run_brian2(b2, pop: Population, duration_s: float, dt_s: float, device: str,
         b2.start_scope()
         b2.defaultclock.dt = dt_s * b2.second
         eqs = """
-        dv/dt = I_syn + a - b*v + g_eff*(d - v) : 1
+        dv/dt = I_syn + a - b*v + g_eff*(d - v) : 1 (unless refractory)
         dg/dt = -g/tau : Hz
         ds/dt = -s/tau_s : 1
         g_eff = g*int(t - t_last <= t_reset) : Hz
@@ -140,11 +141,12 @@ def run_brian2(b2, pop: Population, duration_s: float, dt_s: float, device: str,
         v_thresh : 1 (constant)
         c : 1 (constant)
         t_reset : second (constant)
+        t_ref : second (constant)
         t_last : second
         """
         reset = "v = c\ng = g*int(t - t_last <= t_reset) + ginc\ns += 1\nt_last = t"
         group = b2.NeuronGroup(P * N, eqs, threshold="v > v_thresh", reset=reset, method="exponential_euler",
-                               namespace={"tau_s": pop.tau_s * b2.second})
+                               refractory="t_ref", namespace={"tau_s": pop.tau_s * b2.second})
         group.a = pop.a.ravel() * b2.Hz
         group.b = pop.b.ravel() * b2.Hz
         group.ginc = pop.ginc.ravel() * b2.Hz
@@ -153,6 +155,7 @@ def run_brian2(b2, pop: Population, duration_s: float, dt_s: float, device: str,
         group.v_thresh = pop.v_thresh.ravel()
         group.c = pop.c.ravel()
         group.t_reset = pop.t_reset.ravel() * b2.second
+        group.t_ref = pop.t_ref.ravel() * b2.second
         group.v = pop.v0.ravel()
         syn = b2.Synapses(group, group, model="w : Hz (constant)\nI_syn_post = w*s_pre : Hz (summed)")
         offs = (np.arange(P) * N)[:, None]

@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -30,8 +31,13 @@ def test_json_result_and_parameter_file(tmp_path, capsys):
     assert abs(d["phase_deg"] - 60.0) < 1.0 and abs(d["frequency_paper_hz"] - 2.0) < 0.04
     assert abs(d["frequency_hz"] - 2.0) < 0.1   # onset-to-onset: the seed's fitness does not pin it (docs)
     assert "mse_hip_deg2" not in d
-    # the same network re-simulated at the 0.1 ms reference step is reported (its spread: docs/reproduction.md)
-    assert d["frequency_hz_at_reference_dt"] > 0 and d["phase_deg_at_reference_dt"] > 0
+    # every figure at the 0.1 ms reference step too, and the GA accepted the network at both
+    for key in ("frequency_hz_at_reference_dt", "phase_deg_at_reference_dt", "angle_phase_deg", "max_rate_hz",
+                "reference_dt_s", "duty", "duty_at_reference_dt"):
+        assert d[key] is not None and d[key] > 0, key
+    assert abs(d["phase_deg_at_reference_dt"] - 60.0) < 1.0 and d["accepted"] is True
+    assert d["reference_dt_s"] == 1e-4 and d["max_rate_hz"] <= 500.0
+    assert len(out.strip().splitlines()) == 1
     p = load_params(out_file)
     assert p.target["frequency_hz"] == 2.0 and p.achieved["phase_deg"] == pytest.approx(d["phase_deg"])
     assert p.t_reset_s == pytest.approx(0.25)
@@ -48,7 +54,8 @@ def test_user_profile_csv_and_mse_fields(tmp_path, capsys):
     assert rc == 0, err
     d = json.loads(out)
     assert d["mse_hip_deg2"] < 7.5 and d["mse_knee_deg2"] < 7.5
-    assert [s["name"] for s in d["stages"]][2:] == ["profile_hip", "profile_knee"]
+    assert d["mse_hip_deg2_at_reference_dt"] < 7.5 and d["mse_knee_deg2_at_reference_dt"] < 7.5
+    assert [s["name"] for s in d["stages"]][2:] == ["profile_knee", "profile_hip"]
 
 
 @pytest.mark.parametrize("args, words", [
@@ -65,6 +72,25 @@ def test_bad_arguments_give_one_line_and_exit_2(tmp_path, capsys, args, words):
     assert rc == 2
     assert words in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "p.json").exists()
+
+
+def test_no_adaptation_reset_runs_claim_a11(tmp_path, capsys):
+    out_file = tmp_path / "p.json"
+    rc, out, err = run(["evolve", "--freq", "2.0", "--phase", "45", "--no-adaptation-reset", "--out", str(out_file),
+                        "--json"], capsys)
+    assert rc == 0, err
+    d = json.loads(out)
+    assert d["adaptation_reset"] is False
+    assert load_params(out_file).t_reset_s >= 1000.0
+
+
+def test_a_parameter_file_that_cannot_be_re_simulated_exits_2_in_one_line(tmp_path, capsys):
+    p = tmp_path / "p.json"
+    d = json.loads((Path(__file__).parent / "data" / "evolved" / "1p75hz_45deg_s2.json").read_text())
+    d["topology_sha256"] = "0" * 64
+    p.write_text(json.dumps(d))
+    rc, _, err = run(["controller", "--params", str(p), "--seconds", "0.1"], capsys)
+    assert rc == 2 and "topology_sha256" in err and len(err.strip().splitlines()) == 1
 
 
 @pytest.mark.parametrize("text, words", [

@@ -1,6 +1,6 @@
 """Staged evolution acceptance on representative targets (fixed seeds; the full sweeps are in
 docs/reproduction.md). Seed A: frequency < 9e-6 s^2 in <= 10 generations, phase within 1 deg in <= 10,
-hip and knee MSE < 7.5 deg^2 in <= 20."""
+hip and knee MSE < 7.5 deg^2 in <= 20; every figure also at the 0.1 ms reference step."""
 from __future__ import annotations
 
 import numpy as np
@@ -24,6 +24,11 @@ def test_frequency_and_45_deg_gait_reach_the_seeds_thresholds(freq_hz):
     assert freq.converged and freq.fitness < 9e-6 and freq.generations <= 10
     assert gait.converged and gait.fitness < 1.0 and gait.generations <= 10
     assert abs(res.phase_deg - 45.0) < 1.0
+    a = res.reference   # the same network at the 0.1 ms reference step meets the same targets
+    assert a["accepted"] and a["reference_dt_s"] == 1e-4
+    assert abs(a["frequency_hz_at_reference_dt"] - freq_hz) / freq_hz < 0.02
+    assert abs(a["phase_deg_at_reference_dt"] - 45.0) < 1.0
+    assert a["max_rate_hz"] <= 1.0 / res.params.t_ref_s + 1e-6   # the refractory period, not the step, caps it
     # A1: seed A's frequency formula within 2 %. The onset-to-onset frequency is not pinned by the seed's
     # fitness (it scores delay and pulse width, not the period); docs/reproduction.md reports it per target.
     assert abs(res.frequency_paper_hz - freq_hz) / freq_hz < 0.02
@@ -45,10 +50,12 @@ def test_phase_at_1_hz_within_1_deg(net, phase_deg):
 def test_profile_stage_matches_the_human_curve_at_1p5_hz():
     res = evolve(1.5, 45.0, profile=human_profile(), seed=0)
     names = [s.name for s in res.stages]
-    assert names == ["frequency", "gait", "profile_hip", "profile_knee"]
+    assert names == ["frequency", "gait", "profile_knee", "profile_hip"]
     for s in res.stages[2:]:
         assert s.generations <= 20
     assert res.mse_hip_deg2 < 7.5 and res.mse_knee_deg2 < 7.5
+    a = res.reference
+    assert a["mse_hip_deg2_at_reference_dt"] < 7.5 and a["mse_knee_deg2_at_reference_dt"] < 7.5 and a["accepted"]
     # the stored genes (gains included) reproduce the reported MSE
     ev = StagedEvolution(Network(load_topology("redbot")), 1.5, 45.0)
     hip_ref, knee_ref = human_profile().resample(fit.N_PROFILE)
@@ -93,3 +100,20 @@ def test_same_seed_same_result():
 def test_targets_outside_the_range_are_rejected(freq, phase):
     with pytest.raises(ValueError, match="Hz|deg"):
         evolve(freq, phase)
+
+
+@pytest.mark.parametrize("freq_hz", [1.0])
+def test_the_knee_angle_follows_the_gait_stage_phase(freq_hz):
+    # the knee is driven through CPG3: the same frequency evolved at 30 and at 75 deg gives joint-angle lags
+    # (fitness.angle_lag_deg) 45 +- 3 deg apart, at both steps
+    a = evolve(freq_hz, 30.0, seed=0).reference
+    b = evolve(freq_hz, 75.0, seed=0).reference
+    for suffix in ("", "_at_reference_dt"):
+        assert b[f"angle_phase_deg{suffix}"] - a[f"angle_phase_deg{suffix}"] == pytest.approx(45.0, abs=3.0)
+
+
+def test_knee_pools_take_their_input_from_the_knee_neurons_only(net):
+    t = net.topology
+    knee_pool = {n for j in t.joints if j.name.endswith("knee") for n, _ in j.terms}
+    pres = {pre for pre, post, _ in t.edges if post in knee_pool}
+    assert pres == {t.roles["knee_left"], t.roles["knee_right"]}

@@ -7,6 +7,7 @@ at n = 67 samples (one 1.5 Hz period at 100 Hz); `resample` does that, treating 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 from dataclasses import dataclass
 from importlib import resources
@@ -82,7 +83,7 @@ def load_gait_csv(path: str | Path) -> GaitProfile:
         text = p.read_text()
     except OSError as e:
         raise GaitDataError(f"gait CSV {str(p)!r}: cannot read ({e.strerror})") from None
-    return parse_gait_csv(text, repr(str(p)))
+    return dataclasses.replace(parse_gait_csv(text, repr(str(p))), source=str(p))   # quoted in messages only
 
 
 def human_profile() -> GaitProfile:

@@ -445,96 +445,81 @@ class StagedEvolution:
             self._set_gains(g, joint, coefs)
         return g
 
-    def run_profile(self, genes: np.ndarray, hip_ref_deg: np.ndarray, knee_ref_deg: np.ndarray,
-                    hip_joint: str = "left_hip", knee_joint: str = "left_knee") -> tuple[np.ndarray, list[StageResult], dict]:
-        """Hip stage, then knee stage (each <= 20 generations, stop < 7.5 deg^2), gains by least squares.
-
-        The hip stage also picks where the hip onset sits in the reference cycle (best circular shift).
-        The knee stage scores min over shifts of max(hip MSE, knee MSE), so both joints meet the threshold
-        at one common alignment; the hip pool stays fixed in the knee stage. Gains fitted at the evolve step
-        are the network's: the reference-step check scores the same gains at the same shift."""
-        g = genes.copy()
-        info: dict = {}
-        results = []
+    def _profile_stage(self, g: np.ndarray, joint: str, ref: np.ndarray, stage: str,
+                       floor: np.ndarray | None = None, floor_ref: np.ndarray | None = None):
+        """One profile stage on a joint's pool (from its staircase trial): every candidate is scored with its
+        least-squares gains at its best shift of max(floor, MSE) (floor: the other joint's MSE per shift, so
+        both meet the threshold at one alignment), and checked at the reference step with the same gains at
+        the same shift. Returns (genes, StageResult, MSE and coefs per shift at the evolve step, MSE per shift
+        at the reference step (None without the check), the trial's MSE per shift and coefs)."""
         ref_dt = self.reference_dt_s
+        _, _, idx = self._pool(joint)
+        g = self.profile_trial(g, joint)
+        stop = STAGE_LIMITS[stage][1]
 
-        def scored(rates: np.ndarray, ok: np.ndarray, ref: np.ndarray, floor: np.ndarray | None):
-            """Per network: (score, shift, coefs) with the best shift of max(floor, MSE) (floor: the hip's)."""
-            out = []
-            for p in range(rates.shape[0]):
+        def batch(full: np.ndarray) -> np.ndarray:
+            rates, ok = self.joint_terms(full, joint)
+            best = []
+            for p in range(full.shape[0]):
                 if not ok[p]:
-                    out.append((np.inf, 0, None))
+                    best.append((np.inf, 0, None))
                     continue
                 mse, coefs = fit.fit_gains(rates[p], ref)
                 score = mse if floor is None else np.maximum(floor, mse)
                 s = int(np.argmin(score))
-                out.append((float(score[s]), s, coefs[s]))
-            return out
+                best.append((float(score[s]), s, coefs[s]))
 
-        def at_ref(full: np.ndarray, rows: np.ndarray, best: list, joint: str, ref: np.ndarray,
-                   floor_ref: np.ndarray | None) -> np.ndarray:
-            rates, ok = self.joint_terms(full[rows], joint, ref_dt)
-            out = np.full(rows.size, np.inf)
-            for k, r in enumerate(rows):
-                _, s, coefs = best[r]
-                if ok[k]:
-                    out[k] = fit.profile_mse(fit.apply_gains(rates[k], coefs), ref, shift=s)[0]
-                    if floor_ref is not None:
-                        out[k] = max(out[k], floor_ref[s])
-            return out
+            def at_ref(rows: np.ndarray) -> np.ndarray:
+                rr, rok = self.joint_terms(full[rows], joint, ref_dt)
+                out = np.full(rows.size, np.inf)
+                for k, r in enumerate(rows):
+                    _, s, coefs = best[r]
+                    if rok[k]:
+                        out[k] = fit.profile_mse(fit.apply_gains(rr[k], coefs), ref, shift=s)[0]
+                        if floor_ref is not None:
+                            out[k] = max(out[k], floor_ref[s])
+                return out
 
-        # --- hip
-        _, _, idx = self._pool(hip_joint)
-        g = self.profile_trial(g, hip_joint)
-        stop = STAGE_LIMITS["profile_hip"][1]
+            return self._verified([b[0] for b in best], stop, at_ref)
 
-        def hip_batch(full: np.ndarray) -> np.ndarray:
-            rates, ok = self.joint_terms(full, hip_joint)
-            best = scored(rates, ok, hip_ref_deg, None)
-            return self._verified([b[0] for b in best], stop,
-                                  lambda rows: at_ref(full, rows, best, hip_joint, hip_ref_deg, None))
+        rates0, _ = self.joint_terms(g, joint)
+        trial_mse, trial_coefs = fit.fit_gains(rates0[0], ref)
+        g, res = self._run(stage, g, idx, g[idx], batch)
+        rates, _ = self.joint_terms(g, joint)
+        mse_all, coefs_all = fit.fit_gains(rates[0], ref)
+        ref_all = None
+        if self.verify:   # the final pool with each shift's gains at the reference step
+            rr, rok = self.joint_terms(g, joint, ref_dt)
+            ref_all = np.array([fit.profile_mse(fit.apply_gains(rr[0], coefs_all[s]), ref, shift=s)[0]
+                                if rok[0] else np.inf for s in range(ref.size)])
+        return g, res, mse_all, coefs_all, ref_all, trial_mse, trial_coefs
 
-        rates0, _ = self.joint_terms(g, hip_joint)
-        mse0, coef0 = fit.fit_gains(rates0[0], hip_ref_deg)
-        info["pre"] = {"hip_shift": int(np.argmin(mse0)), "hip_deg": None}
-        g_pre = g.copy()
-        self._set_gains(g_pre, hip_joint, coef0[int(np.argmin(mse0))])
-        g, res = self._run("profile_hip", g, idx, g[idx], hip_batch)
-        results.append(res)
-        rates, _ = self.joint_terms(g, hip_joint)
-        hip_mse_all, hip_coefs = fit.fit_gains(rates[0], hip_ref_deg)
-        hip_ref_all = None
-        if self.verify:   # the final hip pool with each shift's gains at the reference step
-            rr, rok = self.joint_terms(g, hip_joint, ref_dt)
-            hip_ref_all = np.array([fit.profile_mse(fit.apply_gains(rr[0], hip_coefs[s]), hip_ref_deg, shift=s)[0]
-                                    if rok[0] else np.inf for s in range(hip_ref_deg.size)])
+    def run_profile(self, genes: np.ndarray, hip_ref_deg: np.ndarray, knee_ref_deg: np.ndarray,
+                    hip_joint: str = "left_hip", knee_joint: str = "left_knee") -> tuple[np.ndarray, list[StageResult], dict]:
+        """Knee stage, then hip stage (each <= 20 generations, stop < 7.5 deg^2), gains by least squares.
 
-        # --- knee
-        _, _, idx = self._pool(knee_joint)
-        g = self.profile_trial(g, knee_joint)
-        stop = STAGE_LIMITS["profile_knee"][1]
-
-        def knee_batch(full: np.ndarray) -> np.ndarray:
-            rates, ok = self.joint_terms(full, knee_joint)
-            best = scored(rates, ok, knee_ref_deg, hip_mse_all)
-            return self._verified([b[0] for b in best], stop,
-                                  lambda rows: at_ref(full, rows, best, knee_joint, knee_ref_deg, hip_ref_all))
-
-        rates0, _ = self.joint_terms(g, knee_joint)
-        kmse0, kcoef0 = fit.fit_gains(rates0[0], knee_ref_deg)
-        s_pre = info["pre"]["hip_shift"]
+        The knee stage also picks where the hip onset sits in the reference cycle (best circular shift) [C]:
+        the knee pool's sources (the knee neurons) are active for only part of the cycle, so the knee
+        constrains the alignment most; the hip pool (fed by the half-centre, active all cycle) then fits at it.
+        The hip stage scores min over shifts of max(knee MSE, hip MSE), so both joints meet the threshold at
+        one common alignment; the knee pool stays fixed in the hip stage. Gains fitted at the evolve step are
+        the network's: the reference-step check scores the same gains at the same shift."""
+        g = genes.copy()
+        g, r_knee, knee_mse_all, knee_coefs, knee_ref_all, kmse0, kcoef0 = self._profile_stage(
+            g, knee_joint, knee_ref_deg, "profile_knee")
+        g, r_hip, hip_mse_all, hip_coefs, _, hmse0, hcoef0 = self._profile_stage(
+            g, hip_joint, hip_ref_deg, "profile_hip", floor=knee_mse_all, floor_ref=knee_ref_all)
+        s_pre = int(np.argmin(np.maximum(kmse0, hmse0)))
+        g_pre = self.profile_trial(self.profile_trial(genes, knee_joint), hip_joint)   # the trial pools, best gains
         self._set_gains(g_pre, knee_joint, kcoef0[s_pre])
-        g_pre[idx] = g[idx]
-        g, res = self._run("profile_knee", g, idx, g[idx], knee_batch)
-        results.append(res)
-        rates, _ = self.joint_terms(g, knee_joint)
-        knee_mse_all, knee_coefs = fit.fit_gains(rates[0], knee_ref_deg)
+        self._set_gains(g_pre, hip_joint, hcoef0[s_pre])
         shift = int(np.argmin(np.maximum(hip_mse_all, knee_mse_all)))
         self._set_gains(g, hip_joint, hip_coefs[shift])
         self._set_gains(g, knee_joint, knee_coefs[shift])
-        info.update(shift=shift, mse_hip_deg2=float(hip_mse_all[shift]), mse_knee_deg2=float(knee_mse_all[shift]),
-                    pre_genes=g_pre, pre_mse_hip_deg2=float(mse0[s_pre]), pre_mse_knee_deg2=float(kmse0[s_pre]))
-        return g, results, info
+        info = {"shift": shift, "mse_hip_deg2": float(hip_mse_all[shift]), "mse_knee_deg2": float(knee_mse_all[shift]),
+                "pre_genes": g_pre, "pre_mse_hip_deg2": float(hmse0[s_pre]), "pre_mse_knee_deg2": float(kmse0[s_pre]),
+                "pre": {"hip_shift": s_pre}}
+        return g, [r_knee, r_hip], info
 
     # ---------------------------------------------------------------- what a network achieves
     def figures(self, genes_row: np.ndarray, dt_s: float, hip_ref_deg: np.ndarray | None = None,
@@ -692,8 +677,8 @@ def evolve(freq_hz: float, phase_deg: float, profile=None, seed: int = 0, topolo
         mse_hip, mse_knee = achieved["mse_hip_deg2"], achieved["mse_knee_deg2"]
     target = {"frequency_hz": freq_hz, "phase_deg": phase_deg,
               "profile": None if profile is None else profile.source, "period_term": period_term}
-    if prof_info is not None:
-        target["profile_shift_samples"] = shift
+    if prof_info is not None:   # the resampled reference itself, so the file alone re-checks its MSEs
+        target.update(profile_shift_samples=shift, profile_hip_deg=hip_ref.tolist(), profile_knee_deg=knee_ref.tolist())
     achieved["accepted"] = accepted(achieved, target) and all(s.converged for s in stages)
     params = NetworkParams(topology=net.topology, genes=g, t_reset_s=ev.t_reset_s, dt_s=dt_s, t_ref_s=ev.t_ref_s,
                            topology_ref=None, topology_name=net.topology.name,
