@@ -25,7 +25,7 @@ import numpy as np
 
 from controller.spiking import fitness as fit
 from controller.spiking import ifa
-from controller.spiking.gaitdata import human_profile
+from controller.spiking.gaitdata import load_profile
 from controller.spiking.network import Network, load_topology
 from controller.spiking.stages import REFERENCE_DT_S, SWEEP_FREQS_HZ, StagedEvolution, window
 
@@ -101,23 +101,23 @@ def dt_spread(net: Network, rows: list[dict]) -> dict:
             "phase_max_deg": max(dp)}
 
 
-def bench_profiles(net: Network, seeds: int) -> list[dict]:
-    """The profile stages (knee, then hip) on the human curve after the frequency and gait stages."""
-    hip_ref, knee_ref = human_profile().resample(fit.N_PROFILE)
+def bench_profiles(net: Network, seeds: int, curves: list[str]) -> list[dict]:
+    """The profile stages (knee, then hip) on each gait curve after the frequency and gait stages."""
     rows = []
-    for f in (1.0, 1.5, 2.5):
-        for seed in range(seeds):
-            ev = StagedEvolution(net, f, 45.0, seed=seed)
-            g, _ = ev.run_frequency(net.default_genes)
-            g, _ = ev.run_gait(g)
-            t0 = time.perf_counter()
-            g, rs, info = ev.run_profile(g, hip_ref, knee_ref)
-            wall = time.perf_counter() - t0
-            ref = ev.figures(g, REFERENCE_DT_S, hip_ref, knee_ref, info["shift"])
-            rows.append({"target_hz": f, "seed": seed, "wall_s": wall, "generations": [r.generations for r in rs],
-                         "mse_hip_deg2": info["mse_hip_deg2"], "mse_knee_deg2": info["mse_knee_deg2"],
-                         "mse_hip_deg2_at_reference_dt": ref["mse_hip_deg2"],
-                         "mse_knee_deg2_at_reference_dt": ref["mse_knee_deg2"]})
+    for curve, f, seed in ((c, f, s) for c in curves for f in (1.0, 1.5, 2.5) for s in range(seeds)):
+        hip_ref, knee_ref = load_profile(curve).resample(fit.N_PROFILE)
+        ev = StagedEvolution(net, f, 45.0, seed=seed)
+        g, _ = ev.run_frequency(net.default_genes)
+        g, _ = ev.run_gait(g)
+        t0 = time.perf_counter()
+        g, rs, info = ev.run_profile(g, hip_ref, knee_ref)
+        wall = time.perf_counter() - t0
+        ref = ev.figures(g, REFERENCE_DT_S, hip_ref, knee_ref, info["shift"])
+        rows.append({"curve": curve, "target_hz": f, "seed": seed, "wall_s": wall,
+                     "generations": [r.generations for r in rs],
+                     "mse_hip_deg2": info["mse_hip_deg2"], "mse_knee_deg2": info["mse_knee_deg2"],
+                     "mse_hip_deg2_at_reference_dt": ref["mse_hip_deg2"],
+                     "mse_knee_deg2_at_reference_dt": ref["mse_knee_deg2"]})
     return rows
 
 
@@ -141,7 +141,9 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=1, help="GA seeds per target (seed A claim A2 uses 5)")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--ablation", action="store_true", help="also run the no-adaptation-reset ablation (A11)")
-    ap.add_argument("--profiles", action="store_true", help="also time the profile stages (human curve)")
+    ap.add_argument("--profiles", nargs="*", metavar="CURVE",
+                    help="also time the profile stages at 1, 1.5 and 2.5 Hz on these gait curves ('human' or CSV "
+                         "files; none given: human)")
     args = ap.parse_args()
     net = Network(load_topology("redbot"))
     sim = bench_simulation(net)
@@ -172,16 +174,21 @@ def main() -> None:
           f"max {spread['freq_rel_max']:.2%} ({spread['freq_rel_over_2pct']} over 2 %); phase change median "
           f"{spread['phase_median_deg']:.2f} deg, max {spread['phase_max_deg']:.2f} deg")
     prof = None
-    if args.profiles:
-        prof = bench_profiles(net, args.seeds)
-        print("\nprofile stages (knee, then hip), human curve, 45 deg; target <= 10 s per target")
+    if args.profiles is not None:
+        prof = bench_profiles(net, args.seeds, args.profiles or ["human"])
+        print("\nprofile stages (knee, then hip), 45 deg; target <= 10 s per target")
         for p in prof:
-            print(f"{p['target_hz']:4.2f} Hz seed {p['seed']}: {p['wall_s']:5.2f} s, generations {p['generations']}, "
+            print(f"{p['curve'][-24:]:>24} {p['target_hz']:4.2f} Hz seed {p['seed']}: {p['wall_s']:5.2f} s, "
+                  f"generations {p['generations']}, "
                   f"MSE hip {p['mse_hip_deg2']:.2f} / {p['mse_hip_deg2_at_reference_dt']:.2f}, knee "
                   f"{p['mse_knee_deg2']:.2f} / {p['mse_knee_deg2_at_reference_dt']:.2f} deg^2 (1 ms / 0.1 ms)")
         pw = [p["wall_s"] for p in prof]
+        ok = sum(max(p["mse_hip_deg2"], p["mse_knee_deg2"], p["mse_hip_deg2_at_reference_dt"] or 99,
+                     p["mse_knee_deg2_at_reference_dt"] or 99) < 7.5 for p in prof)
+        gen0 = sum(p["generations"] == [0, 0] for p in prof)
         print(f"profile wall: median {statistics.median(pw):.2f} s, max {max(pw):.2f} s, "
-              f"{sum(w <= 10.0 for w in pw)}/{len(pw)} <= 10 s")
+              f"{sum(w <= 10.0 for w in pw)}/{len(pw)} <= 10 s; both MSEs < 7.5 at both steps {ok}/{len(prof)}; "
+              f"met at generation 0 in both stages {gen0}/{len(prof)}")
     abl = None
     if args.ablation:
         abl = ablation_no_reset(net)

@@ -11,8 +11,12 @@ the figures `evolve` reports come out. Per neuron i:
     more than t_reset since the neuron's last spike: g <- 0
     joint angle = offset + sum_k gain_k * r_k,  r_k = sum over spikes of exp(-(t - t_spike) / tau_lp) / tau_lp
 
-Every step: inputs from the traces at the step's start, then each neuron's update, then spikes. A spike is
-stamped at the end of the step in which v crosses (no interpolation).
+Every step: inputs from the traces at the step's start, then each neuron's forward-Euler update, then spikes.
+A spike's time is interpolated linearly between the two values of v around the threshold (Hansel et al.
+1998, Neural Comput. 10:467), and its jumps of g and s are decayed from that time to the step's end; a neuron
+whose refractory period ends inside a step integrates only the rest of the step. Without the interpolation
+(a spike stamped at the step's end) forward Euler needs steps of a few microseconds before the profile MSEs
+of these networks settle.
 """
 from __future__ import annotations
 
@@ -39,29 +43,32 @@ def _euler(a, b, ginc, d, tau, vth, c, v0, t_reset, t_ref, tau_s, pre, post, w, 
     inp = np.zeros(n)
     out_i = []
     out_t = []
+    v_old = v.copy()
     for k in range(n_steps):
         t = k * dt
+        t1 = t + dt
         inp[:] = 0.0
         for e in range(pre.size):
             inp[post[e]] += w[e] * s[pre[e]]
         for i in range(n):
             if t - last[i] > t_reset:
                 g[i] = 0.0
-            if t < last[i] + t_ref:
-                v[i] = c
-            else:
-                v[i] += dt * (inp[i] + a[i] - b[i] * v[i] + g[i] * (d[i] - v[i]))
+            free = t1 - max(t, last[i] + t_ref)   # the part of the step after the refractory period
+            v_old[i] = v[i]
+            if free > 0.0:
+                v[i] += free * (inp[i] + a[i] - b[i] * v[i] + g[i] * (d[i] - v[i]))
             g[i] -= dt * g[i] / tau[i]
             s[i] -= dt * s[i] / tau_s
-        t1 = t + dt
         for i in range(n):
-            if v[i] > vth[i] and t1 >= last[i] + t_ref:
+            if v[i] > vth[i] and t1 > last[i] + t_ref:
+                start = max(t, last[i] + t_ref)
+                ts = start + (t1 - start) * (vth[i] - v_old[i]) / (v[i] - v_old[i]) if v_old[i] < vth[i] else start
                 v[i] = c
-                g[i] += ginc[i]
-                s[i] += 1.0
-                last[i] = t1
+                g[i] += ginc[i] * np.exp(-(t1 - ts) / tau[i])
+                s[i] += np.exp(-(t1 - ts) / tau_s)
+                last[i] = ts
                 out_i.append(i)
-                out_t.append(t1)
+                out_t.append(ts)
     return np.array(out_i), np.array(out_t)
 
 
@@ -150,7 +157,7 @@ def figures(path: str | Path, dt_s: float = DT_S) -> dict:
     """frequency_hz, phase_deg and (with a profile) mse_hip_deg2, mse_knee_deg2 of a parameter file."""
     net = read(path)
     T = 1.0 / net.target["frequency_hz"]
-    duration, t_from = 5.6 * T, 2.0 * T
+    duration, t_from = 6.0 * T, 2.0 * T   # the scored window: 2 periods discarded, 3 scored, 1 more
     trains = simulate(net, duration, dt_s)
     col = {n: k for k, n in enumerate(net.neurons)}
     hip, knee = trains[col[net.roles["hip_left"]]], trains[col[net.roles["knee_left"]]]

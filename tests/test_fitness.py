@@ -84,3 +84,20 @@ def test_profile_mse_with_free_and_fixed_alignment():
     assert mse0 > 50
     assert fit.profile_mse(shifted + 2.0, ref, shift=10)[0] == pytest.approx(4.0)
     assert fit.profile_mse(np.full(fit.N_PROFILE, np.nan), ref)[0] == np.inf
+
+
+def test_angle_lag_is_the_phase_lag_of_sinusoids_and_the_onset_lag_of_filtered_bursts():
+    x = np.arange(360) / 360
+    assert fit.angle_lag_deg(np.sin(2 * np.pi * x), np.sin(2 * np.pi * (x - 0.1))) == pytest.approx(36.0, abs=0.1)
+
+    def burst(on, width):   # a unit burst low-pass filtered (tau = 0.05 periods), one period sampled
+        t = np.arange(3 * 360) / 360
+        u = ((t % 1 >= on) & (t % 1 < on + width)).astype(float)
+        y = np.zeros_like(u)
+        for i in range(1, u.size):
+            y[i] = y[i - 1] + (u[i] - y[i - 1]) / (0.05 * 360)
+        return y[-360:]
+
+    # the knee's burst shorter than the hip's (it ends with it): still the onset lag, 0.2 periods
+    assert fit.angle_lag_deg(burst(0.0, 0.5), burst(0.2, 0.3)) == pytest.approx(72.0, abs=1.5)
+    assert np.isnan(fit.angle_lag_deg(np.zeros(360), burst(0.2, 0.3)))

@@ -56,6 +56,10 @@ def test_profile_stage_matches_the_human_curve_at_1p5_hz():
     assert res.mse_hip_deg2 < 7.5 and res.mse_knee_deg2 < 7.5
     a = res.reference
     assert a["mse_hip_deg2_at_reference_dt"] < 7.5 and a["mse_knee_deg2_at_reference_dt"] < 7.5 and a["accepted"]
+    # with a profile the joint-angle phase is the reference curve's own (the pools shape the knee on top of CPG3),
+    # to within what an MSE of a few deg^2 leaves (the human knee rises at up to 4 deg per % of the cycle)
+    hip360, knee360 = human_profile().resample(360)
+    assert a["angle_phase_deg"] == pytest.approx(fit.angle_lag_deg(hip360, knee360), abs=15.0)
     # the stored genes (gains included) reproduce the reported MSE
     ev = StagedEvolution(Network(load_topology("redbot")), 1.5, 45.0)
     hip_ref, knee_ref = human_profile().resample(fit.N_PROFILE)

@@ -209,31 +209,36 @@ def apply_gains(rates_hz: np.ndarray, coefs: np.ndarray) -> np.ndarray:
     return coefs[-1] + coefs[:-1] @ np.nan_to_num(rates_hz)
 
 
-def rise_phase(wave: np.ndarray, smooth: int = 1) -> float:
-    """Where (fraction of the period, 0..1) a one-period waveform rises fastest (the peak of its circular
-    central difference after a centred moving average over `smooth` samples, refined by a parabola through
-    the three samples around it); NaN if flat or not finite. Threshold- and amplitude-free: for a sinusoid it
-    is the upward crossing of the mean, for a low-pass-filtered burst the burst's onset (whatever the burst's
-    length), for a joint angle the moment of fastest flexion."""
+def flexion_rate(wave: np.ndarray, smooth: int = 1) -> np.ndarray:
+    """The positive part of a one-period waveform's rate of rise (circular central differences after a centred
+    moving average over `smooth` samples, which takes the spikes' saw-tooth off a filtered rate)."""
     w = np.asarray(wave, dtype=np.float64)
     n = w.size
-    if n < 3 or not np.isfinite(w).all() or np.ptp(w) <= 1e-9 * max(1.0, np.abs(w).max()):
-        return float("nan")
-    if smooth > 1:   # the spikes' saw-tooth on a filtered rate would otherwise decide where the peak is
+    if smooth > 1:
         k = np.arange(smooth) - (smooth - 1) / 2.0
         w = np.mean([np.interp((np.arange(n) + x) % n, np.arange(n + 1), np.append(w, w[0])) for x in k], axis=0)
-    dw = np.roll(w, -1) - np.roll(w, 1)
-    k = int(np.argmax(dw))
-    y0, y1, y2 = dw[k - 1], dw[k], dw[(k + 1) % n]
-    den = y0 - 2.0 * y1 + y2
-    off = 0.5 * (y0 - y2) / den if den < 0 else 0.0
-    return ((k + off) / n) % 1.0
+    return np.maximum(np.roll(w, -1) - np.roll(w, 1), 0.0)
 
 
 def angle_lag_deg(hip_wave: np.ndarray, knee_wave: np.ndarray, smooth: int = 1) -> float:
-    """Hip-to-knee phase on the joint angles (deg, 0..360): how long after the hip angle's fastest rise
-    (flexion) the knee angle makes its own, in degrees of the period; the angle-level twin of knee_phase_deg."""
-    return float(((rise_phase(knee_wave, smooth) - rise_phase(hip_wave, smooth)) % 1.0) * 360.0)
+    """Hip-to-knee phase on the joint angles (deg, 0..360), the angle-level twin of knee_phase_deg: the lag
+    that best aligns the knee's flexion (positive rate of rise) with the hip's, by circular cross-correlation
+    (refined by a parabola through its peak). Amplitude-free and global: for two low-pass-filtered bursts of
+    one shape it is their onset lag, for a sinusoid the phase lag, and a broad or double-humped flexion counts
+    as a whole; NaN if either waveform never rises or is not finite."""
+    h, k = np.asarray(hip_wave, dtype=np.float64), np.asarray(knee_wave, dtype=np.float64)
+    if h.size != k.size or h.size < 3 or not (np.isfinite(h).all() and np.isfinite(k).all()):
+        return float("nan")
+    fh, fk = flexion_rate(h, smooth), flexion_rate(k, smooth)
+    if not (fh.max() > 0 and fk.max() > 0):
+        return float("nan")
+    n = h.size
+    xc = np.fft.irfft(np.conj(np.fft.rfft(fh)) * np.fft.rfft(fk), n)   # xc[L] = sum_i fh[i] fk[i + L]
+    top = int(np.argmax(xc))
+    y0, y1, y2 = xc[top - 1], xc[top], xc[(top + 1) % n]
+    den = y0 - 2.0 * y1 + y2
+    off = 0.5 * (y0 - y2) / den if den < 0 else 0.0
+    return float(((top + off) / n % 1.0) * 360.0)
 
 
 def max_rate_hz(trains, t_from_s: float) -> float:

@@ -93,5 +93,5 @@ def human_profile() -> GaitProfile:
 
 
 def load_profile(spec: str) -> GaitProfile:
-    """'human' for the bundled curve, otherwise a CSV path."""
-    return human_profile() if spec == "human" else load_gait_csv(spec)
+    """'human' for the bundled curve, otherwise a CSV path; its source is the spec (what load_profile reloads)."""
+    return dataclasses.replace(human_profile() if spec == "human" else load_gait_csv(spec), source=spec)

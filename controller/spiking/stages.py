@@ -32,10 +32,13 @@ from controller.spiking.network import Network
 FREQ_RANGE_HZ = (0.5, 3.5)
 DISCARD_PERIODS = 2      # [C] start-up transient not scored
 MEASURE_PERIODS = 3      # [C] periods averaged
+WINDOW_MARGIN = 1.0      # [C] periods simulated after them (0.6 before version 2 lost the third burst at times)
 T_RESET_FRACTION = 0.5   # seed A: t_reset ~ 50 % of the walking period
 NO_RESET_T_RESET_S = 1e3  # --no-adaptation-reset (claim A11): longer than any scored window
 REFERENCE_DT_S = 1e-4    # [C] the fine step every result is also checked at
 VERIFY_MAX = 16          # candidates per generation re-simulated at the reference step (the best first)
+PERTURBATIONS = (0.0, 0.005, -0.005)   # [C] v0 shifts (x v_thresh, a fixed pattern over the neurons) checked at the
+                         # reference step: a network whose rhythm another start (or integrator) changes fails
 ANGLE_SAMPLES = 360      # samples per period of the joint-angle waveforms the angle phase is read from
 ANGLE_SMOOTH_S = 0.01    # [C] moving average before the angle's fastest rise is found (fitness.rise_phase)
 KNEE_REST = 20.0         # [C] knee trial: rest at -KNEE_REST * v_thresh, so it bursts once it reaches threshold
@@ -64,8 +67,9 @@ class StageResult:
 
 
 def window(period_s: float) -> tuple[float, float]:
-    """(t_from_s, duration_s) of the scored window: skip DISCARD_PERIODS, score MEASURE_PERIODS, + margin."""
-    return DISCARD_PERIODS * period_s, (DISCARD_PERIODS + MEASURE_PERIODS + 0.6) * period_s
+    """(t_from_s, duration_s) of the scored window: skip DISCARD_PERIODS, score MEASURE_PERIODS, + one more
+    period, so the last scored burst is complete (followed by its gap) wherever the rhythm starts."""
+    return DISCARD_PERIODS * period_s, (DISCARD_PERIODS + MEASURE_PERIODS + WINDOW_MARGIN) * period_s
 
 
 class StagedEvolution:
@@ -102,6 +106,9 @@ class StagedEvolution:
                                 f"missing {missing}")
         self.hip, self.hip_r, self.knee = roles["hip_left"], roles["hip_right"], roles["knee_left"]
         self.knee_r = roles.get("knee_right")
+        self.v0_shift = 0.0   # the start-state perturbation simulate() applies (PERTURBATIONS)
+        self._v0_pattern = {name: 2.0 * ((0.6180339887 * (k + 1)) % 1.0) - 1.0
+                            for k, name in enumerate(network.topology.neurons)}   # fixed, in [-1, 1]
 
     @property
     def min_isi_s(self) -> float:
@@ -112,6 +119,8 @@ class StagedEvolution:
     def simulate(self, genes: np.ndarray, neurons, dt_s: float | None = None) -> tuple[ifa.Spikes, list[str]]:
         dt = self.dt_s if dt_s is None else dt_s
         pop, names = self.net.population(genes, self.t_reset_s, neurons=neurons, t_ref_s=self.t_ref_s)
+        if self.v0_shift:
+            pop.v0 = pop.v0 + self.v0_shift * np.array([self._v0_pattern[n] for n in names])
         _, duration = window(self.period_s)
         return ifa.simulate(pop, duration, dt, backend=self.backend,
                             max_rate_hz=1.0 / max(self.t_ref_s, dt) + 10.0), names
@@ -146,8 +155,9 @@ class StagedEvolution:
     def _verified(self, scores: np.ndarray, stop: float, at_reference: Callable[[np.ndarray], np.ndarray]
                   ) -> np.ndarray:
         """The stage fitness: scores at the evolve step; the best candidates under the stop threshold (at most
-        VERIFY_MAX) are re-simulated at the reference step and get the worse of their two scores, the other
-        candidates under it get stop + score (kept as parents, never accepted unchecked)."""
+        VERIFY_MAX) are re-simulated at the reference step, from the nominal start and from each perturbed one
+        (PERTURBATIONS), and get the worst of their scores; the other candidates under it get stop + score
+        (kept as parents, never accepted unchecked)."""
         f = np.array(scores, dtype=np.float64)
         if not self.verify:
             return f
@@ -156,7 +166,12 @@ class StagedEvolution:
             return f
         ok = ok[np.argsort(f[ok], kind="stable")]
         chk, rest = ok[:VERIFY_MAX], ok[VERIFY_MAX:]
-        f[chk] = np.maximum(f[chk], np.asarray(at_reference(chk), dtype=np.float64))
+        for shift in PERTURBATIONS:
+            self.v0_shift = shift
+            try:
+                f[chk] = np.maximum(f[chk], np.asarray(at_reference(chk), dtype=np.float64))
+            finally:
+                self.v0_shift = 0.0
         f[rest] = stop + f[rest]
         return f
 
@@ -569,8 +584,9 @@ FIGURES = ("frequency_hz", "frequency_paper_hz", "duty", "phase_deg", "angle_pha
 
 
 def accepted(achieved: dict, target: dict) -> bool:
-    """The seed's targets at both steps: A1's frequency and duty tolerances and the frequency fitness, the
-    phase within 1 deg (gait fitness < 1 deg^2), and with a profile both MSEs < 7.5 deg^2."""
+    """The seed's targets at both steps (and at the reference step from the perturbed starts): A1's frequency
+    and duty tolerances and the frequency fitness, the phase within 1 deg (gait fitness < 1 deg^2), and with
+    a profile both MSEs < 7.5 deg^2."""
     def below(key: str, limit: float) -> bool:
         v = achieved.get(key)
         return v is not None and v < limit
@@ -583,6 +599,9 @@ def accepted(achieved: dict, target: dict) -> bool:
         if target.get("profile"):
             ok &= below(f"mse_hip_deg2{suffix}", STAGE_LIMITS["profile_hip"][1])
             ok &= below(f"mse_knee_deg2{suffix}", STAGE_LIMITS["profile_knee"][1])
+    for p in achieved.get("perturbed_at_reference_dt", []):   # and from the perturbed starts
+        ok &= accepted({k: v for k, v in p.items() if k != "v0_shift"} | {
+            f"{k}_at_reference_dt": v for k, v in p.items() if k != "v0_shift"}, target)
     return bool(ok)
 
 
@@ -633,11 +652,30 @@ def achieved_figures(ev: StagedEvolution, genes: np.ndarray, hip_ref=None, knee_
             f.pop("mse_hip_deg2", None)
             f.pop("mse_knee_deg2", None)
         out.update({k + suffix: v for k, v in f.items()})
+    perturbed = []
+    for v0_shift in PERTURBATIONS:
+        if v0_shift:
+            ev.v0_shift = v0_shift
+            try:
+                f = ev.figures(genes, REFERENCE_DT_S, hip_ref, knee_ref, shift)
+            finally:
+                ev.v0_shift = 0.0
+            perturbed.append({"v0_shift": v0_shift, **{k: f.get(k) for k in (
+                "frequency_hz", "phase_deg", "mse_hip_deg2", "mse_knee_deg2", "frequency_fitness", "gait_fitness",
+                "within_a1_tolerance")}})
+    out["perturbed_at_reference_dt"] = perturbed
     for k in ("mse_hip_deg2", "mse_knee_deg2", "mse_hip_deg2_at_reference_dt", "mse_knee_deg2_at_reference_dt"):
         out.setdefault(k, None)
     out["reference_dt_s"] = REFERENCE_DT_S
     out["adaptation_reset"] = ev.t_reset_s < NO_RESET_T_RESET_S
-    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in out.items()}
+    def clean(v):
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
+        if isinstance(v, list):
+            return [{k: clean(x) for k, x in d.items()} for d in v]
+        return v
+
+    return {k: clean(v) for k, v in out.items()}
 
 
 def evolve(freq_hz: float, phase_deg: float, profile=None, seed: int = 0, topology: str = "redbot",
