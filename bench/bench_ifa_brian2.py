@@ -260,7 +260,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--trial", choices=("staged", "default"), default="staged",
                     help="staged: the GA stages' trial solutions; default: the topology file's genes")
     ap.add_argument("--duration-s", type=float, default=None,
-                    help="simulated time per network, s (default: the GA stages' window, 5.6 periods)")
+                    help="simulated time per network, s (default: the GA stages' window, 6 periods)")
     ap.add_argument("--dt-s", type=float, default=DEFAULTS.dt_s, help="integration step, s")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--repeats", type=int, default=5, help="timed runs per simulator (the minimum is used)")

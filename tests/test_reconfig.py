@@ -88,13 +88,17 @@ def test_swap_has_no_step_larger_than_either_network_alone(evolved_2hz):
     assert np.all(across <= normal), (across, normal)
     assert src.current is not None and not src.busy
 
-    # control: the same swap at an arbitrary phase and without the cross-fade does jump
-    late = BlendedSource(NetworkStepper(PARAMS), period_of(PARAMS), blend_s=1e-3)
-    late._mark.update = lambda a: late.ticks == 2600
-    naive = commanded(late, 4000, offer_at=2500,
-                      offer=(pickle.loads(evolved_2hz.stepper_pickle), evolved_2hz.period_s, "y"))
-    assert late.swaps[0]["blend_start_tick"] == 2601
-    assert np.any(max_step(naive[2600 // TPC - 2: 2600 // TPC + 3]) > normal)
+    # control: the same swap without the cross-fade, at phases other than the mark, does jump (at some phases
+    # the two networks happen to command nearly the same angles, so several are tried)
+    jumps = []
+    for tick in (2600, 2700, 2800):
+        late = BlendedSource(NetworkStepper(PARAMS), period_of(PARAMS), blend_s=1e-3)
+        late._mark.update = lambda a, late=late, tick=tick: late.ticks == tick
+        naive = commanded(late, 4000, offer_at=2500,
+                          offer=(pickle.loads(evolved_2hz.stepper_pickle), evolved_2hz.period_s, "y"))
+        assert late.swaps[0]["blend_start_tick"] == tick + 1
+        jumps.append(bool(np.any(max_step(naive[tick // TPC - 2: tick // TPC + 3]) > normal)))
+    assert any(jumps)
 
 
 def test_offer_of_a_network_with_other_joints_is_refused(evolved_2hz):
