@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fmu_slave import Slave
 from parity.test_plant_fmu_vs_mujoco import gait
 
 from common.config import load_config
@@ -25,7 +26,8 @@ from plant.mujoco_plant import servo_params_from_config
 
 pytestmark = pytest.mark.integration   # real processes or FMU builds: `pytest -m "not integration"` skips them
 
-VR_PULSE0, VR_TORSO_HEIGHT, VR_INPUTS_REJECTED, VR_PHYSICS_DT, VR_ROOT = 10, 140, 144, 200, 201
+VR_PULSE0, VR_TORSO_HEIGHT, VR_PULSES_REJECTED, VR_INPUTS_REJECTED = 10, 140, 143, 144
+VR_PHYSICS_DT, VR_ROOT, VR_MIN_US0 = 200, 201, 330
 
 
 def test_fmu_plant_from_config_and_its_constants_match_the_native_ones(fmu2) -> None:
@@ -175,14 +177,26 @@ def test_bad_step_size_is_an_error_with_the_reason_and_the_instance_goes_on(raw)
     assert raw.get_real(0 if raw.version == 3 else VR_TORSO_HEIGHT) > 0.0
 
 
-@pytest.mark.parametrize("value", [float("nan"), float("inf"), 2400.0, 100.0])
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), 2600.0, 100.0])
 def test_nan_or_out_of_range_pulse_is_refused_counted_and_never_applied(raw, value) -> None:
     raw.init()
     raw.set_real(VR_PULSE0, 1600.0)
     assert _fails(raw.set_real, VR_PULSE0, value) == 3 and raw.error_logged("left_hip_pulse_us")
+    assert raw.error_logged("[500, 2500]")                   # the declared range, which the setter enforces
     assert raw.get_real(VR_PULSE0) == 1600.0                 # the last valid value stays
     assert raw.get_int(VR_INPUTS_REJECTED) == 1
     raw.do_step(0.0, 0.02)
+
+
+def test_a_pulse_outside_the_calibration_is_held_and_the_servo_ignores_it(raw) -> None:
+    """Inside the declared envelope but outside [min_us, max_us] (700..2300 by default): the setter stores it, the
+    servo model refuses it as a pulse (pulses_rejected, once per change of the held input), no FMI error."""
+    raw.init()
+    raw.set_real(VR_PULSE0, 2400.0)
+    for k in range(5):
+        raw.do_step(k * 0.02, 0.02)
+    assert raw.get_real(VR_PULSE0) == 2400.0 and raw.get_int(VR_INPUTS_REJECTED) == 0
+    assert raw.get_int(VR_PULSES_REJECTED) == 1
 
 
 def test_calls_out_of_fmi_order_are_errors_with_the_state_named(raw) -> None:
@@ -201,10 +215,12 @@ def test_calls_out_of_fmi_order_are_errors_with_the_state_named(raw) -> None:
 
 
 def test_bad_parameters_are_refused_at_set_or_at_initialization(raw) -> None:
-    assert _fails(raw.set_int, VR_ROOT, 5) == 3 and raw.error_logged("root")
-    raw.set_real(VR_PHYSICS_DT, 0.02)
+    assert _fails(raw.set_int, VR_ROOT, 5) == 3 and raw.error_logged("root = 5")
+    assert _fails(raw.set_real, VR_PHYSICS_DT, 0.02) == 3 and raw.error_logged("physics_dt_s = 0.02")
+    raw.set_real(VR_MIN_US0, 2400.0)                           # in its range, but above max_us: found at the exit
     raw.enter_init()
-    assert _fails(raw.f.exitInitializationMode) == 3 and raw.error_logged("physics_dt_s = 0.02")
+    assert raw.get_real(VR_PHYSICS_DT) == 0.001                 # refused at the set: nothing stored
+    assert _fails(raw.f.exitInitializationMode) == 3 and raw.error_logged("min_us = 2400")
 
 
 @pytest.mark.parametrize("damage, message", [
@@ -347,3 +363,72 @@ def test_the_fmu_runs_in_a_clean_venv_without_mujoco(clean_venv, plant_fmu_build
         r = simulate_fmu(path, stop_time=1.0, step_size=0.02, output=["x_m", "torso_height_m", "left_knee_angle_rad"])
         assert got[path] == [float(r[-1][k]) for k in ("x_m", "torso_height_m", "left_knee_angle_rad")]
         assert got[path][1] > 0.19
+
+
+# --- held inputs (command_mode 0, the start value) ------------------------------------------------------------------
+
+SERVOS = ("left_hip", "right_hip", "left_knee", "right_knee")
+
+
+def _pulses(t: float) -> dict:
+    return {f"{s}_pulse_us": float(p) for s, p in zip(SERVOS, gait(int(round(t / 0.02))))}
+
+
+def test_standing_through_half_second_steps_keeps_the_servos_powered(plant_fmu) -> None:
+    """Inputs are held between communication points: no step length makes a servo time out."""
+    _, fmu = plant_fmu
+    s = Slave(fmu).start()
+    for k in range(10):
+        s.step(k * 0.5, 0.5)
+        height, timed_out, *status = s.get(["torso_height_m", "servos_timed_out", *(f"{n}_status" for n in SERVOS)])
+        assert height > 0.19 and timed_out == 0 and status == [0] * 4, (k, height, status)
+    s.free()
+
+
+def test_long_steps_give_the_motion_of_short_steps_with_the_same_held_inputs(plant_fmu) -> None:
+    """A gait whose inputs change every 0.1 s, stepped at 0.1 s and at 0.02 s: the same trajectory, bit for bit."""
+    _, fmu = plant_fmu
+    out = {}
+    for h in (0.1, 0.02):
+        s = Slave(fmu, name=f"h{h}").start()
+        per, rows = int(round(0.1 / h)), []
+        for k in range(int(round(5.0 / h))):
+            if k % per == 0:
+                s.set(_pulses((k // per) * 0.1))
+            s.step(k * h, h)
+            if (k + 1) % per == 0:
+                rows.append(s.outputs())
+        out[h] = rows
+        s.free()
+    assert out[0.1] == out[0.02]
+    assert abs(out[0.1][-1][0] - out[0.1][0][0]) > 0.1          # it walked (first output: left_hip_angle_rad)
+
+
+def test_a_configured_timeout_counts_from_the_last_input_change_and_is_reported(plant_fmu) -> None:
+    _, fmu = plant_fmu
+    s = Slave(fmu).start({"timeout_s": 0.1})
+    for k in range(20):                                          # inputs changing every 0.05 s: never stale
+        s.set(_pulses(k * 0.05))
+        s.step(k * 0.05, 0.05)
+    assert s.get(["servos_timed_out"]) == [0]
+    s.step(1.0, 0.3)                                             # held unchanged for 0.3 s
+    assert s.get(["servos_timed_out", *(f"{n}_status" for n in SERVOS)]) == [4, 1, 1, 1, 1]
+    warnings = [m for st, m in s.log if st == 1]
+    assert len(warnings) == 4 and all("input unchanged" in m and "timeout_s = 0.1" in m for m in warnings), warnings
+    s.set({"left_hip_pulse_us": 1501.0})                         # a change: that servo gets a pulse again
+    s.step(1.3, 0.04)
+    assert s.get(["servos_timed_out", "left_hip_status", "right_hip_status"]) == [3, 0, 1]
+    s.free()
+
+
+def test_force_safe_then_the_held_inputs_again(plant_fmu) -> None:
+    _, fmu = plant_fmu
+    s = Slave(fmu).start()
+    s.step(0.0, 0.1)
+    s.set({"force_safe": 2})
+    s.step(0.1, 0.1)
+    assert s.get([f"{n}_status" for n in SERVOS] + ["servos_timed_out"]) == [1, 1, 1, 1, 0]  # forced, not timed out
+    s.set({"force_safe": 0})                                     # unchanged inputs: every servo gets its pulse again
+    s.step(0.2, 0.1)
+    assert s.get([f"{n}_status" for n in SERVOS]) == [0] * 4
+    s.free()

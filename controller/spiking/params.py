@@ -73,6 +73,7 @@ class NetworkParams:
     servo_map: dict[str, ServoMap] = field(default_factory=dict)
     stages: list[dict] = field(default_factory=list)
     seed: int | None = None
+    feedback: dict = field(default_factory=dict)   # sensory pathways and reflexes (controller.feedback, .inputs)
 
     @property
     def network(self) -> Network:
@@ -98,6 +99,7 @@ class NetworkParams:
             "servo_map": {j: {"servo": m.servo, "gain": m.gain, "offset_deg": m.offset_deg}
                           for j, m in self.servo_map.items()},
             "stages": self.stages, "seed": self.seed,
+            **({"feedback": self.feedback} if self.feedback else {}),
         }
 
 
@@ -182,6 +184,15 @@ def params_from_dict(d: dict, source: str = "<params>", warn: bool = True) -> Ne
     dt_s = _number(d, "dt_s", source, positive=True, default=ifa.DEFAULTS.dt_s)
     if dt_s > 0.01:
         raise ParamsError(f"{source}: field 'dt_s' must be <= 0.01 s, got {dt_s}")
+    feedback = d.get("feedback", {})
+    try:
+        from controller.feedback import feedback_from_dict
+        from controller.spiking.inputs import SensoryInputs
+
+        feedback_from_dict(feedback, f"{source}: feedback")
+        SensoryInputs(feedback.get("inputs"), topology.neurons, dt_s)
+    except ValueError as e:
+        raise ParamsError(str(e) if str(e).startswith(source) else f"{source}: {e}") from None
     if version >= 2:
         t_ref_s = _number(d, "t_ref_s", source, non_negative=True)
     else:   # version 1: the model had no refractory period
@@ -191,7 +202,7 @@ def params_from_dict(d: dict, source: str = "<params>", warn: bool = True) -> Ne
                            c=_number(d, "c", source, default=ifa.DEFAULTS.c), dt_s=dt_s, t_ref_s=t_ref_s,
                            topology_ref=ref, topology_name=d.get("topology_name"),
                            target=d.get("target", {}), achieved=d.get("achieved", {}), servo_map=servo_map,
-                           stages=stages, seed=d.get("seed"))
+                           stages=stages, seed=d.get("seed"), feedback=feedback)
     warning = step_warning(params, version) if warn else None
     if warning:
         log.warning(f"{source}: {warning}")
