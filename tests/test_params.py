@@ -137,8 +137,11 @@ def test_an_edited_inline_topology_no_longer_matches_its_hash(params):
         params_from_dict(d)
 
 
-def test_a_version_1_file_loads_with_one_warning_line_naming_the_figures(caplog):
+def test_a_version_1_file_loads_with_one_warning_line_naming_the_figures(caplog, monkeypatch):
     # the bundled gait as it was before version 2 (tests/data): knee pools fed by the hips, no refractory period
+    import controller.spiking.params as params_module
+
+    monkeypatch.setattr(params_module, "_WARNED", set())   # whatever loaded it before in this process
     with caplog.at_level(logging.WARNING):
         p = load_params(DATA / "params_v1_gait_1p5hz_human.json")
     assert p.topology.name == "redbot_v1" and p.t_ref_s == 0.0
@@ -147,14 +150,20 @@ def test_a_version_1_file_loads_with_one_warning_line_naming_the_figures(caplog)
     assert "version 1" in lines[0] and "mse_hip_deg2_at_reference_dt" in lines[0] and "max_rate_hz" in lines[0]
 
 
-def test_a_network_at_the_step_ceiling_loads_with_a_warning_naming_max_rate_hz(params, caplog):
+def test_a_network_at_the_step_ceiling_loads_with_a_warning_naming_max_rate_hz(tmp_path, params, caplog):
     d = corrupt(params, lambda d: d["achieved"].update(reference_dt_s=1e-4, frequency_hz_at_reference_dt=1.5,
                                                        phase_deg_at_reference_dt=45.0, max_rate_hz=1000.0))
+    path = tmp_path / "ceiling.json"
+    path.write_text(json.dumps(d))
     with caplog.at_level(logging.WARNING):
-        params_from_dict(d)
+        load_params(path)
+        load_params(path)   # once per file and process (the controller loads it for its preflight and its run)
     lines = [r.getMessage() for r in caplog.records]
     assert len(lines) == 1 and "max_rate_hz 1000" in lines[0]
     caplog.clear()
     d["achieved"]["max_rate_hz"] = 480.0
-    params_from_dict(d)
+    path = tmp_path / "fine.json"
+    path.write_text(json.dumps(d))
+    with caplog.at_level(logging.WARNING):
+        load_params(path)
     assert not caplog.records

@@ -6,11 +6,16 @@ Gait [deg^2]:     actualphase = delay(CPG3 onset after CPG1 onset) * f * 360, er
                   error2 = 100000 when the knee onset comes before the hip onset; fitness = error1 + error2.
 Joint [deg^2]:    mean squared error over n = 67 samples of one period against the reference.
 
-Choices [C], because the seed does not say: measurements are means over the complete bursts whose onset
-lies after a discarded start-up transient (the caller's t_from_s, 2 periods); f is the measured oscillation
-frequency (1 / mean interval of CPG1 onsets). A network that does not oscillate gets the penalty PLUS a
-margin (T^2 for frequency, 10000 for gait), so any oscillating network scores better than any
-non-oscillating one and an elitist GA can never prefer a silent or tonic network.
+Choices [C], because the seed does not say: the errors are taken for every complete burst whose onset
+lies after a discarded start-up transient (the caller's t_from_s, 2 periods) and averaged (the mean of the
+squared errors: seed A's for a periodic network, and a network that drifts from period to period cannot pass
+on its mean); f is the measured oscillation frequency (1 / mean interval of CPG1 onsets). A knee burst has
+at least KNEE_MIN_SPIKES spikes and lasts while its hip burst drives it. A network that does not oscillate
+gets the penalty PLUS a margin (T^2 for frequency, 10000 for gait), so any oscillating network scores better
+than any non-oscillating one and an elitist GA can never prefer a silent or tonic network.
+
+Also here: claim A1's tolerances (within_tolerance), the hip-to-knee phase on the joint angles
+(angle_lag_deg) and the fastest neuron of a set of trains (max_rate_hz).
 """
 from __future__ import annotations
 

@@ -73,6 +73,7 @@ class NetworkParams:
     servo_map: dict[str, ServoMap] = field(default_factory=dict)
     stages: list[dict] = field(default_factory=list)
     seed: int | None = None
+    format_version: int = PARAMS_VERSION   # the version of the file it was read from
     feedback: dict = field(default_factory=dict)   # sensory pathways and reflexes (controller.feedback, .inputs)
 
     @property
@@ -124,8 +125,8 @@ def _number(d: dict, key: str, where: str, positive: bool = False, non_negative:
     return float(v)
 
 
-def params_from_dict(d: dict, source: str = "<params>", warn: bool = True) -> NetworkParams:
-    """Validate a parameter-file object; every error names the field (warn: log step_warning's line)."""
+def params_from_dict(d: dict, source: str = "<params>") -> NetworkParams:
+    """Validate a parameter-file object; every error names the field."""
     if not isinstance(d, dict):
         raise ParamsError(f"{source}: top level must be an object")
     if d.get("format") != PARAMS_FORMAT:
@@ -203,9 +204,7 @@ def params_from_dict(d: dict, source: str = "<params>", warn: bool = True) -> Ne
                            topology_ref=ref, topology_name=d.get("topology_name"),
                            target=d.get("target", {}), achieved=d.get("achieved", {}), servo_map=servo_map,
                            stages=stages, seed=d.get("seed"), feedback=feedback)
-    warning = step_warning(params, version) if warn else None
-    if warning:
-        log.warning(f"{source}: {warning}")
+    params.format_version = version
     return params
 
 
@@ -227,8 +226,11 @@ def step_warning(params: NetworkParams, version: int = PARAMS_VERSION) -> str | 
     return None
 
 
+_WARNED: set[str] = set()
+
+
 def load_params(path: str | Path) -> NetworkParams:
-    """Read and validate a parameter file."""
+    """Read and validate a parameter file; step_warning's line is logged once per file and process."""
     p = Path(path)
     try:
         text = p.read_text()
@@ -238,13 +240,19 @@ def load_params(path: str | Path) -> NetworkParams:
         d = json.loads(text)
     except json.JSONDecodeError as e:
         raise ParamsError(f"parameter file {str(p)!r}: not valid JSON ({e.msg} at line {e.lineno})") from None
-    return params_from_dict(d, str(p))
+    params = params_from_dict(d, str(p))
+    warning = step_warning(params, params.format_version)
+    key = str(p.resolve())
+    if warning and key not in _WARNED:
+        _WARNED.add(key)
+        log.warning(f"{p}: {warning}")
+    return params
 
 
 def save_params(params: NetworkParams, path: str | Path) -> None:
     """Write a parameter file (validated by a round trip first, so a bad object never reaches disk)."""
     d = params.to_dict()
-    params_from_dict(json.loads(json.dumps(d)), "<to be saved>", warn=False)
+    params_from_dict(json.loads(json.dumps(d)), "<to be saved>")
     Path(path).write_text(json.dumps(d, indent=1) + "\n")
 
 
