@@ -219,8 +219,8 @@ def agreement(ours: Spikes, theirs: Spikes, nets: list[int], first_k: int = 10) 
     """(median over neurons of the relative spike-count difference, median and 90th percentile |time
     difference| of the k-th spike for the first `first_k` spikes of every neuron) over the networks `nets`.
     Spikes are paired by rank: small per-spike offsets accumulate along a train, so pairing late spikes
-    would mostly measure the drift. The count difference is a per-neuron median because neurons whose
-    rate is limited only by the step (no refractory period: up to 1/dt) would dominate a total."""
+    would mostly measure the drift. The count difference is a per-neuron median because the neurons that
+    fire fastest (up to 1 / t_ref, or 1 / dt without a refractory period) would dominate a total."""
     diffs = []
     for p in nets:
         for i in range(ours.counts.shape[1]):
