@@ -43,6 +43,7 @@ def test_json_result_and_parameter_file(tmp_path, capsys):
     assert p.t_reset_s == pytest.approx(0.25)
 
 
+@pytest.mark.integration   # the whole pipeline with both profile stages (tests/test_stages.py has the stages alone)
 def test_user_profile_csv_and_mse_fields(tmp_path, capsys):
     hp = human_profile()
     csv = tmp_path / "mine.csv"
@@ -74,6 +75,7 @@ def test_bad_arguments_give_one_line_and_exit_2(tmp_path, capsys, args, words):
     assert not (tmp_path / "p.json").exists()
 
 
+@pytest.mark.integration   # a whole evolve (its ten generations without the reset)
 def test_no_adaptation_reset_runs_claim_a11(tmp_path, capsys):
     out_file = tmp_path / "p.json"
     rc, out, err = run(["evolve", "--freq", "2.0", "--phase", "45", "--no-adaptation-reset", "--out", str(out_file),

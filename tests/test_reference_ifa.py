@@ -42,8 +42,20 @@ BISTABLE = {
 }
 
 
-@pytest.mark.parametrize("path", [pytest.param(p, marks=pytest.mark.xfail(reason=BISTABLE[p.stem], strict=True))
-                                  if p.stem in BISTABLE else p for p in FILES], ids=[p.stem for p in FILES])
+# re-simulated in the unit run (the rest, about 5 s of 10 us steps, with -m integration): two of the drifting
+# targets the issue found, a profile on another curve, and the bundled gait
+UNIT = {"1p3hz_90deg_s7", "3p2hz_90deg_s3", "1p5hz_30deg_s1_flat_knee_stance", "gait_1p5hz_human"}
+BUNDLED = Path(__file__).parents[1] / "controller" / "data" / "gait_1p5hz_human.json"
+
+
+def _param(p: Path):
+    marks = [] if p.stem in UNIT else [pytest.mark.integration]
+    if p.stem in BISTABLE:
+        marks.append(pytest.mark.xfail(reason=BISTABLE[p.stem], strict=True))
+    return pytest.param(p, marks=marks, id=p.stem)
+
+
+@pytest.mark.parametrize("path", [_param(p) for p in [*FILES, BUNDLED]])
 def test_the_reference_integrator_reproduces_the_targets(path):
     d = json.loads(path.read_text())
     target = d["target"]

@@ -17,8 +17,8 @@ def net() -> Network:
     return Network(load_topology("redbot"))
 
 
-@pytest.mark.parametrize("freq_hz", [0.5, 2.0, 3.5])
-def test_frequency_and_45_deg_gait_reach_the_seeds_thresholds(freq_hz):
+@pytest.mark.parametrize("freq_hz", [pytest.param(0.5, marks=pytest.mark.integration), 2.0, 3.5])  # 0.5 Hz: 12 s
+def test_frequency_and_45_deg_gait_reach_the_seeds_thresholds(freq_hz):                            # per candidate
     res = evolve(freq_hz, 45.0, seed=0)
     freq, gait = res.stages
     assert freq.converged and freq.fitness < 9e-6 and freq.generations <= 10
