@@ -45,6 +45,7 @@ _GENE_RULE = {"tau": 1, "v_thresh": 1, "b": 2, "ginc": 2}   # 1: > 0, 2: >= 0 (a
 _RULE_MIN = {0: None, 1: POSITIVE_MIN, 2: 0.0}              # the declared (and enforced) min of each rule
 SIM_CONST_MAX = 1e6                                         # t_reset_s, tau_s: in (0, 1e6]
 DT_MAX = 0.01
+T_REF_MAX = 1.0   # s, the refractory period's declared (and enforced) range is [0, T_REF_MAX]
 MAX_STEP_RANGE, DEFAULT_MAX_STEP_S = (0.0, 3600.0), 10.0
 LEAD_RANGE = (0.0, 1.0)
 
@@ -64,7 +65,8 @@ class Layout:
         o["TAU_S"] = o["T_RESET"] + 1
         o["C"] = o["TAU_S"] + 1
         o["DT"] = o["C"] + 1
-        o["MAX_STEP"] = o["DT"] + 1
+        o["T_REF"] = o["DT"] + 1
+        o["MAX_STEP"] = o["T_REF"] + 1
         o["LEAD"] = o["MAX_STEP"] + 1
         o["JGAIN0"] = o["LEAD"] + 1
         o["JOFFSET0"] = o["JGAIN0"] + J
@@ -117,6 +119,8 @@ def cpg_variables(params: NetworkParams, calibrations: Sequence[ServoCalibration
     V.append(Variable("c", vr["C"], "parameter", "fixed", start=params.c, description="membrane reset value"))
     V.append(Variable("dt_s", vr["DT"], "parameter", "fixed", start=params.dt_s, unit="s", min=POSITIVE_MIN,
                       max=DT_MAX, description="internal integration step; a communication step must be a whole multiple"))
+    V.append(Variable("t_ref_s", vr["T_REF"], "parameter", "fixed", start=params.t_ref_s, unit="s", min=0.0,
+                      max=T_REF_MAX, description="absolute refractory period: v held at c this long after each spike"))
     V.append(Variable("max_step_s", vr["MAX_STEP"], "parameter", "tunable", start=DEFAULT_MAX_STEP_S, unit="s",
                       min=MAX_STEP_RANGE[0], max=MAX_STEP_RANGE[1],
                       description="a longer communication step is refused (Error)"))
