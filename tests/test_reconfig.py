@@ -24,6 +24,17 @@ def evolved_2hz():
     return evolve_stepper(PARAMS, 2.0, 45.0, seed=0)
 
 
+def test_a_live_re_evolution_keeps_the_files_model_and_feedback():
+    import copy
+
+    params = copy.deepcopy(PARAMS)
+    params.t_ref_s = 0.0015
+    params.feedback = {"reflexes": {"pitch_kp": 0.4}, "inputs": [], "startup": {"ramp_s": 1.0}}
+    d = evolve_stepper(params, 2.0, 45.0, seed=0).params_dict
+    assert d["t_ref_s"] == 0.0015                  # the network it evolves is the file's model
+    assert d["feedback"] == params.feedback       # a walk file's reflexes survive a `set`
+
+
 def test_requests_outside_the_network_range_are_named():
     assert check_request(2.0, 45.0) is None and check_request(0.5, 1.0) is None and check_request(3.5, 175.0) is None
     assert "0.5..3.5 Hz" in check_request(0.49, 45.0)

@@ -46,7 +46,8 @@ def evolve_stepper(params, freq_hz: float, phase_deg: float, seed: int = 0, pop_
     from controller.spiking.stepper import NetworkStepper
 
     t0 = time.perf_counter()
-    ev = StagedEvolution(params.network, freq_hz, phase_deg, seed=seed, pop_size=pop_size, dt_s=params.dt_s)
+    ev = StagedEvolution(params.network, freq_hz, phase_deg, seed=seed, pop_size=pop_size, dt_s=params.dt_s,
+                         t_ref_s=params.t_ref_s)
     g, r_freq = ev.run_frequency(params.genes, trial=params.genes)
     if r_freq.fitness > FREQ_FITNESS_GOOD_S2:   # also try the time-scaled trial; the better one wins
         g2, r2 = ev.run_frequency(params.genes)
@@ -69,11 +70,12 @@ def evolve_stepper(params, freq_hz: float, phase_deg: float, seed: int = 0, pop_
         target.update(profile=profile.source, profile_shift_samples=info["shift"])
     m = ev.measure(g)[0]
     new = NetworkParams(topology=params.topology, genes=g, t_reset_s=ev.t_reset_s, tau_s=params.tau_s, c=params.c,
-                        dt_s=params.dt_s, topology_ref=params.topology_ref,
+                        dt_s=params.dt_s, t_ref_s=params.t_ref_s, topology_ref=params.topology_ref,
                         target=target,
                         achieved={"frequency_hz": m["hc"].frequency_hz,
                                   "frequency_paper_hz": m["hc"].frequency_paper_hz, "phase_deg": m["phase_deg"], **mse},
-                        servo_map=params.servo_map, stages=stages, seed=seed)
+                        servo_map=params.servo_map, stages=stages, seed=seed,
+                        feedback=params.feedback)   # a walk file keeps its reflexes and sensory pathways
     period_s = 1.0 / m["hc"].frequency_hz if m["hc"].frequency_hz else 1.0 / freq_hz
     st = NetworkStepper(new, substeps=substeps)
     per = int(round(period_s / st.tick_s))
