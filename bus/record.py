@@ -39,13 +39,10 @@ class RecordRole(BusRole):
                 self.frames += 1
 
     def close(self) -> None:
-        rec = self.recorder
-        self.recorder = None            # closed here, for its counters
         super().close()
-        if rec is not None:
-            self.lost = rec.close()
-            if self.lost.lost:
-                self.exit_code = 1
+        self.lost = self.recorded
+        if self.lost is not None and self.lost.lost:
+            self.exit_code = 1
 
     def report(self) -> dict:
         c = self.lost

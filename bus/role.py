@@ -5,6 +5,7 @@ announcement, opened in start() and closed in close(), so every bus role does th
                                    open), loop(stop), report(); teardown() runs before the transport closes
         .transport                 the transport cfg.transport.kind names (bus.transports)
         .recorder                  bus.recording.Recorder of every frame sent and received (--record FILE)
+        .recorded                  its final counters once close() has completed the file (None before)
         .clock_token               this process's clock announcement (None where the bus has none)
 """
 from __future__ import annotations
@@ -22,6 +23,7 @@ class BusRole(Role):
         self.config = config
         self.record_path = record
         self.recorder = None
+        self.recorded = None
         self.transport: Transport | None = None
         self.clock_token = None
 
@@ -52,10 +54,13 @@ class BusRole(Role):
             if self.transport is not None:
                 self.teardown()
         finally:
+            if self.recorder is not None:   # the file is complete before the transport's own close can stall
+                if self.transport is not None:
+                    self.transport.recorder = None
+                self.recorded = self.recorder.close()
+                self.recorder = None
             if self.transport is not None:
                 self.transport.close()   # the clock token goes with the session
-            if self.recorder is not None:
-                self.recorder.close()
 
 
 def open_recorder(path: str | None):

@@ -147,7 +147,11 @@ def test_record_and_replay_commands_over_zenoh(tmp_path, free_port):
                 z.send(RawFrame(CMD, i.to_bytes(2, "little")))
             time.sleep(0.3)
         rec.send_signal(signal.SIGTERM)
-        _, err = rec.communicate(timeout=20)
+        try:
+            _, err = rec.communicate(timeout=20)
+        except subprocess.TimeoutExpired:   # the role's own stack dump (common.lifecycle) says where it hangs
+            rec.kill()
+            pytest.fail(f"record did not stop within 20 s of SIGTERM; its stderr:\n{rec.communicate()[1]}")
     finally:
         if rec.poll() is None:
             rec.kill()
