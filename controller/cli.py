@@ -1,4 +1,5 @@
-"""Subcommands of this package for `redbot-hil` (see redbot_hil/cli.py): `evolve`, `controller`, `set`.
+"""Subcommands of this package for `redbot-hil` (see redbot_hil/cli.py): `controller`, `set`, and the staged
+GA's half of `evolve` (add_evolve_args, run_evolve; walk/cli.py registers the command).
 
 Flag types shared with other packages: `ParamsFile` (an evolved parameter file, checked when parsed),
 `GaitTarget` (--freq / --phase in the network's range, controller.spiking.stages.check_targets).
@@ -66,17 +67,12 @@ class GaitTarget(Number):
         return v
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    """Add this package's subcommands."""
-    p = add_command(sub, "evolve", help="evolve a spiking CPG for a walking frequency and hip-knee phase",
-                    description="Staged GA of seed A: frequency, gait (hip-to-knee phase), optionally joint profiles. "
-                                "Writes a parameter file that `controller`, `run` and `fmu build` take (--params).",
-                    examples=["redbot-hil evolve --freq 1.5 --phase 45 --out gait.json",
-                              "redbot-hil evolve --freq 1.5 --phase 45 --profile human --json --plot out/"],
-                    func=run_evolve)
-    p.add_argument("--freq", type=GaitTarget("freq"), required=True, metavar="HZ", help="walking frequency, 0.5..3.5 Hz")
-    p.add_argument("--phase", type=GaitTarget("phase"), required=True, metavar="DEG",
-                   help="knee burst lag after the hip, 1..175 deg")
+def add_evolve_args(p: argparse.ArgumentParser) -> None:
+    """The staged GA's options of `evolve` (walk/cli.py registers the command)."""
+    p.add_argument("--freq", type=GaitTarget("freq"), metavar="HZ",
+                   help="walking frequency, 0.5..3.5 Hz (the staged GA needs it; the walk stage: evolve at it first)")
+    p.add_argument("--phase", type=GaitTarget("phase"), metavar="DEG",
+                   help="knee burst lag after the hip, 1..175 deg (the staged GA needs it)")
     p.add_argument("--profile", metavar="human|FILE.csv", type=NameOrFile("CSV gait profile", (".csv",)),
                    help="also evolve the hip and knee pools to this profile ('human' = bundled measured curve)")
     p.add_argument("--seed", type=Number(0, 2**32 - 1, integer=True), default=0, metavar="N",
@@ -97,6 +93,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON line with the result on stdout")
     p.add_argument("--plot", metavar="DIR", type=OutputDir(),
                    help="write Fig. 3/5/6/7b PNGs into DIR (runs the frequency and phase sweeps)")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add this package's subcommands (`evolve` is registered by walk/cli.py, which adds the walk stage to it)."""
     _register_controller(sub)
     _register_set(sub)
 
@@ -141,6 +141,9 @@ def run_evolve(args: argparse.Namespace) -> int:
     from controller.spiking.params import save_params
     from controller.spiking.stages import EvolutionError, check_targets, evolve
 
+    missing = [flag for flag, v in (("--freq", args.freq), ("--phase", args.phase)) if v is None]
+    if missing:
+        raise UsageError(f"the staged GA needs {' and '.join(missing)} (or --stage walk)")
     try:
         check_targets(args.freq, args.phase)
     except ValueError as e:

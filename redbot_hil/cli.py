@@ -15,6 +15,7 @@ from common import roleargs
 # Modules that add subcommands; each exposes register(subparsers).
 SUBCOMMAND_MODULES = (
     "controller.cli",
+    "walk.cli",
     "controller.matsuoka.cli",
     "bus.cli",
     "plant.cli",

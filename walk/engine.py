@@ -33,6 +33,24 @@ def _walk_one(genome, config, x, seconds):  # runs in a Ray worker
     return evaluate(genome, x, config, seconds)
 
 
+PROBE_S = 5.0
+
+
+def _reachable(address: str) -> None:
+    """A TCP connection to the Ray head's GCS port, so an unreachable address is one line (ray.init itself retries
+    for minutes)."""
+    import socket
+
+    host, _, port = address.rpartition(":")
+    try:
+        with socket.create_connection((host, int(port)), timeout=PROBE_S):
+            pass
+    except (OSError, ValueError) as e:
+        why = getattr(e, "strerror", None) or type(e).__name__
+        raise UsageError(f"--ray-address {address!r}: cannot reach a Ray head there ({why}); start one with "
+                         f"`ray start --head` and give the address it prints") from None
+
+
 class RayEngine:
     name = "ray"
 
@@ -41,6 +59,8 @@ class RayEngine:
 
         self._ray = ray
         self.address = address
+        if address:
+            _reachable(address)
         try:
             if address:
                 ray.init(address=address, logging_level="ERROR", log_to_driver=False)

@@ -40,12 +40,14 @@ class WalkTarget:
     frequency_hz: float | None = None
     assist_nm_per_rad: float = 0.0   # curriculum: a soft boom on the torso pitch, fading to 0 ...
     assist_until: float = 0.0        # ... over this fraction of the generations (0: no assist)
+    assist_generations: int = 0      # the run's generations the fade is planned over (part of the target, so a
+                                     # run resumed with another --generations is refused instead of re-planned)
 
     def assist_at(self, generation: int, generations: int) -> float:
         """The soft boom's stiffness in this generation (linear fade; 0 from assist_until on)."""
         if not self.assist_nm_per_rad or self.assist_until <= 0:
             return 0.0
-        end = self.assist_until * max(generations, 1)
+        end = self.assist_until * max(self.assist_generations or generations, 1)
         return max(0.0, self.assist_nm_per_rad * (1.0 - generation / end)) if generation < end else 0.0
 
 
