@@ -18,16 +18,18 @@ import zenoh
 
 from bus.ids import Function, make_id
 from bus.raw import RawFrame
-from bus.transport import TransportError
+from bus.transport import TransportClosed, TransportError
 from bus.transports import open_transport
 from bus.transports.zenoh import (
+    RECEIVE_PATHS,
     ZenohTransport,
+    _make_frame,
     frame_key,
     multicast_scouting_enabled,
     session_config,
     subscription_keys,
 )
-from common.config import load_config
+from common.config import FaultsConfig, PathFaults, load_config
 
 CMD = make_id(Function.SERVO_CMD_0, 1)
 FB = make_id(Function.FEEDBACK_0, 1)
@@ -285,6 +287,81 @@ def test_each_identifier_goes_to_its_own_key_also_after_the_first_send(endpoint)
         got = _recv_n(rx, 3)
         assert [(f.can_id, f.data) for f in got] == [(FB, payload(i)) for i in range(3)]
         assert rx.recv(0.3) is None
+
+
+# ----------------------------------------------------------------------------- the fast paths
+def test_frames_made_by_the_receive_path_are_ordinary_raw_frames():
+    f = _make_frame(CMD, b"\x01\x02", 42)
+    assert type(f) is RawFrame and f == RawFrame(CMD, b"\x01\x02", 42) and hash(f) == hash(RawFrame(CMD, b"\x01\x02", 42))
+    with pytest.raises(AttributeError):
+        f.can_id = 1  # still frozen
+
+
+@pytest.mark.parametrize("path", ["direct", "thread"])
+def test_both_callback_paths_keep_order_count_drops_and_wire_errors(endpoint, path):
+    """The default (callback in Zenoh's thread) and zenoh-python's callback thread: same rules."""
+    size = 10
+    with ZenohTransport(1, listen=[endpoint], subscribe=("servo/cmd",), queue_size=size, receive_path=path) as rx, \
+            ZenohTransport(1, connect=[endpoint], subscribe=()) as tx:
+        assert rx.receive_path == path and RECEIVE_PATHS[0] == "direct"
+        assert tx.wait_matched([CMD], 20.0)
+        raw = tx.session.declare_publisher("redbot/1/servo/cmd", congestion_control=zenoh.CongestionControl.BLOCK)
+        raw.put(b"\x11")  # undecodable: counted, never queued
+        t0 = time.monotonic_ns()
+        for i in range(30):
+            tx.send(RawFrame(CMD, payload(i)))
+        deadline = time.monotonic() + 20
+        while rx.counters.dropped + rx.counters.wire_errors < 21 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert (rx.counters.dropped, rx.counters.wire_errors) == (20, 1)
+        got = _recv_n(rx, size, timeout_s=1.0)
+        assert [f.data for f in got] == [payload(i) for i in range(size)]
+        assert all(t0 < f.timestamp_ns <= time.monotonic_ns() for f in got)  # arrival stamps, this clock
+        assert rx.recv(0.2) is None and rx.counters.received == size
+
+
+def test_a_recv_with_a_timeout_waits_that_long_on_the_direct_path(endpoint):
+    with ZenohTransport(1, listen=[endpoint], subscribe=("servo/cmd",)) as rx:
+        t0 = time.monotonic()
+        assert rx.recv(0.2) is None
+        assert 0.19 <= time.monotonic() - t0 < 1.0
+        assert rx.recv(0) is None
+
+
+def test_send_fast_path_keeps_the_general_rules(endpoint):
+    """After the first frame of an identifier, sends skip the general path; what they do must not change:
+    the same bytes for bytes-like data, the same errors, the recorder and the fault injector honoured."""
+    sent_to_recorder = []
+
+    class Sink:
+        def write(self, frame, *, is_rx=True):
+            sent_to_recorder.append((frame.can_id, bytes(frame.data), is_rx))
+
+    with ZenohTransport(1, listen=[endpoint], subscribe=("servo/cmd",)) as rx, \
+            ZenohTransport(1, connect=[endpoint], subscribe=()) as tx:
+        assert tx.wait_matched([CMD], 20.0)
+        tx.send(RawFrame(CMD, b"first"))  # fills the per-identifier cache
+        tx.send(RawFrame(CMD, bytearray(b"ba")))
+        tx.send(RawFrame(CMD, memoryview(b"mv")))
+        tx.send(RawFrame(CMD, [1, 2, 3]))  # bytes() of the general path accepts it: so does the fast one
+        with pytest.raises(ValueError, match="at most 8"):
+            tx.send(RawFrame(CMD, bytes(9)))
+        assert [f.data for f in _recv_n(rx, 4)] == [b"first", b"ba", b"mv", b"\x01\x02\x03"]
+        assert tx.counters.sent == 4
+
+        tx.recorder = Sink()  # set after the first send: still every frame recorded
+        tx.send(RawFrame(CMD, b"rec"))
+        assert sent_to_recorder == [(CMD, b"rec", False)]
+        tx.recorder = None
+
+        tx.inject(FaultsConfig(cmd=PathFaults(loss=1.0)), 0.02)  # every command lost from now on
+        for i in range(5):
+            tx.send(RawFrame(CMD, payload(i)))
+        assert tx.faults_report()["cmd"]["lost"] == 5
+        assert [f.data for f in _recv_n(rx, 1, timeout_s=0.3)] == [b"rec"]
+        assert tx.counters.sent == 5
+    with pytest.raises(TransportClosed):
+        tx.send(RawFrame(CMD, b"late"))
 
 
 if __name__ == "__main__":

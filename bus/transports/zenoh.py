@@ -14,9 +14,14 @@ and the variants tried are in docs/transports.md):
   lease LEASE_MS, so a vanished peer is noticed quickly;
 - priority REAL_TIME for servo/cmd (ESTOP included), INTERACTIVE_HIGH for servo/state, DATA for the
   rest, so commands overtake status frames on a congested link;
-- receive path: a Zenoh callback in zenoh-python's own Python thread appends to a bounded queue read
-  with get(timeout), which gives a receive with a timeout and counted drops (a FIFO channel blocks
-  Zenoh's receive thread when full; a ring channel drops silently and needs polling);
+- receive path: a callback in Zenoh's own receive thread (indirect=False) stamps the arrival, decodes
+  and appends to a bounded queue read with get(timeout): a receive with a timeout and counted drops
+  with one thread wake-up per frame, as a FIFO channel has (a FIFO channel blocks Zenoh's receive
+  thread when full and has no timeout; a ring channel drops silently and needs polling; zenoh-python's
+  own callback thread costs one more wake-up). That thread keeps its Python thread state after its
+  first callback (_keep_thread_state), else each frame would create and destroy one;
+- send: after an identifier's first frame, its publisher and wire prefix are cached and a send with
+  no fault injector and no recorder skips the general path (same checks, counters and errors);
 - low_latency (config transport.zenoh.low_latency, off): Zenoh's low-latency transport has no
   priority lanes, must be set on every peer and router, and can block a sender on a stuck receiver.
 
@@ -28,16 +33,18 @@ for at most common.lifecycle.EXIT_WAIT_S.
 """
 from __future__ import annotations
 
+import ctypes
 import json
 import queue
 import re
 import threading
-from typing import Iterable
+import time
+from typing import Iterable, NoReturn
 
 import zenoh
 
 from bus.ids import Function, key_expr, split_id, topic_of
-from bus.raw import RawFrame, from_wire, to_wire
+from bus.raw import MAX_DLC, MAX_STD_ID, RawFrame, from_wire, to_wire
 from bus.transport import ALL_TOPICS, FrameSink, Transport, TransportError, check_robot_id, check_topics
 from common import lifecycle
 from common.clock import now_ns
@@ -58,13 +65,51 @@ LEASE_MS = 2_000  # a silent peer is declared gone after this (default 10 s)
 # (Zenoh's default 1 s doubling to 4 s); a restarted router is rejoined within about 1 s.
 CONNECT_RETRY = {"period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 2}
 CLOSE_WAIT_S = 0.5  # close() waits this long for the session to finish closing, then lets it finish alone
-RECEIVE_PATHS = ("callback", "callback-direct", "fifo", "ring")  # first: the default (see module docstring)
+RECEIVE_PATHS = ("direct", "thread", "fifo", "ring")  # first: the default (see module docstring)
 _STOP = object()  # queued by close() to wake a blocked recv
 
 
 def _zerr(e: Exception) -> str:
     """A ZError's text without the Rust source locations."""
     return re.sub(r"\s*at \S+\.rs:\d+\.?", "", str(e)).strip()
+
+
+def _frame_maker():
+    """RawFrame(can_id, data, timestamp_ns) without the frozen dataclass's __init__ (three
+    object.__setattr__ calls): the slots are filled through their descriptors. Falls back to the
+    constructor if RawFrame is not (or no longer) a slots class."""
+    try:
+        set_id, set_data, set_ts = (RawFrame.__dict__[k].__set__ for k in ("can_id", "data", "timestamp_ns"))
+    except (KeyError, AttributeError):
+        return RawFrame
+    new = object.__new__
+
+    def make(can_id: int, data: bytes, timestamp_ns: int) -> RawFrame:
+        f = new(RawFrame)
+        set_id(f, can_id)
+        set_data(f, data)
+        set_ts(f, timestamp_ns)
+        return f
+
+    probe = (0x123, b"\x01\x02", 7)
+    return make if make(*probe) == RawFrame(*probe) else RawFrame
+
+
+_make_frame = _frame_maker()
+
+
+_thread_kept = threading.local()  # empty in a Python thread state made for one callback only
+
+
+def _keep_thread_state() -> None:
+    """Called by a direct callback in a Zenoh thread whose Python thread state is new: one
+    PyGILState_Ensure without its Release keeps that thread state for good. Without it every callback
+    creates and destroys a thread state and maps a new frame stack (an mmap/munmap pair per frame)."""
+    try:
+        ctypes.pythonapi.PyGILState_Ensure()
+    except AttributeError:  # not CPython: callbacks still work, only slower
+        pass
+    _thread_kept.yes = True
 
 
 def frame_key(can_id: int) -> str:
@@ -144,7 +189,7 @@ class ZenohTransport(Transport):
         express: bool = False,
         congestion_control: zenoh.CongestionControl = zenoh.CongestionControl.BLOCK,
         priority: zenoh.Priority | None = None,
-        receive_path: str = "callback",
+        receive_path: str = "direct",
         low_latency: bool = False,
         zenoh_config: str | None = None,
     ):
@@ -167,7 +212,7 @@ class ZenohTransport(Transport):
         except zenoh.ZError as e:
             raise TransportError(f"cannot open zenoh {mode} session (connect={list(connect)}, listen={list(listen)}): {_zerr(e)}") from None
         self._publishers: dict[str, zenoh.Publisher] = {}
-        self._pub_by_id: dict[int, zenoh.Publisher] = {}  # saves frame_key (0.7 us) on every send
+        self._wire_by_id: dict[int, tuple[zenoh.Publisher, bytes]] = {}  # publisher and wire prefix per identifier
         self._pub_lock = threading.Lock()
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._handlers: list = []  # fifo/ring handlers, polled by _recv
@@ -175,8 +220,9 @@ class ZenohTransport(Transport):
         keys = [] if self.topics == () else subscription_keys(self.robot_id, self.topics, any_robot)
         try:
             for key in keys:
-                if receive_path in ("callback", "callback-direct"):
-                    cb = zenoh.handlers.Callback(self._on_sample, indirect=receive_path == "callback")
+                if receive_path in ("direct", "thread"):
+                    cb = zenoh.handlers.Callback(self._sample_callback(receive_path == "direct"),
+                                                 indirect=receive_path == "thread")
                     sub = self.session.declare_subscriber(key, cb, allowed_origin=zenoh.Locality.REMOTE)
                 else:
                     channel = zenoh.handlers.FifoChannel(queue_size) if receive_path == "fifo" else zenoh.handlers.RingChannel(queue_size)
@@ -188,24 +234,41 @@ class ZenohTransport(Transport):
             raise TransportError(f"cannot subscribe to {keys}: {_zerr(e)}") from None
 
     # -- receive ---------------------------------------------------------------------------
-    def _on_sample(self, sample: zenoh.Sample) -> None:
-        """Zenoh callback: decode the payload and queue the frame, or count why not."""
-        t = now_ns()
-        try:
-            frame = from_wire(sample.payload.to_bytes(), t)
-        except ValueError:
-            self.counters.wire_errors += 1
-            return
-        if self._queue.qsize() >= self.queue_size:
-            self.counters.dropped += 1
-            return
-        self._queue.put(frame)
+    def _sample_callback(self, direct: bool):
+        """The Zenoh callback: stamp, decode and queue the frame, or count why not.
+
+        direct: it runs in Zenoh's own receive thread (one wake-up per frame, as a FIFO channel's
+        recv has), which keeps its Python thread state after the first frame (_keep_thread_state).
+        Everything it needs is bound here, so a frame costs no attribute lookups."""
+        counters, put, qsize, limit = self.counters, self._queue.put, self._queue.qsize, self.queue_size
+        stamp, make, max_len, max_id = time.monotonic_ns, _make_frame, 2 + MAX_DLC, MAX_STD_ID
+        kept = _thread_kept
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            t = stamp()  # common.clock.now_ns's clock, without its Python call
+            if direct and not getattr(kept, "yes", False):
+                _keep_thread_state()
+            p = sample.payload.to_bytes()
+            if 2 <= len(p) <= max_len and (can_id := p[0] | p[1] << 8) <= max_id:
+                if qsize() < limit:
+                    put(make(can_id, p[2:], t))
+                else:
+                    counters.dropped += 1
+            else:
+                counters.wire_errors += 1
+
+        return on_sample
 
     def _recv(self, timeout_s: float | None) -> RawFrame | None:
         if self._handlers:
             return self._recv_polled(timeout_s)
         try:
-            item = self._queue.get(timeout=timeout_s) if timeout_s is None or timeout_s > 0 else self._queue.get_nowait()
+            if timeout_s is None:
+                item = self._queue.get()
+            elif timeout_s > 0:
+                item = self._queue.get(True, timeout_s)
+            else:
+                item = self._queue.get_nowait()
         except queue.Empty:
             return None
         return None if item is _STOP else item
@@ -251,15 +314,39 @@ class ZenohTransport(Transport):
                     self._publishers[key] = pub
         return pub
 
-    def _send(self, frame: RawFrame) -> None:
+    def send(self, frame: RawFrame) -> None:
+        """Transport.send; a frame of an identifier sent before, with no fault injector and no recorder,
+        goes straight to its cached publisher (the same checks, counters and errors)."""
+        entry = self._wire_by_id.get(frame.can_id)
+        if entry is None or self._faults or self.recorder is not None or self._closed or len(frame.data) > MAX_DLC:
+            return super().send(frame)
         try:
-            pub = self._pub_by_id.get(frame.can_id)
-            if pub is None:
-                pub = self._pub_by_id.setdefault(frame.can_id, self._publisher(frame_key(frame.can_id)))
-            pub.put(to_wire(frame))
+            wire = entry[1] + frame.data
+        except TypeError:  # data that is not bytes-like: the general path says what is wrong
+            return super().send(frame)
+        try:
+            entry[0].put(wire)
         except zenoh.ZError as e:
-            self.counters.send_errors += 1
-            raise TransportError(f"zenoh put of frame 0x{frame.can_id:03X} failed: {_zerr(e)}") from None
+            self._put_failed(frame.can_id, e)
+        self.counters.sent += 1
+
+    def _send(self, frame: RawFrame) -> None:
+        entry = self._wire_by_id.get(frame.can_id)
+        if entry is None:  # the key lookup once per identifier; the cache also serves send()'s fast path
+            try:
+                pub = self._publisher(frame_key(frame.can_id))
+            except zenoh.ZError as e:
+                self.counters.send_errors += 1
+                raise TransportError(f"zenoh publisher for frame 0x{frame.can_id:03X}: {_zerr(e)}") from None
+            entry = self._wire_by_id.setdefault(frame.can_id, (pub, frame.can_id.to_bytes(2, "little")))
+        try:
+            entry[0].put(to_wire(frame))
+        except zenoh.ZError as e:
+            self._put_failed(frame.can_id, e)
+
+    def _put_failed(self, can_id: int, e: zenoh.ZError) -> NoReturn:
+        self.counters.send_errors += 1
+        raise TransportError(f"zenoh put of frame 0x{can_id:03X} failed: {_zerr(e)}") from None
 
     def wait_matched(self, can_ids: Iterable[int], timeout_s: float) -> bool:
         """True once every key the identifiers publish on has a matching remote subscriber."""
