@@ -12,14 +12,17 @@ in the main thread, no project code) and python-can's `virtual` bus in one proce
 send + recv + decode, no socket, no process switch).
 
 Also measures the Zenoh QoS / receive-path variants the transport chose between (see
-bus/transports/zenoh.py). `--cpus 0` pins both processes of every row (UDP included) to CPU 0,
-`--cpus 0/1` the pinger to 0 and the echo to 1: on this 2-core shared host where the threads
-run decides more than any Zenoh setting (docs/transports.md). Prints figures and the ratio to
-UDP (target p50 <= 1.3x); asserts nothing.
+bus/transports/zenoh.py). Pinning modes: 'free' (left to the scheduler), `0` (both processes of
+every row, UDP included, on CPU 0), `0/1` (pinger on 0, echo on 1); `--modes free 0` measures
+several in one run, rounds and rows interleaved, because on this 2-core shared host where the
+threads run decides more than any Zenoh setting (docs/transports.md). Per mode: every row's
+figures, its ratio to raw UDP and to zenoh-python alone (median of the per-round ratios, same round
+and mode), and a SUMMARY line: project transport / zenoh-python alone, one-way p50 (target <= 1.2x).
+Asserts nothing.
 
-    .venv/bin/python bench/bench_bus.py --n 300 --rounds 5             # full run (~2 min)
-    .venv/bin/python bench/bench_bus.py --n 300 --rounds 5 --cpus 0    # every row on one core
-    .venv/bin/python bench/bench_bus.py --n 300 --no-variants          # quicker
+    .venv/bin/python bench/bench_bus.py --n 300 --rounds 5 --modes free 0   # both modes, all variants
+    .venv/bin/python bench/bench_bus.py --n 300 --rounds 5 --cpus 0         # one mode: every row on CPU 0
+    .venv/bin/python bench/bench_bus.py --n 300 --no-variants --modes free 0 --burst 0   # quicker
 """
 from __future__ import annotations
 
@@ -413,11 +416,11 @@ def _tput(n: int, send_s: float, r: dict | None) -> dict:
             "recv_fps": (r["n"] - 1) / ((r["last_ns"] - r["first_ns"]) / 1e9)}
 
 
-CHOSEN = {"express": False, "path": "callback", "cc": "BLOCK", "prio": None, "ll": False}
+CHOSEN = {"express": False, "path": "direct", "cc": "BLOCK", "prio": None, "ll": False}
 VARIANTS = {
-    "chosen: batched, callback -> counted queue, BLOCK": CHOSEN,
+    "chosen: batched, direct callback -> counted queue, BLOCK": CHOSEN,
+    "callback in zenoh-python's thread (indirect, the old default)": {**CHOSEN, "path": "thread"},
     "express=True (no batching)": {**CHOSEN, "express": True},
-    "callback in the zenoh thread (indirect=False)": {**CHOSEN, "path": "callback-direct"},
     "FifoChannel + blocking recv (no timeout)": {**CHOSEN, "path": "fifo"},
     "RingChannel + busy try_recv": {**CHOSEN, "path": "ring"},
     "priority DATA for commands": {**CHOSEN, "prio": "DATA"},
@@ -425,30 +428,69 @@ VARIANTS = {
     "low-latency transport (no QoS)": {**CHOSEN, "ll": True},
     "low-latency + FifoChannel blocking recv": {**CHOSEN, "ll": True, "path": "fifo"},
 }
+TARGET_X_ALONE = 1.2  # the project transport's one-way p50 / zenoh-python alone's, same mode and round
 
 
-def _merge(rounds: list[dict], base: list[dict]) -> dict:
-    """Median over rounds of each figure (max: the largest); ratio: median of per-round ratios to UDP."""
+def _merge(rounds: list[dict], udp: list[dict], alone: list[dict]) -> dict:
+    """Median over rounds of each figure (max: the largest); ratios: medians of the per-round ratios to the
+    UDP row and to the zenoh-python-alone row of the same round and mode."""
     def med(k):
         return float(np.median([r[k] for r in rounds]))
 
+    def ratio(base, k="p50"):
+        return float(np.median([r[k] / b[k] for r, b in zip(rounds, base)]))
+
     return {"n": sum(r["n"] for r in rounds), "lost": sum(r["lost"] for r in rounds), "p50": med("p50"),
             "p99": med("p99"), "max": max(r["max"] for r in rounds), "half_rtt_p50": med("half_rtt_p50"),
-            "send_p50": med("send_p50"),
-            "ratio": float(np.median([r["p50"] / b["p50"] for r, b in zip(rounds, base)]))}
+            "send_p50": med("send_p50"), "x_udp": ratio(udp), "x_alone": ratio(alone), "x_alone_p99": ratio(alone, "p99")}
+
+
+ALL_CPUS: set[int] = set()  # the CPUs this process may use when started (mode "free")
+
+
+def _pin(mode: str) -> None:
+    """Put every thread of this process (Zenoh's included) on the mode's pinging CPUs; the echo processes
+    get the part after '/' (none: they inherit this process's). Mode "free": all CPUs, no pinning."""
+    global ECHO_CPUS
+    mine, _, ECHO_CPUS = ("", "", "") if mode == "free" else mode.partition("/")
+    cpus = _cpu_set(mine) if mine else ALL_CPUS
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            os.sched_setaffinity(int(tid), cpus)
+        except (ProcessLookupError, PermissionError):
+            pass  # a thread that ended meanwhile
+
+
+def _mode_label(mode: str) -> str:
+    if mode == "free":
+        return "free (unpinned)"
+    mine, _, echo = mode.partition("/")
+    return f"pinned --cpus {mode} (pinger on {mine}, echo on {echo or mine})"
+
+
+def _print_mode(mode: str, rows: list[tuple[str, dict]]) -> None:
+    print(f"\n== {_mode_label(mode)}")
+    print(f"{'path':62s} {'p50':>7s} {'p99':>7s} {'max':>8s} {'RTT/2':>7s} {'send':>5s} {'lost':>4s} "
+          f"{'x UDP':>6s} {'x alone':>7s} {'p99 x alone':>11s}")
+    for name, r in rows:
+        print(f"{name:62s} {r['p50']:7.1f} {r['p99']:7.1f} {r['max']:8.1f} {r['half_rtt_p50']:7.1f} {r['send_p50']:5.1f} "
+              f"{r['lost']:4d} {r['x_udp']:6.2f} {r['x_alone']:7.2f} {r['x_alone_p99']:11.2f}")
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=1000, help="ping-pongs per row and round")
     ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds (the host is shared: medians over rounds)")
-    ap.add_argument("--burst", type=int, default=20000, help="frames per throughput burst")
+    ap.add_argument("--burst", type=int, default=20000, help="frames per throughput burst (0: none)")
     ap.add_argument("--echo", choices=("zenoh", "udp", "zenoh-raw", "zenoh-stamps", "zenoh-stamps-indirect"),
                     help=argparse.SUPPRESS)
     ap.add_argument("--breakdown", action="store_true",
                     help="only print where zenoh-python's one-way time goes (send call, to Python, to the reader)")
     ap.add_argument("--cpus", help="pin every row (UDP too) to CPUs: '0' both processes on CPU 0, '0/1' the pinging "
                     "process on 0 and the echo process on 1")
+    ap.add_argument("--modes", nargs="+", metavar="MODE",
+                    help="pinning modes measured in the same run, rounds interleaved: 'free' (unpinned) and/or --cpus "
+                    "values, e.g. --modes free 0")
     ap.add_argument("--endpoint", help=argparse.SUPPRESS)
     ap.add_argument("--port", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--variant", help=argparse.SUPPRESS)
@@ -456,9 +498,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--k", type=int, default=1, help=argparse.SUPPRESS)
     ap.add_argument("--frames-per-tick", type=int, default=1, choices=(1, 2, 3),
                     help="frames per ping (a 6-servo command tick is 3); latency is to the last one")
-    ap.add_argument("--variants", action=argparse.BooleanOptionalAction, default=True, help="also measure QoS variants")
+    ap.add_argument("--variants", action=argparse.BooleanOptionalAction, default=True,
+                    help="also measure the QoS and receive-path variants (without: the chosen path and the old default)")
+    ap.add_argument("--json", metavar="FILE", help="write every round's figures of every mode and row to FILE")
     a = ap.parse_args(argv)
-    if a.cpus:  # before any Zenoh thread exists; the echo processes get the part after '/'
+    if a.cpus and not a.echo and not a.breakdown and not a.modes:
+        a.modes = [a.cpus]
+    if a.cpus and (a.echo or a.breakdown):  # before any Zenoh thread exists; the echo processes get the part after '/'
         global ECHO_CPUS
         mine, _, ECHO_CPUS = a.cpus.partition("/")
         os.sched_setaffinity(0, _cpu_set(mine))
@@ -475,49 +521,65 @@ def main(argv: list[str] | None = None) -> int:
         udp_echo(a.port, a.sink, a.k)
         return 0
 
+    ALL_CPUS.update(os.sched_getaffinity(0))
+    modes = a.modes or ["free"]
     print(f"bench_bus: {a.rounds} interleaved rounds x {a.n} ping-pongs per row, {a.frames_per_tick} frame(s) per ping, "
           f"one-way by shared CLOCK_MONOTONIC, microseconds; figures = median over rounds")
-    print(f"host: {os.cpu_count()} cpus, pinging process on cpus {sorted(os.sched_getaffinity(0))}, echo process on "
-          f"{sorted(_cpu_set(ECHO_CPUS)) if ECHO_CPUS else 'the same'}, "
-          f"load {os.getloadavg()[0]:.2f} (shared with other work: expect noise)")
+    print(f"host: {os.cpu_count()} cpus (this process may use {sorted(ALL_CPUS)}), load {os.getloadavg()[0]:.2f} "
+          f"(shared with other work: expect noise); pinning modes, interleaved: {', '.join(_mode_label(m) for m in modes)}")
     if a.breakdown:
         breakdown(a.n, a.rounds)
         return 0
-    variants = VARIANTS if a.variants else {k: VARIANTS[k] for k in list(VARIANTS)[:1]}
-    udp_r, zen_r, virt_r, raw_r = [], {k: [] for k in variants}, [], []
+    variants = VARIANTS if a.variants else {k: VARIANTS[k] for k in list(VARIANTS)[:2]}
+    res = {m: {"udp": [], "virtual": [], "raw": [], **{k: [] for k in variants}} for m in modes}
     rng = random.Random(0)
-    for _ in range(a.rounds):  # rows in a new random order each round, so no row always runs first
-        jobs = [("udp", None)] + list(variants.items()) + [("virtual", None), ("raw", None)]
+    for _ in range(a.rounds):  # rows (and modes) in a new random order each round, so no row always runs first
+        jobs = [(m, name) for m in modes for name in res[m]]
         rng.shuffle(jobs)
-        for name, v in jobs:
+        for mode, name in jobs:
+            _pin(mode)
             if name == "udp":
-                udp_r.append(udp_pingpong(a.n, a.frames_per_tick))
+                r = udp_pingpong(a.n, a.frames_per_tick)
             elif name == "virtual":
-                virt_r.append(virtual_floor(a.n))
+                r = virtual_floor(a.n)
             elif name == "raw":
-                raw_r.append(raw_pingpong(a.n, a.frames_per_tick))
+                r = raw_pingpong(a.n, a.frames_per_tick)
             else:
-                zen_r[name].append(zenoh_pingpong(a.n, {**v, "k": a.frames_per_tick}))
-    rows = [("raw UDP 127.0.0.1 (baseline)", _merge(udp_r, udp_r))]
-    rows += [(f"Zenoh {name}", _merge(r, udp_r)) for name, r in zen_r.items()]
-    rows.append(("zenoh-python alone: FIFO recv, no project code (floor)", _merge(raw_r, udp_r)))
-    rows.append(("python-can virtual + codec, 1 process (floor)", _merge(virt_r, udp_r)))
-    print(f"{'path':58s} {'p50':>8s} {'p99':>8s} {'max':>8s} {'RTT/2 p50':>10s} {'send':>6s} {'lost':>5s} {'x UDP p50':>9s}")
-    for name, r in rows:
-        print(f"{name:58s} {r['p50']:8.1f} {r['p99']:8.1f} {r['max']:8.1f} {r['half_rtt_p50']:10.1f} {r['send_p50']:6.1f} "
-              f"{r['lost']:5d} {r['ratio']:9.2f}")
-    print("(send: p50 of the time the sending call itself takes)")
-    ratio = rows[1][1]["ratio"]
+                r = zenoh_pingpong(a.n, {**variants[name], "k": a.frames_per_tick})
+            res[mode][name].append(r)
+    if a.json:
+        with open(a.json, "w") as fh:
+            json.dump({"args": vars(a), "rounds": res}, fh, indent=1)
+    summary = []
+    for mode in modes:
+        rs = res[mode]
+        names = [("raw UDP 127.0.0.1 (baseline)", "udp"), *((f"Zenoh {k}", k) for k in variants),
+                 ("zenoh-python alone: FIFO recv, no project code (floor)", "raw"),
+                 ("python-can virtual + codec, 1 process (floor)", "virtual")]
+        rows = [(label, _merge(rs[k], rs["udp"], rs["raw"])) for label, k in names]
+        _print_mode(mode, rows)
+        summary.append((mode, rows[1][1], rows[-2][1]))
+    print("(send: p50 of the time the sending call itself takes; x alone: median over rounds of the row's one-way "
+          "p50 / zenoh-python alone's in the same round and mode)")
     print(f"load at the end {os.getloadavg()[0]:.2f}")
-    print(f"project Zenoh transport / raw UDP one-way p50: {ratio:.2f}x (target <= 1.3x: {'met' if ratio <= 1.3 else 'NOT met'})")
+    for mode, chosen, alone in summary:
+        ok = "met" if chosen["x_alone"] <= TARGET_X_ALONE else "NOT met"
+        print(f"SUMMARY {_mode_label(mode)}: project transport {chosen['p50']:.1f} us / zenoh-python alone "
+              f"{alone['p50']:.1f} us one-way p50 = {chosen['x_alone']:.2f}x (target <= {TARGET_X_ALONE}x: {ok}); "
+              f"p99 {chosen['x_alone_p99']:.2f}x; x raw UDP {chosen['x_udp']:.2f}")
 
-    print(f"\nthroughput: burst of {a.burst} command frames, frames/s")
-    tu = udp_throughput(a.burst)
-    tz = zenoh_throughput(a.burst, CHOSEN)
-    td = zenoh_throughput(a.burst, VARIANTS["congestion DROP"])
-    tb = zenoh_throughput(a.burst, VARIANTS["express=True (no batching)"])
-    for name, r in (("raw UDP", tu), ("Zenoh transport", tz), ("Zenoh, DROP", td), ("Zenoh, express", tb)):
-        print(f"{name:16s} sent {r['sent']:6d} at {r['send_fps']:9.0f}/s, received {r['received']:6d} at {r['recv_fps']:9.0f}/s")
+    if a.burst:
+        _pin(modes[0])
+        print(f"\nthroughput ({_mode_label(modes[0])}): burst of {a.burst} command frames, frames/s")
+        tu = udp_throughput(a.burst)
+        tz = zenoh_throughput(a.burst, CHOSEN)
+        tt = zenoh_throughput(a.burst, VARIANTS["callback in zenoh-python's thread (indirect, the old default)"])
+        td = zenoh_throughput(a.burst, VARIANTS["congestion DROP"])
+        tb = zenoh_throughput(a.burst, VARIANTS["express=True (no batching)"])
+        for name, r in (("raw UDP", tu), ("Zenoh transport", tz), ("Zenoh, old thread", tt), ("Zenoh, DROP", td),
+                        ("Zenoh, express", tb)):
+            print(f"{name:17s} sent {r['sent']:6d} at {r['send_fps']:9.0f}/s, received {r['received']:6d} at "
+                  f"{r['recv_fps']:9.0f}/s")
     return 0
 
 
