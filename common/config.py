@@ -196,7 +196,8 @@ class PlantConfig(_Model):
 
 
 class SupervisorConfig(_Model):
-    fall_height_m: float = Field(0.08, gt=0.0, le=2.0)   # torso below this height = fallen
+    fall_height_m: float = Field(0.08, gt=0.0, le=2.0)   # torso below this height = fallen ...
+    fall_pitch_deg: float = Field(60.0, gt=0.0, le=180.0)  # ... or tilted further than this (lying on its face)
     report: str | None = None                            # JSON report path
     baseline: bool = False                               # run cyclictest in the same window
 
@@ -330,3 +331,8 @@ def write_config(cfg: Config, path: str | Path) -> None:
     import tomli_w
 
     Path(path).write_text(tomli_w.dumps(cfg.model_dump(mode="json", exclude_none=True)))
+
+
+def fallen(height_m: float, pitch_rad: float, cfg: "SupervisorConfig") -> bool:
+    """The one fall rule of every role: the torso below fall_height_m or pitched past fall_pitch_deg."""
+    return height_m < cfg.fall_height_m or abs(pitch_rad) > math.radians(cfg.fall_pitch_deg)

@@ -1,6 +1,6 @@
 """Closed-loop metrics from decoded frames and their arrival times (pure: no sockets, no clock reads).
 
-    LoopMetrics(timing=ControllerConfig(), fall_height_m=0.08)
+    LoopMetrics(timing=ControllerConfig(), fall=SupervisorConfig())   fall: common.config.fallen's thresholds
         .feed(frame)            one decoded frame (bus.frames.*) whose rx_ns is its arrival (common.clock ns)
         .rejected(kind)         one frame the decoder refused (counted, by kind)
         .report() -> dict       the figures below, JSON-ready (NaN -> None)
@@ -26,6 +26,7 @@ What is measured (docs/supervisor.md):
 """
 from __future__ import annotations
 
+import math
 from array import array
 from collections import OrderedDict
 
@@ -47,7 +48,7 @@ from bus.frames import (
     latency_ns,
 )
 from common.clock import NS_PER_S, NS_PER_US
-from common.config import ControllerConfig
+from common.config import ControllerConfig, SupervisorConfig, fallen
 from common.lifecycle import json_safe
 from common.stats import Recorder, summary_us
 
@@ -120,11 +121,11 @@ class SeqStream:
 class LoopMetrics:
     """Accumulates the supervisor's figures; see the module docstring."""
 
-    def __init__(self, timing: ControllerConfig | None = None, fall_height_m: float = 0.08):
+    def __init__(self, timing: ControllerConfig | None = None, fall: SupervisorConfig | None = None):
         timing = timing or ControllerConfig()     # the tick and command periods the controller runs at
         self.tick_period_ns = timing.tick_period_ns
         self.command_period_ns = timing.command_period_ns
-        self.fall_height_mm = fall_height_m * 1000.0
+        self.fall = fall or SupervisorConfig()
         self.streams: dict[str, SeqStream] = {}
         self.frames_received = 0
         self.rejected_by_kind: dict[str, int] = {}
@@ -281,7 +282,7 @@ class LoopMetrics:
         p = float(f.pitch_deg)
         self.pitch_min_deg = p if self.pitch_min_deg is None else min(self.pitch_min_deg, p)
         self.pitch_max_deg = p if self.pitch_max_deg is None else max(self.pitch_max_deg, p)
-        if h < self.fall_height_mm and not self.fell:
+        if not self.fell and fallen(h / 1000.0, math.radians(p), self.fall):
             self.fell = True
             self.fell_at_ns = rx
             self.fell_at_command = body.received + body.missing   # command periods of plant time (lock step)

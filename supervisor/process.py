@@ -75,7 +75,7 @@ class SupervisorRole(BusRole):
                                        priority=baseline_priority)
         self.clocks = None
         self.decoder = Decoder(robot_id=config.robot_id)
-        self.metrics = LoopMetrics(config.controller, config.supervisor.fall_height_m)
+        self.metrics = LoopMetrics(config.controller, config.supervisor)
         self.window_ns = (0, 0)
 
     def setup(self) -> None:
@@ -147,7 +147,8 @@ class SupervisorRole(BusRole):
         r["window_s"] = (self.window_ns[1] - self.window_ns[0]) / NS_PER_S
         r["config"] = {"mode": cfg.mode, "transport": cfg.transport.kind, "tick_hz": cfg.controller.tick_hz,
                        "command_hz": cfg.controller.command_hz, "robot_id": cfg.robot_id,
-                       "fall_height_m": cfg.supervisor.fall_height_m, "plant_root": cfg.plant.root}
+                       "fall_height_m": cfg.supervisor.fall_height_m,
+                       "fall_pitch_deg": cfg.supervisor.fall_pitch_deg, "plant_root": cfg.plant.root}
         r["transport"] = self.transport.counters.as_dict()
         r["supervisor_cpu_s"] = time.process_time()   # what watching the loop cost this host
         apply_latency_validity(r, self.latency_validity())

@@ -56,7 +56,7 @@ def _mode(report: dict) -> str:
 
 
 def fell_at_s(report: dict) -> float | None:
-    """When the torso fell below supervisor.fall_height_m: in lock step, in plant time (the body states seen up
+    """When the torso fell (common.config.fallen): in lock step, in plant time (the body states seen up
     to the fall, one per command period); in real time, in seconds after the controller's first tick (`redbot-hil
     run`) or after the supervisor's first frame; None when it did not fall."""
     at = report.get("fell_at_ns")

@@ -18,7 +18,7 @@ from bus.frames import (
     WatchdogState,
 )
 from bus.raw import RawFrame
-from common.config import ControllerConfig
+from common.config import ControllerConfig, SupervisorConfig
 from supervisor.metrics import LoopMetrics, SeqStream
 
 MS = 1_000_000
@@ -40,8 +40,8 @@ def fb(seq: int, stamp_ns: int, group: int = 0) -> FeedbackFrame:
     return FeedbackFrame(1, group, (0.0, 0.0), True, False, seq % SEQ_MOD, (stamp_ns // 1000) % (1 << 24))
 
 
-def body(seq: int, x_mm: int, height_mm: int = 150) -> BodyStateFrame:
-    return BodyStateFrame(1, height_mm, 15.0, x_mm, True, False, seq % SEQ_MOD)
+def body(seq: int, x_mm: int, height_mm: int = 150, pitch_deg: float = 15.0) -> BodyStateFrame:
+    return BodyStateFrame(1, height_mm, pitch_deg, x_mm, True, False, seq % SEQ_MOD)
 
 
 def plant_status(watchdog: WatchdogState, events: int, sim_ms: int) -> PlantStatusFrame:
@@ -185,7 +185,7 @@ def test_loop_latency_matches_feedback_to_the_command_it_answers():
 
 
 def test_distance_and_fell_from_body_state():
-    m = LoopMetrics(fall_height_m=0.08)
+    m = LoopMetrics(fall=SupervisorConfig(fall_height_m=0.08))
     for k, (x, h) in enumerate([(10, 150), (200, 148), (700, 140)]):
         m.feed(arrive(body(k, x, h), T0 + k * CMD_NS))
     r = m.report()
@@ -194,6 +194,16 @@ def test_distance_and_fell_from_body_state():
     m.feed(arrive(body(3, 720, 60), T0 + 3 * CMD_NS))      # torso below 8 cm: fallen
     r = m.report()
     assert r["fell"] is True and r["fell_at_ns"] == T0 + 3 * CMD_NS
+
+
+def test_a_torso_lying_on_its_face_above_the_fall_height_has_fallen():
+    """Seen on the free planar robot: face down at 9.5 cm (above fall_height_m) with the torso pitched 123 deg."""
+    m = LoopMetrics(fall=SupervisorConfig(fall_height_m=0.08, fall_pitch_deg=60.0))
+    m.feed(arrive(body(0, 10, 190, pitch_deg=59.0), T0))
+    assert m.report()["fell"] is False
+    m.feed(arrive(body(1, 20, 95, pitch_deg=123.0), T0 + CMD_NS))
+    r = m.report()
+    assert r["fell"] is True and r["fell_at_ns"] == T0 + CMD_NS
 
 
 def test_distance_and_watchdog_events_sum_over_a_plant_restart():

@@ -17,12 +17,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from common.config import Config
+from common.config import Config, fallen
 from controller.cpgs import Cpg
 from controller.runtime.core import ControllerCore
 from plant.process import PlantRole, make_plant
-
-FALL_PITCH_RAD = math.radians(60.0)
 
 
 class _Wire:
@@ -78,7 +76,7 @@ class ClosedLoop:
         self.plant_side = PlantRole(config, self.plant)
         self.plant_side.transport = self._to_ctrl
         self.period_s = c.command_period_s
-        self.fall_height_m = config.supervisor.fall_height_m
+        self.fall = config.supervisor
 
     def run(self, seconds: float, until_fall: bool = False) -> Walk:
         core, ps, plant = self.core, self.plant_side, self.plant
@@ -107,8 +105,7 @@ class ClosedLoop:
             xs[k], hs[k], ps_[k], cs[k] = st.x_m, st.torso_height_m, st.torso_pitch_rad, st.foot_contacts
             if not (math.isfinite(st.x_m) and math.isfinite(st.torso_height_m) and math.isfinite(st.torso_pitch_rad)):
                 diverged = True
-            if fell_at is None and (diverged or st.torso_height_m < self.fall_height_m
-                                    or abs(st.torso_pitch_rad) > FALL_PITCH_RAD):
+            if fell_at is None and (diverged or fallen(st.torso_height_m, st.torso_pitch_rad, self.fall)):
                 fell_at = round(st.time_s, 6)
                 if until_fall:
                     break
