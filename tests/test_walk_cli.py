@@ -37,6 +37,9 @@ def test_report_keys_and_a_resumed_run_equal_to_an_uninterrupted_one(tmp_path):
     assert [g["best"] for g in resumed["generations"]] == [g["best"] for g in whole["generations"]]
     assert resumed["best"] == whole["best"]
     assert (tmp_path / "resumed.json").read_text() == (tmp_path / "whole.json").read_text()
+    made = json.loads((tmp_path / "whole.json").read_text())["stages"][-1]   # the file says how it was made
+    assert made["name"] == "walk" and made["generations"] == 3 and made["seed"] == 0
+    assert made["distance_m"] == whole["best"]["distance_m"] and made["root"] == "planar"
 
 
 def test_confirm_runs_the_best_through_the_hil_run(tmp_path):

@@ -170,6 +170,10 @@ def confirm(params_file: Path, args: argparse.Namespace, in_process: dict) -> di
     return out
 
 
+def _finite(v: float) -> float | None:
+    return round(v, 4) if math.isfinite(v) else None
+
+
 def run_walk_stage(args: argparse.Namespace) -> int:
     from common.config import load_config
     from controller.spiking.params import save_params
@@ -199,8 +203,16 @@ def run_walk_stage(args: argparse.Namespace) -> int:
     finally:
         engine.close()
     genome = WalkGenome(base)
+    best = genome.params(result.best_x)
+    walked = result.best_walk or {}
+    best.stages = [*best.stages, {   # how this file was made, so it can be made again
+        "name": "walk", "generations": len(result.generations), "fitness": _finite(result.best_score),
+        "wall_s": None, "converged": False,   # no wall time: a resumed run writes the same file
+        "seed": args.seed, "optimizer": args.optimizer, "population": args.population, "seconds": args.seconds,
+        "root": args.root, "base_sha256": target.base_sha256,
+        "distance_m": walked.get("distance_m"), "fell": walked.get("fell")}]
     try:
-        save_params(genome.params(result.best_x), out)
+        save_params(best, out)
     except OSError as e:
         raise UsageError(f"--out {out}: cannot write ({e.strerror})") from None
     walk = result.best_walk or {}

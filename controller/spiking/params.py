@@ -10,7 +10,7 @@ Layout (format "redbot-hil-params", version 2): everything needed to re-simulate
     target          : {frequency_hz, phase_deg, profile, profile_shift_samples}   what was asked for
     achieved        : every figure at dt_s and at reference_dt_s (REFERENCE_FIGURES; stages.achieved_figures)
     servo_map       : {joint name: {servo, gain, offset_deg}}     servo angle = gain * joint angle + offset_deg
-    stages          : [{name, generations, fitness, wall_s, converged}]
+    stages          : [{name, generations, fitness, wall_s, converged}]; the walk stage adds its seed, settings and walk
     seed            : GA seed
 Version 1 files (no refractory period, topology "redbot" meaning the knee-from-hip layout now called
 "redbot_v1", no reference-step figures) load with a one-line warning, as does a file whose network fires at
