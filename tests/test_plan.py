@@ -49,6 +49,7 @@ def test_the_legs_are_half_a_cycle_apart_and_within_their_ranges():
     assert q[2].min() >= P.KNEE_RANGE[0] - 1e-12 and q[2].max() <= P.KNEE_RANGE[1] + 1e-12
 
 
-def test_the_bundled_profile_csv_is_the_plans_cycle():
-    text = (ROOT / "controller" / "data" / "planned_gait_2hz.csv").read_text()
-    assert text == P.profile_csv(P.load_plan(PLAN))
+@pytest.mark.parametrize("name", ["planned_gait_2hz", "planned_gait_1p5hz"])
+def test_the_bundled_profile_csv_is_the_plans_cycle(name):
+    text = (ROOT / "controller" / "data" / f"{name}.csv").read_text()
+    assert text == P.profile_csv(P.load_plan(ROOT / "controller" / "data" / f"{name}.json"))
