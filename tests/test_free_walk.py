@@ -1,0 +1,84 @@
+"""The free planar RedBot walks without its boom: the bundled free gaits through `redbot-hil run` (three real
+processes over Zenoh on loopback), in lock step and in real time, and at a finer physics step; lost frames
+are not survived yet (a strict xfail that says so). Over CAN: tests/vcan (lock step in the user-mode kernel).
+With 5 ms added on every frame the 2 Hz gait walked 60 s in one run and fell after 13.4 m in another on a
+loaded host (docs/feedback.md): not robust, so not claimed here."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.integration
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "controller" / "data"
+GAITS = {"2hz": DATA / "gait_2hz_free.json", "1p5hz": DATA / "gait_1p5hz_free.json"}
+WALK_S, MIN_DISTANCE_M = 60, 10.0
+
+
+def run(tmp_path, *args, gait="2hz", timeout=400) -> dict:
+    cmd = [sys.executable, "-m", "redbot_hil", "run", "--params", str(GAITS[gait]), "--root", "planar", "--json", *args]
+    p = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=timeout)
+    assert p.returncode == 0, p.stderr[-2000:]
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def walked(rep: dict) -> bool:
+    return rep["fell"] is False and rep["distance_m"] >= MIN_DISTANCE_M
+
+
+@pytest.fixture(scope="module", params=sorted(GAITS))
+def gait(request) -> str:
+    return request.param
+
+
+_lockstep: dict[str, dict] = {}
+
+
+@pytest.fixture
+def lockstep(gait, tmp_path_factory) -> dict:
+    if gait not in _lockstep:
+        _lockstep[gait] = run(tmp_path_factory.mktemp("lockstep"), "--mode", "lockstep", "--seconds", str(WALK_S),
+                              gait=gait)
+    return _lockstep[gait]
+
+
+def test_the_free_gait_walks_60_s_in_lock_step_the_same_every_time(gait, lockstep, tmp_path):
+    assert lockstep["root"] == "planar" and walked(lockstep), (lockstep["distance_m"], lockstep["fell_at_s"])
+    assert lockstep["run"]["params"].endswith(GAITS[gait].name)
+    a, b = tmp_path / "a.npz", tmp_path / "b.npz"
+    for path in (a, b):
+        run(tmp_path, "--mode", "lockstep", "--seconds", str(WALK_S), "--trajectory", str(path), gait=gait)
+    with np.load(a) as first, np.load(b) as second:
+        assert first["qpos"].shape[0] == WALK_S * 50          # one state per command (50 Hz)
+        for k in ("seq", "time_s", "qpos", "qvel"):           # the plant's state, bit for bit
+            assert np.array_equal(first[k], second[k]), k
+
+
+def test_the_walk_is_the_models_not_the_physics_steps(gait, lockstep, tmp_path):
+    """Half the physics step (0.5 ms): still walks, and as far within 5 %."""
+    fine = run(tmp_path, "--mode", "lockstep", "--seconds", str(WALK_S), "-o", "plant.physics_dt_s=0.0005", gait=gait)
+    assert walked(fine), (fine["distance_m"], fine["fell_at_s"])
+    assert fine["distance_m"] == pytest.approx(lockstep["distance_m"], rel=0.05)
+
+
+def test_in_real_time_it_walks_as_far_as_in_lock_step(gait, lockstep, tmp_path):
+    rt = run(tmp_path, "--seconds", str(WALK_S), gait=gait)
+    assert walked(rt), (rt["distance_m"], rt["fell_at_s"])
+    assert rt["distance_m"] == pytest.approx(lockstep["distance_m"], rel=0.05)
+    assert rt["feedback_age_us"]["count"] > 0 and rt["fallbacks"]["count"] == 0
+
+
+@pytest.mark.xfail(strict=True, reason="not met yet (docs/feedback.md): with 10 % of the frames lost the free gait "
+                   "falls within about 5 s; a lost frame discards its whole command, so all four servos hold")
+def test_it_keeps_walking_with_a_tenth_of_the_frames_lost(tmp_path):
+    rep = run(tmp_path, "--seconds", str(WALK_S), "--fault", "loss=0.1")
+    assert walked(rep), (rep["distance_m"], rep["fell_at_s"])
+    for path in ("cmd", "fb"):
+        f = rep["faults"][path]
+        assert f["injected"]["lost"] > 0 and f["observed"]["loss_exact"] is True, (path, f)
