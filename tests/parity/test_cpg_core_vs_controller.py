@@ -8,6 +8,7 @@ internal step; they are compared with NetworkStepper step by step, and the pulse
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -149,6 +150,22 @@ def test_another_topology_compiles_and_matches(tmp_path):
                            servo_map=default_servo_map(topo))
     s = Slave(build_cpg_fmu(params, 2, tmp_path))
     assert sum(n.startswith("neuron.") and n.endswith(".spike_count") for n in s.vr) == len(topo.neurons)
+    s.start()
+    worst_t, n, worst_map, _, _ = _run_both(s, params, seconds=2.0)
+    s.free()
+    assert n > 50 and worst_t < 1e-9 and worst_map == 0.0
+
+
+def test_the_walk_evolved_free_gait_builds_and_matches(tmp_path):
+    """The walk stage's file (controller/data/gait_2hz_free.json, a feedback section beside the network) in the
+    SpikingCPG FMU: the network part, spike for spike and pulse for pulse. The FMU has no sensor inputs, so its
+    reflexes, sensory inputs and start-up ramp stay with the controller (docs/fmu-cpg.md)."""
+    from controller.spiking.params import load_params
+
+    path = Path(__file__).resolve().parents[2] / "controller" / "data" / "gait_2hz_free.json"
+    params = load_params(path)
+    assert params.feedback and params.stages[-1]["name"] == "walk"
+    s = Slave(build_cpg_fmu(path, 2, tmp_path))
     s.start()
     worst_t, n, worst_map, _, _ = _run_both(s, params, seconds=2.0)
     s.free()

@@ -272,7 +272,27 @@ def receiver_until(ps: Procs, a, out: Path, marker: str) -> subprocess.Popen:
     return rx
 
 
-SCENARIOS = {"exchange": exchange, "candump_cantools": candump_cantools, "cansend_inject": cansend_inject,
+FREE_GAIT = REPO / "controller" / "data" / "gait_2hz_free.json"
+WALK_S = 60
+
+
+def walk_can(a: argparse.Namespace) -> dict:
+    """The free planar RedBot walking over the CAN channel: `redbot-hil run --transport can`, three processes,
+    WALK_S seconds in lock step with the bundled free gait. Not in real time: the guest's timing is not the
+    host's (a 1 kHz tick in the user-mode kernel falls behind; the robot falls within a second)."""
+    out = {}
+    for mode in ("lockstep",):
+        cmd = [PY, "-m", "redbot_hil", "run", "--transport", "can", "--channel", a.channel, "--interface", "socketcan",
+               "--params", str(FREE_GAIT), "--root", "planar", "--mode", mode, "--seconds", str(WALK_S), "--json",
+               "--ready-timeout", "400"]   # the guest loads numba and MuJoCo slowly
+        t0 = time.monotonic()
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=WALK_S * 4 + 500, stdin=subprocess.DEVNULL)
+        out[mode] = {"rc": p.returncode, "wall_s": round(time.monotonic() - t0, 1), "stderr": p.stderr[-3000:],
+                     "report": json.loads(p.stdout.strip().splitlines()[-1]) if p.returncode == 0 else None}
+    return out
+
+
+SCENARIOS = {"exchange": exchange, "walk_can": walk_can, "candump_cantools": candump_cantools, "cansend_inject": cansend_inject,
              "bridge_zenoh": bridge_zenoh}
 
 

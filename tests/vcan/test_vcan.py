@@ -79,3 +79,25 @@ def test_bridge_copies_frames_both_ways_between_vcan0_and_zenoh_unchanged_withou
     assert r["zenoh_tx"]["matched"] and len(back) == 2 * BRIDGE_TICKS
     assert r["can_back"]["received"] == decoded(back)
     assert r["bridge_rc"] is not None, "bridge did not stop on SIGINT:\n" + r["bridge_output"]
+
+
+def test_the_free_planar_robot_walks_over_can_in_lock_step(scenario_result):
+    """`redbot-hil run --transport can --mode lockstep` with the bundled free gait: 60 s upright and >= 10 m, and
+    the same walk as a lock step over Zenoh on the host (to the millimetre): the transport changes nothing."""
+    import json
+    import subprocess
+    import sys
+
+    from .scenarios import FREE_GAIT, REPO, WALK_S
+
+    r = scenario_result("walk_can")
+    for mode in ("lockstep",):
+        assert r[mode]["rc"] == 0, r[mode]["stderr"]
+        rep = r[mode]["report"]
+        assert rep["run"]["transport"] == "can" and rep["root"] == "planar", rep["run"]
+        assert rep["fell"] is False and rep["distance_m"] >= 10.0, (mode, rep["distance_m"], rep["fell_at_s"])
+    host = subprocess.run([sys.executable, "-m", "redbot_hil", "run", "--params", str(FREE_GAIT), "--root", "planar",
+                           "--mode", "lockstep", "--seconds", str(WALK_S), "--json"], cwd=REPO,
+                          capture_output=True, text=True, timeout=300)
+    assert host.returncode == 0, host.stderr[-2000:]
+    assert json.loads(host.stdout.strip().splitlines()[-1])["distance_m"] == r["lockstep"]["report"]["distance_m"]
