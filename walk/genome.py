@@ -53,19 +53,14 @@ class WalkGenome:
             hi.append(INPUT_CURRENT_MAX)
             start.append(float(old.get((sig, neuron), 0.0)))
         self._profile = []
+        spreads = {"gain.": GAIN_SPREAD, "offset.": OFFSET_SPREAD_DEG}
         for i, n in enumerate(base.network.gene_names):
-            if n.startswith("gain."):
+            spread = next((v for prefix, v in spreads.items() if n.startswith(prefix)), None)
+            if spread is not None:
                 v = float(base.genes[i])
                 names.append(n)
-                lo.append(v - GAIN_SPREAD)
-                hi.append(v + GAIN_SPREAD)
-                start.append(v)
-                self._profile.append(i)
-            elif n.startswith("offset."):
-                v = float(base.genes[i])
-                names.append(n)
-                lo.append(v - OFFSET_SPREAD_DEG)
-                hi.append(v + OFFSET_SPREAD_DEG)
+                lo.append(v - spread)
+                hi.append(v + spread)
                 start.append(v)
                 self._profile.append(i)
         self.names = tuple(names)
