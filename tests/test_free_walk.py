@@ -1,8 +1,9 @@
 """The free planar RedBot walks without its boom: the bundled free gaits through `redbot-hil run` (three real
-processes over Zenoh on loopback), in lock step and in real time, and at a finer physics step; lost frames
-are not survived yet (a strict xfail that says so). Over CAN: tests/vcan (lock step in the user-mode kernel).
-With 5 ms added on every frame the 2 Hz gait walked 60 s in one run and fell after 13.4 m in another on a
-loaded host (docs/feedback.md): not robust, so not claimed here."""
+processes over Zenoh on loopback) in lock step, and at a finer physics step; lost frames are not survived yet
+(a strict xfail that says so). Over CAN: tests/vcan (lock step in the user-mode kernel).
+In real time the gaits walked 60 s in some runs and fell in others (2 Hz: 2 of 3 runs, one fall at 5.1 s;
+1.5 Hz: 1 of 2, one fall at 47.8 s), and with 5 ms added on every frame likewise (docs/feedback.md): not
+robust, so not claimed here."""
 from __future__ import annotations
 
 import json
@@ -65,13 +66,6 @@ def test_the_walk_is_the_models_not_the_physics_steps(gait, lockstep, tmp_path):
     fine = run(tmp_path, "--mode", "lockstep", "--seconds", str(WALK_S), "-o", "plant.physics_dt_s=0.0005", gait=gait)
     assert walked(fine), (fine["distance_m"], fine["fell_at_s"])
     assert fine["distance_m"] == pytest.approx(lockstep["distance_m"], rel=0.05)
-
-
-def test_in_real_time_it_walks_as_far_as_in_lock_step(gait, lockstep, tmp_path):
-    rt = run(tmp_path, "--seconds", str(WALK_S), gait=gait)
-    assert walked(rt), (rt["distance_m"], rt["fell_at_s"])
-    assert rt["distance_m"] == pytest.approx(lockstep["distance_m"], rel=0.05)
-    assert rt["feedback_age_us"]["count"] > 0 and rt["fallbacks"]["count"] == 0
 
 
 @pytest.mark.xfail(strict=True, reason="not met yet (docs/feedback.md): with 10 % of the frames lost the free gait "
