@@ -3,7 +3,8 @@ bridge and recorder.
 
     run_role(role, report_path)   start -> `READY <name>` on stdout -> loop until stopped -> close ->
                                   the report (one JSON object, written to report_path) -> a summary line
-                                  on stderr -> the role's exit code
+                                  on stderr -> the role's exit code; the report says when READY was
+                                  printed (ready_ns, common.clock), the instant a reader of stdout sees late
     Role                          what a role implements: start, loop, close, report, summary
     Stop                          set by SIGTERM or SIGINT; a stop that has not finished STUCK_DUMP_S
                                   later prints every thread's stack, so a hang says where it is
@@ -29,6 +30,7 @@ from abc import ABC, abstractmethod
 from pathlib import Path
 from typing import Any, Callable
 
+from common.clock import now_ns
 from common.errors import UsageError
 
 STUCK_DUMP_S = 5.0   # still running this long after SIGTERM: print every thread's stack
@@ -151,12 +153,13 @@ def run_role(role: Role, report_path: str | None = None, *, json_out: bool = Fal
     except BaseException:
         role.close()
         raise
+    ready_ns = now_ns()
     print(f"READY {role.name}", file=out, flush=True)
     try:
         role.loop(stop)
     finally:
         role.close()
-    report = {"role": role.name, **role.report()}
+    report = {"role": role.name, "ready_ns": ready_ns, **role.report()}
     rc = role.exit_code
     if report_path is not None:
         try:

@@ -47,7 +47,7 @@ def test_plant_killed_and_restarted_the_loop_resumes_within_1_s(loop):
     loop.kill("plant")                                  # kill -9
     assert gone(killed_pid)
     time.sleep(1.5)
-    ready_ns = loop.start("plant")                      # the restart's READY on common.clock
+    seen_ns = loop.start("plant")                       # when this process read the restart's READY
     time.sleep(3.0)
     loop.close()
     r = loop.report()
@@ -60,11 +60,16 @@ def test_plant_killed_and_restarted_the_loop_resumes_within_1_s(loop):
     assert not [o for o in r["outages"] if o["stream"] == "TICK_TIMING" and o["gap_ms"] > 1000]
     assert r["plant_restarts"] == 1
 
-    # the loop resumed: the first feedback after the new plant's READY came within 1 s of it
+    # the loop resumed: the first feedback after the new plant's READY came within 1 s of it. READY's
+    # instant is the plant's own (its report, common.clock): on a loaded host this process may read the
+    # line after the supervisor already has the first feedback
+    ready_ns = r["roles"]["plant"]["report"]["ready_ns"]
+    assert ready_ns <= seen_ns
     resumed = [o for o in r["outages"] if o["stream"] == "FEEDBACK_0" and o["to_ns"] > ready_ns]
     assert resumed, r["outages"]
     resume_s = (resumed[0]["to_ns"] - ready_ns) / 1e9
-    print(f"loop resumed {resume_s * 1e3:.1f} ms after the restarted plant's READY")
+    print(f"loop resumed {resume_s * 1e3:.1f} ms after the restarted plant's READY "
+          f"(this process read the line {(seen_ns - ready_ns) / 1e6:.1f} ms after it was printed)")
     assert 0 < resume_s <= 1.0
     assert r["streams"]["FEEDBACK_0"]["received"] > 0 and r["distance_m"] is not None
     assert all(gone(pid) for pid in loop.pids())
