@@ -410,6 +410,7 @@ class _GroupAssembler:
     further behind means the sender restarted (or a long silence wrapped seq): the assembler
     starts over (`resync`) instead of calling the next 8192 frames stale. A group a vector
     already has is a `duplicate` (the newer frame wins); a group beyond n_servos is `extra`.
+    `taken` says whether the last frame added joined a vector (it was neither stale, extra nor given up).
     """
 
     def __init__(self, n_servos: int, max_pending: int = 4, reorder_window: int = 64):
@@ -420,9 +421,11 @@ class _GroupAssembler:
         self._pending: dict[int, dict[int, object]] = {}
         self._floor_seq: int | None = None
         self.counters = {"complete": 0, "incomplete": 0, "stale": 0, "duplicate": 0, "extra": 0, "resync": 0}
+        self.taken = False
 
     def add(self, frame):
         """Take one group frame; return the complete vector (Command/Feedback) it finishes, else None."""
+        self.taken = False
         if frame.group >= self.n_groups:
             self.counters["extra"] += 1
             return None
@@ -453,6 +456,7 @@ class _GroupAssembler:
         elif frame.group in parts:
             self.counters["duplicate"] += 1
         parts[frame.group] = frame
+        self.taken = True
         if len(parts) < self.n_groups:
             return None
         del self._pending[seq]

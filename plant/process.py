@@ -15,7 +15,7 @@
 
 Input checks: the Decoder (with each servo's limits) rejects and counts a frame with an out-of-range pulse, so
 such a command never completes and never reaches a servo. Watchdog (plant/watchdog.py, real time only: in lock
-step plant time stands still without commands): no valid command for plant.watchdog_periods command periods ->
+step plant time stands still without commands): no valid command frame for plant.watchdog_periods command periods ->
 Plant.force_safe() (the configured safe state), counted, STATUS_PLANT says TRIPPED; the next command resumes,
 whatever its seq (a restarted controller counts from 0 again).
 ESTOP engage: every servo limp at once (force_safe(limp=True)) and commands are answered but not applied until
@@ -201,6 +201,8 @@ class PlantRole(BusRole):
             return None
         if isinstance(frame, ServoCommandFrame):
             cmd = self.assembler.add(frame)
+            if cmd is None and self.assembler.taken and self.mode == "realtime":
+                self.watchdog.feed(self.state.time_s)     # one group of a command: its sender is alive
             if cmd is None and self.mode == "lockstep" and frame.group == 0 and self._last_answer is not None \
                     and frame.seq == self._last_answer[0]:
                 self._resend_answer()
@@ -316,9 +318,9 @@ class PlantRole(BusRole):
         end = None if seconds is None else start + int(seconds * NS_PER_S)
         late_ns, limit_ns = dl.period_ns, int(CATCH_UP_LIMIT_S * NS_PER_S)
         self._next_status_ns = start
-        answers: list[tuple[int, float]] = []
-        c, plant, recv = self.counters, self.plant, self.transport.recv
+        c, recv = self.counters, self.transport.recv
         inbox: deque[RawFrame] = deque()
+        due: list[RawFrame] = []
         while not stop.is_set():
             lateness = dl.wait()
             if lateness > late_ns:
@@ -334,23 +336,31 @@ class PlantRole(BusRole):
             # frames that arrived later wait for their own step instead of all landing on the first one
             slot_end_ns = dl.deadline_ns  # end of the slot of the step about to run
             while inbox and inbox[0].timestamp_ns <= slot_end_ns:
-                cmd = self.receive(inbox.popleft())
-                if cmd is not None:
-                    answers.append((cmd.seq, self.apply(cmd)))
-            self.state = plant.advance(dt)
-            c.steps += 1
-            for seq, applied_s in answers:
-                self.answer(seq, applied_s)
-            answers.clear()
-            if self.watchdog.check(self.state.time_s):
-                plant.force_safe()
-                self._forget_sender()
-                self.publish_status()
+                due.append(inbox.popleft())
+            self.step_realtime(due)
+            due.clear()
             t = now_ns()
             self._status_due(t)
             if end is not None and t >= end:
                 break
         self._wall_s = (now_ns() - start) / NS_PER_S
+
+    def step_realtime(self, frames: Sequence[RawFrame]) -> None:
+        """One physics step of the real-time loop: the frames that arrived in its slot (a complete command is
+        applied before the step), the step, the answers, the watchdog. Also walk.closedloop's real-time model."""
+        answers = []
+        for raw in frames:
+            cmd = self.receive(raw)
+            if cmd is not None:
+                answers.append((cmd.seq, self.apply(cmd)))
+        self.state = self.plant.advance(self.physics_dt_s)
+        self.counters.steps += 1
+        for seq, applied_s in answers:
+            self.answer(seq, applied_s)
+        if self.watchdog.check(self.state.time_s):
+            self.plant.force_safe()
+            self._forget_sender()
+            self.publish_status()
 
     def run_lockstep(self, stop: threading.Event, seconds: float | None = None) -> None:
         """One command period of physics per complete command; until stop or `seconds` of plant time."""

@@ -1,11 +1,13 @@
-"""The plant's command watchdog: no valid command for timeout_s of plant time -> TRIPPED (safe state).
+"""The plant's command watchdog: no valid command frame for timeout_s of plant time -> TRIPPED (safe state).
 
 Pure state machine on plant time, so it behaves the same at any wall-clock speed:
 
     IDLE     no command yet (the servos are in their power-on safe state)
-    OK       the last valid command arrived less than timeout_s ago
+    OK       the last valid command frame arrived less than timeout_s ago: a complete command, or one group
+             frame of a command whose other frames were lost (the sender is alive; a lossy bus must not trip
+             the watchdog each time both frames of a few commands in a row are not all there)
     TRIPPED  timeout_s passed without one (checked every physics step, so it trips at last + timeout_s);
-             counted in `events`; the next valid command re-arms it (OK)
+             counted in `events`; the next valid complete command re-arms it (OK), a lone frame does not
 
 The caller applies the safe state when `check` reports a trip (Plant.force_safe), and reports `state` and
 `events` in STATUS_PLANT. Trip and resume times are kept for the trajectory dump.
@@ -40,6 +42,11 @@ class CommandWatchdog:
         self.state = WatchdogState.OK
         self.last_command_s = t_s
         return resumed
+
+    def feed(self, t_s: float) -> None:
+        """A valid frame of a command at plant time t_s: keeps an OK watchdog OK; never re-arms a trip."""
+        if self.state == WatchdogState.OK and t_s > self.last_command_s:
+            self.last_command_s = t_s
 
     def check(self, t_s: float) -> bool:
         """Plant time is now t_s. Returns True exactly when the watchdog trips now."""

@@ -313,3 +313,43 @@ def test_watchdog_state_machine_on_plant_time() -> None:
     assert wd.events == 2 and wd.trips_s == pytest.approx([1.06, 1.27]) and wd.resumes_s == [1.2]
     with pytest.raises(ValueError, match="timeout_s"):
         CommandWatchdog(0.0)
+
+
+def test_watchdog_is_kept_by_a_lone_frame_but_only_a_command_resumes_it() -> None:
+    from plant.watchdog import CommandWatchdog
+
+    wd = CommandWatchdog(0.06)
+    wd.feed(1.0)                                  # IDLE: a lone frame does not arm it
+    assert wd.state == WatchdogState.IDLE
+    wd.command(1.0)
+    wd.feed(1.05)                                 # one group of a command whose other frame was lost
+    assert not wd.check(1.1) and wd.check(1.11)   # timed from the frame, not from the last complete command
+    wd.feed(1.2)
+    assert wd.state == WatchdogState.TRIPPED      # the servos are safe until a whole command drives them
+    assert wd.command(1.2) and wd.state == WatchdogState.OK
+
+
+def test_a_lossy_bus_does_not_trip_the_watchdog_while_frames_come(tmp_path: Path) -> None:
+    """Three commands in a row each missing one of its two frames: no complete command for 60 ms, but the
+    controller is alive, so the plant holds its servos' last targets instead of going limp."""
+    from plant.process import PlantRole, make_plant
+
+    class Sink:
+        def send(self, raw) -> None:
+            pass
+
+    cfg = load_config(None, {"mode": "realtime"})
+    role = PlantRole(cfg, make_plant(cfg))
+    role.transport = Sink()
+    full = encode_command(cfg.robot_id, [1500.0] * 4, True, 0)
+    role.step_realtime(full)
+    steps = role.steps_per_command
+    for seq in range(1, 6):                      # five commands, each losing a different frame
+        half = encode_command(cfg.robot_id, [1500.0] * 4, True, seq)[seq % 2]
+        role.step_realtime([half])
+        for _ in range(steps - 1):
+            role.step_realtime([])
+    assert role.watchdog.events == 0 and role.counters.applied == 1
+    for _ in range(3 * steps):                   # then nothing at all: it trips after 3 command periods
+        role.step_realtime([])
+    assert role.watchdog.events == 1
