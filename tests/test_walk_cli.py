@@ -57,6 +57,9 @@ def test_confirm_runs_the_best_through_the_hil_run(tmp_path):
     (["--population", "1"], ["--population", "2.."]),
     (["--generations", "0"], ["--generations"]),
     (["--ray-address", "nohost"], ["--ray-address", "HOST:PORT"]),
+    (["--trials", "2"], ["--trials", "--fault"]),
+    (["--fault", "loss=2"], ["--fault", "loss"]),
+    (["--fault", "cmd:loss=0.1", "--trials", "0"], ["--trials"]),
 ])
 def test_bad_input_is_one_line_exit_2(tmp_path, args, needles):
     p = subprocess.run([*EVOLVE, *args, "--out", "x.json"], capture_output=True, text=True, cwd=tmp_path, timeout=120)

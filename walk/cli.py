@@ -53,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
 
 def add_walk_args(p: argparse.ArgumentParser) -> None:
     """The options only the walk stage reads (evolve's --freq, --phase, --seed, --out, --json and --plot are shared)."""
+    from bus.faults import parse_fault
     from common.roleargs import InputFile, Number, OutputFile, Spec
     from controller.cli import ParamsFile
     from walk.optimizers import OPTIMIZERS
@@ -84,6 +85,12 @@ def add_walk_args(p: argparse.ArgumentParser) -> None:
                    help="written after every generation (default OUT.ckpt)")
     g.add_argument("--resume", metavar="CHECKPOINT", type=InputFile(),
                    help="continue this run (the same target: bit-identical to an uninterrupted one)")
+    g.add_argument("--fault", dest="faults", action="append", default=[], metavar="[cmd:|fb:]KIND=VALUE",
+                   type=Spec(parse_fault, ("loss", "loss=2", "delay_ms=x", "up:loss=0.1")),
+                   help="walk every candidate on a faulty bus, as `run --fault` (real time, simulated: lost and "
+                        "late frames, the watchdog); repeatable")
+    g.add_argument("--trials", type=Number(1, 100, integer=True), default=None, metavar="N",
+                   help="with --fault: walks per candidate, successive fault seeds; score the mean (default 3)")
     g.add_argument("--confirm", action="store_true",
                    help="run the best candidate through `redbot-hil run` (real time over Zenoh) and report the "
                         "supervisor's figures")
@@ -148,7 +155,7 @@ def confirm(params_file: Path, args: argparse.Namespace, in_process: dict) -> di
     """The best candidate through `redbot-hil run` (controller, plant and supervisor as processes over Zenoh,
     in real time): the supervisor's distance, fall and timing, beside the in-process walk."""
     cmd = [sys.executable, "-m", "redbot_hil", "run", "--params", str(params_file), "--root", args.root,
-           "--seconds", f"{args.seconds:g}", "--json"]
+           "--seconds", f"{args.seconds:g}", "--json"] + [f"--fault={f}" for f in args.faults]
     try:
         p = subprocess.run(cmd, capture_output=True, text=True, timeout=args.seconds + CONFIRM_MARGIN_S)
     except subprocess.TimeoutExpired:
@@ -175,13 +182,17 @@ def _finite(v: float) -> float | None:
 
 
 def run_walk_stage(args: argparse.Namespace) -> int:
+    from bus.faults import merge_faults
     from common.config import load_config
     from controller.spiking.params import save_params
     from walk.engine import RayEngine
     from walk.evolve import WalkTarget, base_hash, run_walk
     from walk.genome import WalkGenome
 
-    config = load_config(getattr(args, "config", None))
+    if args.trials is not None and not args.faults:
+        raise UsageError("--trials: only with --fault (a walk without faults is the same every time)")
+    trials = (args.trials or 3) if args.faults else 1
+    config = load_config(getattr(args, "config", None), merge_faults(args.faults))
     base = base_network(args, config)
     out = Path(args.out)
     checkpoint = Path(args.checkpoint) if args.checkpoint else Path(str(out) + ".ckpt")
@@ -194,7 +205,8 @@ def run_walk_stage(args: argparse.Namespace) -> int:
     target = WalkTarget(args.seconds, args.root, args.optimizer, args.population, args.seed, base_hash(base),
                         frequency_hz=args.freq, assist_nm_per_rad=args.assist,
                         assist_until=args.assist_until if args.assist else 0.0,
-                        assist_generations=args.generations if args.assist else 0)
+                        assist_generations=args.generations if args.assist else 0,
+                        faults=tuple(args.faults), trials=trials)
     engine = RayEngine(workers=args.workers, address=args.ray_address)
     try:
         with _Progress(sys.stderr.isatty() and not args.json, args.generations) as progress:
@@ -209,7 +221,7 @@ def run_walk_stage(args: argparse.Namespace) -> int:
         "name": "walk", "generations": len(result.generations), "fitness": _finite(result.best_score),
         "wall_s": None, "converged": False,   # no wall time: a resumed run writes the same file
         "seed": args.seed, "optimizer": args.optimizer, "population": args.population, "seconds": args.seconds,
-        "root": args.root, "base_sha256": target.base_sha256,
+        "root": args.root, "base_sha256": target.base_sha256, "faults": list(args.faults), "trials": trials,
         "distance_m": walked.get("distance_m"), "fell": walked.get("fell")}]
     try:
         save_params(best, out)
@@ -225,7 +237,7 @@ def run_walk_stage(args: argparse.Namespace) -> int:
         "best": {"distance_m": walk.get("distance_m"), "fell": walk.get("fell"), "fell_at_s": walk.get("fell_at_s"),
                  "fitness": None if not math.isfinite(result.best_score) else round(result.best_score, 4)},
         "generations": result.generations, "confirmed": None, "checkpoint": str(checkpoint),
-        "params_file": str(out), "seed": args.seed,
+        "params_file": str(out), "seed": args.seed, "faults": list(args.faults), "trials": trials,
     }
     if args.confirm:
         report["confirmed"] = confirm(out, args, walk)

@@ -1,22 +1,32 @@
-"""The controller and the plant in one process, in lock step, without a bus: the same code on both sides as
-a `redbot-hil run --mode lockstep` (controller.runtime.core.ControllerCore, plant.process.PlantRole), with
-every frame through the codec as on the wire, so a run here gives the same trajectory as that HIL run.
+"""The controller and the plant in one process without a bus: the same code on both sides as a
+`redbot-hil run` (controller.runtime.core.ControllerCore, plant.process.PlantRole), with every frame through
+the codec as on the wire, so a run here gives the same trajectory as that HIL run.
 
-    ClosedLoop(config, cpg=None, plant=None)     config.mode is taken as lock step
+    ClosedLoop(config, cpg=None, plant=None, timing=None)
         .run(seconds, until_fall=False) -> Walk  distance, fall, pitch and height over time, energy
     Walk                                         what one walk did (figures in SI units)
 
-Per command: the core ticks ticks_per_command times (the source gets the sensors of the last feedback) and
-sends the command's frames; the plant applies the complete command at its current time, advances one
-command period and answers with feedback and body state, which the core takes before the next tick.
+timing "lockstep" (the default without faults) is `run --mode lockstep`: per command the core ticks
+ticks_per_command times (the source gets the sensors of the last feedback) and sends the command's frames;
+the plant applies the complete command, advances one command period and answers, and the core takes the
+answer before its next tick.
+
+timing "realtime" (the default when config.faults injects any) is `run` in real time on a simulated clock:
+the plant steps every physics step whether a command came or not (PlantRole.step_realtime: a command is
+applied in the step it arrives in, answered after it, and the watchdog runs), the core ticks on its own
+period, and every frame goes through the faults of its path (bus.faults.FaultInjector, seeded), lost or
+arriving later in simulated time. So a gait can be scored against what the bus does to it, deterministically.
 """
 from __future__ import annotations
 
+import heapq
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from bus.faults import FaultInjector
+from bus.raw import RawFrame
 from common.config import Config, fallen
 from controller.cpgs import Cpg
 from controller.runtime.core import ControllerCore
@@ -60,31 +70,42 @@ class Walk:
 
 
 class ClosedLoop:
-    def __init__(self, config: Config, cpg: Cpg | None = None, plant=None):
+    def __init__(self, config: Config, cpg: Cpg | None = None, plant=None, timing: str | None = None):
         from controller.runtime.role import assemble_source, build_cpg
 
-        config = config.model_copy(update={"mode": "lockstep"})
+        faulty = config.faults.cmd.active or config.faults.fb.active
+        self.timing = timing or ("realtime" if faulty else "lockstep")
+        if self.timing not in ("lockstep", "realtime"):
+            raise ValueError(f"timing {self.timing!r}: lockstep or realtime")
+        if self.timing == "lockstep" and faulty:
+            raise ValueError("faults need timing realtime (in lock step a lost frame is resent, not modelled here)")
+        config = config.model_copy(update={"mode": self.timing})
         self.config = config
         self.cpg = cpg or build_cpg(config)
         self.plant = plant or make_plant(config)
         c = config.controller
         self._to_plant, self._to_ctrl = _Wire(), _Wire()
         source, _ = assemble_source(self.cpg, c.tick_period_s)
+        self._now_ns = 0
         self.core = ControllerCore(source, self.cpg.servo_map, self.cpg.servos, config.robot_id,
                                    c.ticks_per_command, self._to_plant.send, c.tick_period_ns,
-                                   clock_ns=lambda: 0, feedback_timeout_s=c.feedback_timeout_s)
+                                   clock_ns=lambda: self._now_ns, feedback_timeout_s=c.feedback_timeout_s)
         self.plant_side = PlantRole(config, self.plant)
         self.plant_side.transport = self._to_ctrl
         self.period_s = c.command_period_s
         self.fall = config.supervisor
+        f = config.faults
+        self.injectors = {p: FaultInjector(p, getattr(f, p), f.seed, self.period_s) for p in ("cmd", "fb")}
 
     def run(self, seconds: float, until_fall: bool = False) -> Walk:
-        core, ps, plant = self.core, self.plant_side, self.plant
         n = int(round(seconds / self.period_s))
-        xs, hs, ps_, cs = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros((n, 2), bool)
-        fell_at, energy, diverged, k = None, 0.0, False, 0
-        qvel_of = getattr(plant, "_dadr", None)
-        for k in range(n):
+        trace = _Trace(n, self.fall, getattr(self.plant, "_dadr", None), self.plant, self.period_s)
+        (self._run_realtime if self.timing == "realtime" else self._run_lockstep)(trace, n, until_fall)
+        return trace.walk(self.plant_side.state.time_s)
+
+    def _run_lockstep(self, trace: "_Trace", n: int, until_fall: bool) -> None:
+        core, ps, plant = self.core, self.plant_side, self.plant
+        for _ in range(n):
             seq = None
             while seq is None:
                 seq = core.tick()
@@ -93,27 +114,88 @@ class ClosedLoop:
                 if cmd is None:
                     continue
                 applied = ps.apply(cmd)
-                st = plant.advance(self.period_s)
-                ps.state = st
+                ps.state = plant.advance(self.period_s)
                 ps.answer(cmd.seq, applied)
-                if qvel_of is not None:
-                    d = plant.data
-                    energy += float(np.abs(d.actuator_force * d.qvel[qvel_of]).sum()) * self.period_s
+                trace.energy()
             for raw in self._to_ctrl.take():
                 core.on_raw(raw)
-            st = ps.state
-            xs[k], hs[k], ps_[k], cs[k] = st.x_m, st.torso_height_m, st.torso_pitch_rad, st.foot_contacts
-            if not (math.isfinite(st.x_m) and math.isfinite(st.torso_height_m) and math.isfinite(st.torso_pitch_rad)):
-                diverged = True
-            if fell_at is None and (diverged or fallen(st.torso_height_m, st.torso_pitch_rad, self.fall)):
-                fell_at = round(st.time_s, 6)
-                if until_fall:
-                    break
-        m = k + 1
-        xs, hs, ps_, cs = xs[:m], hs[:m], ps_[:m], cs[:m]
+            if trace.sample(ps.state) and until_fall:
+                return
+
+    def _run_realtime(self, trace: "_Trace", n: int, until_fall: bool) -> None:
+        """Physics step by physics step on simulated time (ns): ticks due by a step's start run first (taking
+        the feedback that has arrived by then), then the plant's step with the frames that arrived in its slot."""
+        core, ps = self.core, self.plant_side
+        cmd_f, fb_f = self.injectors["cmd"], self.injectors["fb"]
+        pdt_ns = int(round(ps.physics_dt_s * 1e9))
+        tick_ns = self.config.controller.tick_period_ns
+        spc = ps.steps_per_command
+        to_plant: list = []     # heaps of (arrival ns, order, frame)
+        to_ctrl: list = []
+        order = 0
+        next_tick_ns = -(core.ticks_per_command - 1) * tick_ns   # the first command goes out at time 0
+
+        def carry(heap, injector, frames, t_ns):
+            nonlocal order
+            for raw in frames:
+                d = injector.decide(raw) if injector.applies(raw) else 0
+                if d is not None:       # stamped on arrival, as a receiving transport does
+                    order += 1
+                    heapq.heappush(heap, (t_ns + d, order, RawFrame(raw.can_id, raw.data, t_ns + d)))
+
+        for step in range(n * spc):
+            t_ns = step * pdt_ns
+            while next_tick_ns <= t_ns:
+                while to_ctrl and to_ctrl[0][0] <= next_tick_ns:
+                    core.on_raw(heapq.heappop(to_ctrl)[2])
+                self._now_ns = next_tick_ns
+                core.tick()
+                carry(to_plant, cmd_f, self._to_plant.take(), next_tick_ns)
+                next_tick_ns += tick_ns
+            due = []
+            while to_plant and to_plant[0][0] < t_ns + pdt_ns:
+                due.append(heapq.heappop(to_plant)[2])
+            ps.step_realtime(due)
+            carry(to_ctrl, fb_f, self._to_ctrl.take(), t_ns + pdt_ns)
+            if (step + 1) % spc == 0:
+                trace.energy()
+                if trace.sample(ps.state) and until_fall:
+                    return
+
+
+class _Trace:
+    """The walk's state once per command period, the fall rule (common.config.fallen) and the energy."""
+
+    def __init__(self, n: int, fall, qvel_of, plant, period_s: float):
+        self.xs, self.hs, self.ps, self.cs = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros((n, 2), bool)
+        self.k, self.fall, self.qvel_of, self.plant, self.period_s = 0, fall, qvel_of, plant, period_s
+        self.fell_at: float | None = None
+        self.diverged = False
+        self.energy_j = 0.0
+
+    def energy(self) -> None:
+        if self.qvel_of is not None:
+            d = self.plant.data
+            self.energy_j += float(np.abs(d.actuator_force * d.qvel[self.qvel_of]).sum()) * self.period_s
+
+    def sample(self, st) -> bool:
+        """Record one period's end; True when the robot fell (or the physics diverged) now."""
+        k = self.k
+        self.xs[k], self.hs[k], self.ps[k], self.cs[k] = st.x_m, st.torso_height_m, st.torso_pitch_rad, st.foot_contacts
+        self.k += 1
+        if not (math.isfinite(st.x_m) and math.isfinite(st.torso_height_m) and math.isfinite(st.torso_pitch_rad)):
+            self.diverged = True
+        if self.fell_at is None and (self.diverged or fallen(st.torso_height_m, st.torso_pitch_rad, self.fall)):
+            self.fell_at = round(st.time_s, 6)
+            return True
+        return False
+
+    def walk(self, seconds: float) -> Walk:
+        m = max(self.k, 1)
+        xs, hs, ps_, cs = self.xs[:m], self.hs[:m], self.ps[:m], self.cs[:m]
         finite = np.isfinite(hs)
-        return Walk(seconds=float(ps.state.time_s), distance_m=float(xs[-1]) if math.isfinite(xs[-1]) else 0.0,
-                    fell=fell_at is not None, fell_at_s=fell_at,
+        return Walk(seconds=float(seconds), distance_m=float(xs[-1]) if math.isfinite(xs[-1]) else 0.0,
+                    fell=self.fell_at is not None, fell_at_s=self.fell_at,
                     min_height_m=float(hs[finite].min()) if finite.any() else 0.0,
                     max_abs_pitch_rad=float(np.nanmax(np.abs(ps_))) if finite.any() else math.pi,
-                    energy_j=energy, diverged=diverged, x_m=xs, height_m=hs, pitch_rad=ps_, contacts=cs)
+                    energy_j=self.energy_j, diverged=self.diverged, x_m=xs, height_m=hs, pitch_rad=ps_, contacts=cs)

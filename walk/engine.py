@@ -1,7 +1,7 @@
 """Ray as the walk stage's engine: candidates walked in batches on local worker processes or on a cluster.
 
     RayEngine(workers=2, address=None)   ray.init locally with `workers` CPUs, or join the cluster at address
-        .evaluate(genome, xs, config, seconds) -> list[dict]   one walk.fitness.evaluate result per candidate
+        .evaluate(genome, xs, config, seconds, trials=1) -> list[dict]   one walk.fitness.evaluate per candidate
         .retries, .worker_crashes         candidates re-run because their worker died, and how many died
         .close()
 
@@ -19,7 +19,7 @@ MAX_RETRIES = 3
 CRASH_HOOK_ENV = "REDBOT_WALK_CRASH_ONCE"   # tests: a worker that finds this file deletes it and dies
 
 
-def _walk_one(genome, config, x, seconds):  # runs in a Ray worker
+def _walk_one(genome, config, x, seconds, trials=1):  # runs in a Ray worker
     hook = os.environ.get(CRASH_HOOK_ENV)
     if hook:
         try:
@@ -30,7 +30,7 @@ def _walk_one(genome, config, x, seconds):  # runs in a Ray worker
             os._exit(17)                                # a worker that dies mid-task
     from walk.fitness import evaluate
 
-    return evaluate(genome, x, config, seconds)
+    return evaluate(genome, x, config, seconds, trials)
 
 
 PROBE_S = 5.0
@@ -75,10 +75,10 @@ class RayEngine:
         self.retries = 0
         self.worker_crashes = 0
 
-    def evaluate(self, genome, xs, config, seconds: float) -> list[dict]:
+    def evaluate(self, genome, xs, config, seconds: float, trials: int = 1) -> list[dict]:
         ray = self._ray
         g, c = ray.put(genome), ray.put(config)
-        pending = {i: self._task.remote(g, c, x, seconds) for i, x in enumerate(xs)}
+        pending = {i: self._task.remote(g, c, x, seconds, trials) for i, x in enumerate(xs)}
         tries = dict.fromkeys(pending, 0)
         out: list[dict | None] = [None] * len(xs)
         while pending:
@@ -96,7 +96,7 @@ class RayEngine:
                     del pending[i]
                 else:
                     self.retries += 1
-                    pending[i] = self._task.remote(g, c, xs[i], seconds)
+                    pending[i] = self._task.remote(g, c, xs[i], seconds, trials)
         return out
 
     def close(self) -> None:

@@ -42,6 +42,8 @@ class WalkTarget:
     assist_until: float = 0.0        # ... over this fraction of the generations (0: no assist)
     assist_generations: int = 0      # the run's generations the fade is planned over (part of the target, so a
                                      # run resumed with another --generations is refused instead of re-planned)
+    faults: tuple[str, ...] = ()     # --fault specs the candidates walk under (the real-time model) ...
+    trials: int = 1                  # ... this many times each, with successive fault seeds
 
     def assist_at(self, generation: int, generations: int) -> float:
         """The soft boom's stiffness in this generation (linear fade; 0 from assist_until on)."""
@@ -116,9 +118,9 @@ def run_walk(base, config, target: WalkTarget, generations: int, engine, checkpo
         gen = opt.generation
         cfg, assist = config_at(gen), target.assist_at(gen, generations)
         if gen and assist != target.assist_at(gen - 1, generations) and hasattr(opt, "rescore"):
-            opt.rescore(lambda xs_, c=cfg: [w["score"] for w in engine.evaluate(genome, xs_, c, target.seconds)])
+            opt.rescore(lambda xs_, c=cfg: [w["score"] for w in engine.evaluate(genome, xs_, c, target.seconds, target.trials)])
         xs = opt.ask()
-        walks = engine.evaluate(genome, xs, cfg, target.seconds)
+        walks = engine.evaluate(genome, xs, cfg, target.seconds, target.trials)
         scores = np.array([w["score"] for w in walks], dtype=float)
         opt.tell(scores)
         wall = time.perf_counter() - t0

@@ -1,13 +1,15 @@
 """The walk stage's score: how far the robot walked without falling, upright and without wasting energy.
 
     score(walk, seconds) -> float      minimised by the optimisers (lower is better)
-    evaluate(genome, x, config, seconds) -> dict      one candidate walked in the closed loop, its score
+    evaluate(genome, x, config, seconds, trials=1) -> dict   one candidate walked in the closed loop, its score
 
 The score rewards forward distance (m), then every second the robot stayed up (UP_W per s) and not falling
 at all (STANDING_BONUS), and penalises torso pitch wobble (RMS about the reflexes' reference) and energy
 (cost of transport). So walking forward beats standing still, standing beats falling early, and a
 candidate that walks a few metres before it falls still shows the way (the shaping a walk search needs).
 A simulation that diverges (non-finite state, a MuJoCo error) scores as a fall at its start.
+With faults in the config (a lossy or late bus) the candidate walks `trials` times in the real-time model
+(walk.closedloop), fault seeds config.faults.seed + 0..trials-1; its score is the mean, its walk the worst.
 """
 from __future__ import annotations
 
@@ -34,17 +36,32 @@ def score(walk, seconds: float, pitch_ref_rad: float = 0.0) -> float:
     return -dist - UP_W * up_s - (0.0 if walk.fell else STANDING_BONUS) + PITCH_W * rms + COT_W * min(cot, 100.0)
 
 
-def evaluate(genome, x, config, seconds: float) -> dict:
+def evaluate(genome, x, config, seconds: float, trials: int = 1) -> dict:
     """Walk candidate x of genome (walk.genome.WalkGenome) for `seconds` in the closed loop; never raises for
     what the candidate does (a failing simulation is a fall, counted as diverged)."""
     from controller.spiking.source import from_params
-    from walk.closedloop import ClosedLoop
 
     params = genome.params(x)
+    ref = math.radians(params.feedback["reflexes"]["pitch_ref_deg"])
+    faulty = config.faults.cmd.active or config.faults.fb.active
+    runs = []
+    for j in range(trials if faulty else 1):
+        cfg = config if not j else config.model_copy(update={"faults": config.faults.model_copy(
+            update={"seed": config.faults.seed + j})})
+        runs.append(_walk(params, cfg, seconds, ref, from_params))
+    if len(runs) == 1:
+        return runs[0]
+    worst = min(runs, key=lambda r: (not r["fell"], r["distance_m"]))
+    return {**worst, "score": float(np.mean([r["score"] for r in runs])), "trials": len(runs),
+            "trial_distances_m": [r["distance_m"] for r in runs], "trials_fell": sum(r["fell"] for r in runs)}
+
+
+def _walk(params, config, seconds: float, ref: float, from_params) -> dict:
+    from walk.closedloop import ClosedLoop
+
     try:
         w = ClosedLoop(config, cpg=from_params(params, config)).run(seconds, until_fall=True)
     except (ValueError, FloatingPointError, RuntimeError) as e:
         return {"score": FALL_S * seconds, "distance_m": 0.0, "fell": True, "fell_at_s": 0.0, "diverged": True,
                 "error": f"{type(e).__name__}: {e}"[:200]}
-    ref = math.radians(params.feedback["reflexes"]["pitch_ref_deg"])
     return {"score": score(w, seconds, ref), **w.as_dict()}
