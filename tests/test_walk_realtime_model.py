@@ -3,6 +3,7 @@ go through the bus faults on simulated time. Without faults it is the lock-step 
 the lone frames of a lossy bus keep the watchdog fed, and a late frame takes effect at the servo's next PWM frame."""
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +17,8 @@ from walk.closedloop import ClosedLoop
 from walk.fitness import evaluate
 from walk.genome import WalkGenome
 
-FREE = load_params(Path(__file__).resolve().parents[1] / "controller" / "data" / "gait_2hz_free.json")
+GAIT = Path(__file__).resolve().parents[1] / "controller" / "data" / "gait_2hz_free.json"
+FREE = load_params(GAIT)
 
 
 def loop(faults=(), timing=None, seed=0) -> ClosedLoop:
@@ -75,3 +77,33 @@ def test_a_candidate_under_faults_is_scored_on_the_mean_of_its_trials():
     assert r["distance_m"] == min(s["distance_m"] for s in singles if s["fell"] == r["fell"])
     clean = evaluate(g, g.start, load_config(None, {"plant.root": "planar"}), 2.0, trials=3)
     assert "trials" not in clean                     # without faults every walk is the same: walked once
+
+
+def test_walk_trials_judges_a_gait_on_fault_seeds_the_same_as_the_search_does(capsys):
+    from walk.trials import main
+
+    args = [str(GAIT), "--seconds", "3", "--fault", "loss=0.1", "--seeds", "0", "3", "--json"]
+    assert main(args) == 0
+    first = json.loads(capsys.readouterr().out)
+    assert main(args) == 0
+    assert json.loads(capsys.readouterr().out) == first                    # seeded: the same every time
+    assert [r["seed"] for r in first["runs"]] == [0, 1, 2]
+    g = WalkGenome(FREE)
+    cfg = load_config(None, {**merge_faults(["loss=0.1"]), "plant.root": "planar"})
+    searched = evaluate(g, g.start, cfg, 3.0, trials=3)                     # the search's trials 0..2
+    assert [r["distance_m"] for r in first["runs"]] == searched["trial_distances_m"]
+    assert first["walked"] + first["fell"] == 3 and first["fell"] == searched["trials_fell"]
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--seeds", "0", "2"], "--fault"),
+    (["--fault", "loss=0.1", "--seeds", "4", "2"], "--seeds"),
+    (["--fault", "loss=1.5"], "loss"),
+    (["--fault", "loss=0.1", "--seconds", "0"], "--seconds"),
+])
+def test_walk_trials_bad_input_is_one_line_exit_2(capsys, args, needle):
+    from walk.trials import main
+
+    assert main([str(GAIT), *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0], err
