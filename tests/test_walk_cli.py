@@ -76,3 +76,25 @@ def test_a_checkpoint_of_another_target_or_no_checkpoint_at_all_is_refused(tmp_p
         p = subprocess.run([*EVOLVE, *SMALL, "--generations", "1", "--out", "b.json", *args], capture_output=True,
                            text=True, cwd=tmp_path, timeout=120)
         assert p.returncode == 2 and needle in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr
+
+
+def test_a_search_under_faults_records_them_and_its_best_walks_so_again(tmp_path):
+    from common.config import load_config
+    from controller.spiking.params import load_params
+    from walk.trials import walk_seeds
+
+    rep = evolve(tmp_path, "--generations", "1", "--seconds", "3", "--fault", "loss=0.1", "--trials", "2",
+                 "--out", "f.json")
+    assert rep["faults"] == ["loss=0.1"] and rep["trials"] == 2
+    made = json.loads((tmp_path / "f.json").read_text())["stages"][-1]
+    assert made["faults"] == ["loss=0.1"] and made["trials"] == 2
+    # the written file, walked on the search's fault seeds (0, 1): its worst walk is the reported one
+    cfg = load_config(None, {"faults.cmd.loss": 0.1, "faults.fb.loss": 0.1, "plant.root": "planar"})
+    walks = walk_seeds(load_params(tmp_path / "f.json"), cfg, 3.0, range(2))
+    worst = min(walks, key=lambda w: (not w["fell"], w["distance_m"]))
+    assert rep["best"]["distance_m"] == pytest.approx(worst["distance_m"], abs=1e-4)
+    assert rep["best"]["fell"] == worst["fell"]
+    # the same checkpoint without the faults is another target
+    p = subprocess.run([*EVOLVE, *SMALL, "--generations", "1", "--seconds", "3", "--out", "g.json",
+                        "--resume", "f.json.ckpt"], capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert p.returncode == 2 and "faults" in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr
