@@ -1,6 +1,7 @@
 """The controller and the plant in one process without a bus: the same code on both sides as a
 `redbot-hil run` (controller.runtime.core.ControllerCore, plant.process.PlantRole), with every frame through
-the codec as on the wire, so a run here gives the same trajectory as that HIL run.
+the codec as on the wire, so a lock-step run here gives the same trajectory as that HIL run (a real-time one
+is a model of what the real-time HIL run does: real processes add their own scheduling).
 
     ClosedLoop(config, cpg=None, plant=None, timing=None)
         .run(seconds, until_fall=False) -> Walk  distance, fall, pitch and height over time, energy
