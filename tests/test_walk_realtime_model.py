@@ -107,3 +107,16 @@ def test_walk_trials_bad_input_is_one_line_exit_2(capsys, args, needle):
     assert main([str(GAIT), *args]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0], err
+
+
+def test_the_gait_evolved_under_loss_walks_60_s_on_each_fault_seed_its_search_scored():
+    """controller/data/gait_2hz_lossy.json (docs/walk.md): its last search walked every candidate on fault seeds
+    0-4 for 60 s at 10 % loss; the file stays up on each and walks at least 10 m, where the lock-step gait falls."""
+    from walk.trials import summary, walk_seeds
+
+    cfg = load_config(None, {**merge_faults(["loss=0.1"]), "plant.root": "planar"})
+    lossy = load_params(GAIT.with_name("gait_2hz_lossy.json"))
+    assert lossy.stages[-1]["faults"] == ["loss=0.1"] and lossy.stages[-1]["seconds"] == 60.0
+    walks = walk_seeds(lossy, cfg, 60.0, range(5))
+    assert all(not w["fell"] and w["distance_m"] >= 10.0 for w in walks), walks
+    assert summary(walk_seeds(FREE, cfg, 60.0, range(5)))["walked"] == 0
