@@ -232,6 +232,11 @@ class FaultsConfig(_Model):
     fb: PathFaults = PathFaults()      # feedback and body state: the plant's sends
     seed: int = Field(0, ge=0)
 
+    @property
+    def active(self) -> bool:
+        """Some path injects a fault."""
+        return self.cmd.active or self.fb.active
+
 
 class Config(_Model):
     """Everything a process needs to know about the robot and the bus."""

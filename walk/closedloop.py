@@ -74,7 +74,7 @@ class ClosedLoop:
     def __init__(self, config: Config, cpg: Cpg | None = None, plant=None, timing: str | None = None):
         from controller.runtime.role import assemble_source, build_cpg
 
-        faulty = config.faults.cmd.active or config.faults.fb.active
+        faulty = config.faults.active
         self.timing = timing or ("realtime" if faulty else "lockstep")
         if self.timing not in ("lockstep", "realtime"):
             raise ValueError(f"timing {self.timing!r}: lockstep or realtime")

@@ -43,7 +43,7 @@ def evaluate(genome, x, config, seconds: float, trials: int = 1) -> dict:
 
     params = genome.params(x)
     ref = math.radians(params.feedback["reflexes"]["pitch_ref_deg"])
-    faulty = config.faults.cmd.active or config.faults.fb.active
+    faulty = config.faults.active
     runs = []
     for j in range(trials if faulty else 1):
         cfg = config if not j else config.model_copy(update={"faults": config.faults.model_copy(
