@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 pytestmark = pytest.mark.integration
@@ -80,7 +81,7 @@ def test_a_checkpoint_of_another_target_or_no_checkpoint_at_all_is_refused(tmp_p
 
 def test_a_search_under_faults_records_them_and_its_best_walks_so_again(tmp_path):
     from common.config import load_config
-    from controller.spiking.params import load_params
+    from controller.spiking.params import bundled_params_path, load_params
     from walk.trials import walk_seeds
 
     rep = evolve(tmp_path, "--generations", "1", "--seconds", "3", "--fault", "loss=0.1", "--trials", "2",
@@ -88,6 +89,13 @@ def test_a_search_under_faults_records_them_and_its_best_walks_so_again(tmp_path
     assert rep["faults"] == ["loss=0.1"] and rep["trials"] == 2
     made = json.loads((tmp_path / "f.json").read_text())["stages"][-1]
     assert made["faults"] == ["loss=0.1"] and made["trials"] == 2
+    # its achieved block is measured on its own genes, not copied from the base network
+    from controller.spiking.stages import refigured
+    written = load_params(tmp_path / "f.json")
+    assert written.achieved == refigured(written)
+    base = load_params(bundled_params_path())
+    if not np.array_equal(written.genes, base.genes):
+        assert written.achieved["mse_hip_deg2"] != base.achieved["mse_hip_deg2"]
     # the written file, walked on the search's fault seeds (0, 1): its worst walk is the reported one
     cfg = load_config(None, {"faults.cmd.loss": 0.1, "faults.fb.loss": 0.1, "plant.root": "planar"})
     walks = walk_seeds(load_params(tmp_path / "f.json"), cfg, 3.0, range(2))

@@ -185,6 +185,7 @@ def run_walk_stage(args: argparse.Namespace) -> int:
     from bus.faults import merge_faults
     from common.config import load_config
     from controller.spiking.params import save_params
+    from controller.spiking.stages import refigured
     from walk.engine import RayEngine
     from walk.evolve import WalkTarget, base_hash, run_walk
     from walk.genome import WalkGenome
@@ -216,6 +217,7 @@ def run_walk_stage(args: argparse.Namespace) -> int:
         engine.close()
     genome = WalkGenome(base)
     best = genome.params(result.best_x)
+    best.achieved = refigured(best)     # the profile genes moved: the base network's figures no longer hold
     walked = result.best_walk or {}
     best.stages = [*best.stages, {   # how this file was made, so it can be made again
         "name": "walk", "generations": len(result.generations), "fitness": _finite(result.best_score),

@@ -678,6 +678,27 @@ def achieved_figures(ev: StagedEvolution, genes: np.ndarray, hip_ref=None, knee_
     return {k: clean(v) for k, v in out.items()}
 
 
+def refigured(params) -> dict:
+    """The `achieved` block of a parameter file measured again for its own genes, the way evolve measures it.
+
+    A stage outside the staged GA (the walk stage) changes profile genes, so the figures the file was made
+    with no longer describe it; frequency and phase are re-measured too. `accepted` keeps its meaning: the
+    seed's targets hold at both steps and every staged-GA stage converged."""
+    target = params.target or {}
+    if not target.get("frequency_hz") or target.get("phase_deg") is None:
+        raise ValueError("params: no target frequency and phase to measure against")
+    ev = StagedEvolution(params.network, target["frequency_hz"], target["phase_deg"], dt_s=params.dt_s,
+                         period_term=bool(target.get("period_term")), t_ref_s=params.t_ref_s)
+    ev.t_reset_s = params.t_reset_s
+    hip_ref = knee_ref = None
+    if target.get("profile_hip_deg") is not None and target.get("profile_knee_deg") is not None:
+        hip_ref, knee_ref = np.asarray(target["profile_hip_deg"]), np.asarray(target["profile_knee_deg"])
+    achieved = achieved_figures(ev, params.genes, hip_ref, knee_ref, int(target.get("profile_shift_samples", 0)))
+    staged = [s for s in params.stages if s.get("name") != "walk"]
+    achieved["accepted"] = accepted(achieved, target) and all(s.get("converged") for s in staged)
+    return achieved
+
+
 def evolve(freq_hz: float, phase_deg: float, profile=None, seed: int = 0, topology: str = "redbot",
            dt_s: float = ifa.DEFAULTS.dt_s, backend: str = "numba",
            on_generation: Callable[[str, GenerationReport], None] | None = None,
