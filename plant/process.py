@@ -92,14 +92,16 @@ class Trajectory:
         self.qvel.append(np.array(data.qvel) if data is not None else state.joint_velocities_rad_s.copy())
 
     def save(self, path: str | Path, watchdog: CommandWatchdog | None = None) -> None:
-        width = len(self.qpos[0]) if self.qpos else 0
+        def rows(vectors: list) -> np.ndarray:    # no command answered: an empty (0, 0) array, still saved
+            return np.array(vectors, dtype=float) if vectors else np.zeros((0, 0))
+
         np.savez(
             path,
             seq=np.array(self.seq, dtype=np.int64),
             applied_s=np.array(self.applied_s, dtype=float),
             time_s=np.array(self.time_s, dtype=float),
-            qpos=np.array(self.qpos, dtype=float).reshape(-1, width),
-            qvel=np.array(self.qvel, dtype=float).reshape(-1, width),
+            qpos=rows(self.qpos),
+            qvel=rows(self.qvel),
             watchdog_trip_s=np.array(watchdog.trips_s if watchdog else [], dtype=float),
             watchdog_resume_s=np.array(watchdog.resumes_s if watchdog else [], dtype=float),
         )
@@ -177,15 +179,17 @@ class PlantRole(BusRole):
         self.run(stop.event, self.seconds)
 
     def close(self) -> None:
+        # the trajectory first: it is complete when the loop ends, and a transport that is slow to close
+        # (the run kills a role that does not stop in time) must not cost the recorded data
+        if self.trajectory is not None and self.trajectory_path:
+            try:
+                self.trajectory.save(self.trajectory_path, self.watchdog)
+            except OSError as e:
+                log.error("--trajectory %r: %s", self.trajectory_path, e.strerror or e)
+                self.exit_code = 2
         try:
             super().close()
         finally:
-            if self.trajectory is not None and self.trajectory_path:
-                try:
-                    self.trajectory.save(self.trajectory_path, self.watchdog)
-                except OSError as e:
-                    log.error("--trajectory %r: %s", self.trajectory_path, e.strerror or e)
-                    self.exit_code = 2
             if self.plant is not None:
                 self.plant.close()
 

@@ -573,6 +573,9 @@ def run(opts: RunOptions, plan: Plan | None = None, progress=None, stop: threadi
             if progress is not None:
                 progress("stopping")
             loop.close()
+            if opts.trajectory is not None and not interrupted and not plan.trajectory_path.exists():
+                raise RoleError(f"--trajectory {opts.trajectory}: the plant wrote none (its exit codes "
+                                f"{loop.exit_codes['plant']}; its log: {plan.workdir})")
             try:
                 rep = loop.report()
             except RoleError:

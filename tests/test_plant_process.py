@@ -256,16 +256,19 @@ def test_watchdog_trips_after_its_periods_of_plant_time_and_resumes(tmp_path: Pa
     assert "plant: stopped" in err
 
 
-def test_sigterm_before_any_command_exits_0_with_a_summary() -> None:
-    p = PlantProcess()
+def test_sigterm_before_any_command_exits_0_with_a_summary(tmp_path: Path) -> None:
+    traj = tmp_path / "empty.npz"
+    p = PlantProcess("--trajectory", str(traj))
     try:
         assert p.ready_line == "READY plant"
         rc, err = p.stop()
-        assert rc == 0
+        assert rc == 0, err
         assert err.strip().splitlines()[-1].startswith("plant: stopped: ")
-        assert "Traceback" not in err
+        assert "Traceback" not in err and "internal error" not in err
     finally:
         p.kill()
+    with np.load(traj) as t:               # no command answered: an empty trajectory, still written
+        assert t["seq"].shape == (0,) and t["qpos"].shape[0] == 0
 
 
 @pytest.mark.parametrize("args,names", [
