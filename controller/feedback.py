@@ -140,6 +140,29 @@ class FeedbackSource:
             deg = np.asarray(self._stand) + r * (deg - np.asarray(self._stand))
         return np.radians(deg)
 
+    def step_many(self, n: int, sensors=None):
+        """n ticks with the same sensors: the angles of the last, as n step(sensors) calls give them (in one
+        call of the inner source when it has step_many)."""
+        import numpy as np
+
+        inner_many = getattr(self.inner, "step_many", None)
+        if inner_many is None or n == 1:
+            for _ in range(n):
+                out = self.step(sensors)
+            return out
+        deg = np.degrees(inner_many(n, sensors))
+        if sensors is not None and self.reflexes.active:
+            if sensors is not self._sensors:
+                zero = np.zeros(len(self.joint_names))
+                self._delta, self._sensors = self.reflexes.apply(zero, self.joint_names, sensors), sensors
+            deg += self._delta
+        self.ticks += n
+        ramp = self.startup.ramp_s
+        if ramp > 0 and self.ticks * self.tick_s < ramp:
+            r = self.ticks * self.tick_s / ramp
+            deg = np.asarray(self._stand) + r * (deg - np.asarray(self._stand))
+        return np.radians(deg)
+
     def __getattr__(self, name):      # the inner source's own API (report, current, offer, swaps, ...)
         return getattr(self.inner, name)
 

@@ -107,9 +107,7 @@ class ClosedLoop:
     def _run_lockstep(self, trace: "_Trace", n: int, until_fall: bool) -> None:
         core, ps, plant = self.core, self.plant_side, self.plant
         for _ in range(n):
-            seq = None
-            while seq is None:
-                seq = core.tick()
+            core.tick_command()
             for raw in self._to_plant.take():
                 cmd = ps.receive(raw)
                 if cmd is None:

@@ -167,6 +167,27 @@ class ControllerCore:
         c.ticks += 1
         if c.ticks % self.ticks_per_command:
             return None
+        return self._command(angles)
+
+    def tick_command(self) -> int:
+        """Tick to the end of this command period and send its command (lock step): what tick() does until it
+        returns a seq, in one call of the source's step_many when it has one and the sensors cannot change
+        in between (no feedback is taken between the ticks of a command)."""
+        n = self.ticks_per_command - self.counters.ticks % self.ticks_per_command
+        many = getattr(self.source, "step_many", None)
+        if many is not None and n > 1:
+            uniform, sensors = self.sensing.tick_many(n)
+            if uniform:
+                angles = many(n, sensors)
+                self.counters.ticks += n
+                return self._command(angles)
+        seq = None
+        while seq is None:
+            seq = self.tick()
+        return seq
+
+    def _command(self, angles) -> int:
+        c = self.counters
         self.seq += 1
         deg = self.mapper.angles_deg(angles)
         self.last_angles_deg = deg

@@ -24,9 +24,7 @@ class LockstepLoop:
         next_status = now_ns()
         timeout_ns = self.resend_ns
         while not stop:
-            seq = None
-            while seq is None:
-                seq = core.tick()
+            seq = core.tick_command()
             sent = now_ns()
             while not core.feedback_answers(seq) and not stop:
                 raw = tr.recv(0.05)

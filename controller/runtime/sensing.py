@@ -86,6 +86,22 @@ class SensorTracker:
         s.age_s = (self.ticks_since - 1) * self.tick_s
         return s
 
+    def tick_many(self, n: int) -> tuple[bool, Sensors | None]:
+        """(True, the sensors of all of the next n ticks) when they are the same for all of them (the feedback
+        stays fresh or stays stale throughout), with the state n tick() calls leave; else (False, None) and
+        nothing changed."""
+        fb = self.feedback
+        first = fb is not None and self.ticks_since < self.timeout_ticks
+        last = fb is not None and self.ticks_since + n - 1 < self.timeout_ticks
+        if first != last:
+            return False, None
+        s = self.tick()
+        self.ticks += n - 1
+        self.ticks_since += n - 1
+        if s is not None:
+            s.age_s = (self.ticks_since - 1) * self.tick_s
+        return True, s
+
     def record_age(self, now_ns: int) -> None:
         if self.feedback is not None and self.feedback.rx_ns:
             self.ages.record_ns(now_ns - self.feedback.rx_ns)

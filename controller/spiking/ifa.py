@@ -643,6 +643,13 @@ class _Kernel:
             self.n_steps += chunk
             done += chunk
 
+    def run_args(self) -> tuple:
+        """_RUN's arguments after the step range (a caller that steps the kernel from compiled code itself)."""
+        return (self.Z, self.Q, self.X, self.E, self.masks, self.has_out, self.out_mask, self.w, self.pre, self.post,
+                self.in_starts, self.in_order, self.out_starts, self.out_order, self.dt, self.tau_s, self.counts,
+                self.kmax, self.ev_p, self.ev_i, self.ev_t, self.n_ev, self.P, self.fired, self.cand, self.delta,
+                self.done, self.leaf, self.sc)
+
     def _grow(self) -> None:
         n = int(self.n_ev[0])
         grown = _log_buffers(2 * self.ev_t.size + 64 * self.P * self.N, self._pooled)

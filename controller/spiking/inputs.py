@@ -67,6 +67,30 @@ class SensoryInputs:
             out[i] += cur * value
         return out
 
+    def currents_many(self, sensors, n: int) -> np.ndarray:
+        """(n, neurons): the rows n currents(sensors) calls return (the same sensors every tick), computed at once."""
+        out = np.zeros((n, len(self.neurons)))
+        if sensors is None:
+            return out
+        on = {"left": sensors.contact_left, "right": sensors.contact_right}
+        first = {}
+        for side in ("left", "right"):    # the first tick may be a touchdown; after it the contact is unchanged
+            first[side] = 0 if (on[side] and not self._last[side]) else self._since[side] + 1
+            self._since[side] = first[side] + n - 1
+            self._last[side] = on[side]
+        ticks = np.arange(n)
+        for sig, i, cur, hold in self.paths:
+            if sig.startswith("touchdown_"):
+                value = np.where(first[sig.split("_")[1]] + ticks < hold, 1.0, 0.0)
+            elif sig.startswith("contact_"):
+                value = 1.0 if on[sig.split("_")[1]] else 0.0
+            elif sig == "pitch_rad":
+                value = sensors.torso_pitch_rad
+            else:
+                value = sensors.torso_pitch_rate_rad_s
+            out[:, i] += cur * value
+        return out
+
     def to_list(self) -> list[dict]:
         return [{"signal": s, "neuron": self.neurons[i], "current": c, "hold_s": round(h * self.tick_s, 6)}
                 for s, i, c, h in self.paths]

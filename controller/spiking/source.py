@@ -51,8 +51,10 @@ def from_params(params: NetworkParams, config: Config) -> Cpg:
     from controller.spiking.stepper import NetworkStepper
 
     k = substeps(params, config.controller.tick_period_s)
-    # the first step loads (or compiles) the numba kernel: done on a throwaway copy, not on a deadline
-    NetworkStepper(params, substeps=k).step()
+    # the first step loads (or compiles) the numba kernels: done on a throwaway copy, not on a deadline
+    warm = NetworkStepper(params, substeps=k)
+    warm.step()
+    warm.step_many(2)
     reflexes, startup = feedback_from_dict(params.feedback)
     return Cpg(source=NetworkStepper(params, substeps=k), servo_map=params.servo_map, servos=tuple(config.servos),
                params=params, period_s=period_of(params), reflexes=reflexes, startup=startup,

@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from controller.spiking import ifa
 from controller.spiking.inputs import SensoryInputs
 
 
@@ -80,6 +81,31 @@ except ImportError:  # pragma: no cover - numba is a declared dependency
     _filter_and_sum = _filter_and_sum_py
 
 
+def _ticks_py(n_ticks, substeps, stp0, currents, a0, run_args, ev_i, ev_t, n_ev, rate, decay, tau, neuron, gain, joint,
+              offset, dt, out):
+    """n_ticks ticks of one network in one call, with the arithmetic of as many NetworkStepper.step() calls:
+    per tick its row of input currents (none: the drive stays), per integration step ifa's compiled step
+    (run_args: the kernel's arguments after the step range) and the filters; the last tick's angles into out."""
+    q = run_args[1]
+    stp = stp0
+    for t in range(n_ticks):
+        if currents.shape[0]:
+            for i in range(a0.size):
+                q[0, ifa.A, i, 0] = a0[i] + currents[t, i]      # network 0's drive (ifa.Stepper.set_input)
+        for _ in range(substeps):
+            n_ev[0] = 0
+            ifa._RUN(stp, 1, *run_args)
+            stp += 1
+            n = n_ev[0]
+            _filter_and_sum(rate, decay, tau, neuron, gain, joint, offset, ev_i[:n], ev_t[:n], stp * dt, out)
+
+
+_ticks = numba.njit(cache=True, nogil=True)(_ticks_py) if ifa.numba is not None else _ticks_py
+
+
+_NO_CURRENTS = np.zeros((0, 0))
+
+
 class NetworkStepper:
     """One evolved network stepped one tick at a time: spikes -> LPF -> joint angles (rad).
 
@@ -136,6 +162,24 @@ class NetworkStepper:
             ev_i.append(self._ev[0].copy())
             ev_t.append(self._ev[1].copy())
         self._ev = (np.concatenate(ev_i), np.concatenate(ev_t))
+        return out
+
+    def step_many(self, n: int, sensors=None) -> np.ndarray:
+        """n ticks with the same sensors in one compiled call: the angles at the last tick's end, bit for bit
+        those of n step(sensors) calls (the per-step arithmetic is the same; only the Python between the
+        ticks goes). Afterwards `spikes` holds the last integration step's spikes."""
+        if n == 1:
+            return self.step(sensors)
+        core = self._core
+        k = core._k
+        currents = self.inputs.currents_many(sensors, n) if self.inputs else _NO_CURRENTS
+        out = np.empty(self._offset.size)
+        _ticks(n, self.substeps, k.n_steps, currents, core._a0, k.run_args(), k.ev_i, k.ev_t, k.n_ev, self._rate,
+               self._term_decay, self._term_tau, self._term_neuron, self._term_gain, self._term_joint, self._offset,
+               self.dt_s, out)
+        k.n_steps += n * self.substeps
+        m = int(k.n_ev[0])
+        self._ev = (k.ev_i[:m].astype(np.int64), k.ev_t[:m].copy())
         return out
 
     @property
