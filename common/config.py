@@ -185,6 +185,9 @@ class PlantConfig(_Model):
     pwm_hz: float = Field(robot.DEFAULT_PWM_HZ, ge=robot.PWM_HZ_MIN, le=robot.PWM_HZ_MAX)
     watchdog_periods: int = Field(3, ge=1, le=1000)
     safe_state: Literal["limp", "hold"] = "limp"
+    # the MuJoCo plant's servo model: its C twin (plant/native, built on first use) with the physics steps in one
+    # call, or plant/servo.py; the same numbers either way. auto: C when it builds here, else Python.
+    servo_code: Literal["auto", "c", "python"] = "auto"
 
     @field_validator("pushes")
     @classmethod

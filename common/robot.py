@@ -17,7 +17,7 @@ Forward: pulse_us = centre_us + sign * us_per_deg * angle_deg, NaN -> centre_us,
 centre_us) / (sign * us_per_deg). A pulse is accepted if it is finite and inside [min_us, max_us].
 Pure Python and numpy: no MuJoCo (tests/test_robot.py checks this description against plant/models/redbot.xml).
 
-C twin: fmu/plant/servo.c (servo_check, servo_cal_accepts, servo_cal_angle_rad), with the numbers generated into
+C twin: plant/native/servo.c (servo_check, servo_cal_accepts, servo_cal_angle_rad), with the numbers generated into
 robot.h by fmu/plant/build.py (tests/parity/test_servo_c_vs_robot_py.py); fmu/cpg/cpg_core.c compute_outputs, the
 forward conversion (tests/parity/test_cpg_core_vs_controller.py).
 """

@@ -35,6 +35,9 @@ from pathlib import Path
 from typing import Iterable, Literal, Sequence
 from xml.sax.saxutils import quoteattr
 
+from common import cbuild
+from common.cbuild import BuildError  # noqa: F401  (re-exported: the builder's errors)
+
 Causality = Literal["input", "output", "parameter", "local", "independent"]
 Variability = Literal["constant", "fixed", "tunable", "discrete", "continuous"]
 VarType = Literal["Real", "Float64", "Integer", "Int32", "Boolean"]
@@ -69,8 +72,6 @@ DEFAULT_LOG_CATEGORIES: tuple[tuple[str, str], ...] = (
 )
 
 
-class BuildError(RuntimeError):
-    """The FMU could not be built (bad variable set, compiler error, missing file); the message says which."""
 
 
 @dataclass(frozen=True)
@@ -352,29 +353,8 @@ def model_description_xml(model_name: str, token: str, variables: Sequence[Varia
 def compile_shared(sources: Sequence[Path], out_so: Path, include_dirs: Sequence[Path] = (),
                    libraries: Sequence[Path] = (), defines: dict[str, str] | None = None,
                    cflags: Sequence[str] = (), cc: str | None = None) -> str:
-    """gcc -shared -fPIC with rpath $ORIGIN; `libraries` are linked by their file (their SONAME is recorded).
-    Returns the compiler's warnings (stderr)."""
-    cc = cc or os.environ.get("CC", "gcc")
-    if shutil.which(cc) is None:
-        raise BuildError(f"C compiler {cc!r} not found (set CC or install gcc)")
-    for s in sources:
-        if not Path(s).is_file():
-            raise BuildError(f"source {str(s)!r} does not exist")
-    cmd = [cc, "-shared", "-fPIC", "-O2", "-std=c11", "-Wall", "-Wextra", "-Wno-unused-parameter",
-           "-fvisibility=hidden", "-o", str(out_so)]
-    for d in [fmi_include_dir(), *include_dirs]:
-        cmd.append(f"-I{d}")
-    for k, val in (defines or {}).items():
-        cmd.append(f"-D{k}={val}")
-    cmd += list(cflags)
-    cmd += [str(s) for s in sources]
-    for lib in libraries:
-        cmd.append(str(Path(lib).resolve()))
-    cmd += ["-Wl,-rpath,$ORIGIN", "-Wl,--no-undefined", "-Wl,-z,origin", "-lm"]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise BuildError(f"{cc} failed (exit {proc.returncode}):\n{proc.stderr.strip()[-4000:]}")
-    return proc.stderr
+    """common.cbuild.compile_shared with the official FMI headers on the include path."""
+    return cbuild.compile_shared(sources, out_so, [fmi_include_dir(), *include_dirs], libraries, defines, cflags, cc)
 
 
 def _soname(lib: Path) -> str:

@@ -1,14 +1,17 @@
-"""The RedBot plant in MuJoCo: servo model (plant/servo.py) feeding position actuators, stepped at physics_dt_s.
+"""The RedBot plant in MuJoCo: servo model feeding position actuators, stepped at physics_dt_s.
 
-Same inputs in the same order give bit-identical trajectories (single thread, no randomness).
+The servo model is plant/servo.py or its C twin (plant/native, plant.servo_code): with the C one an advance
+runs all its physics steps in one C call. Both give the same trajectory bit for bit (tests/test_native_plant.py),
+and the same inputs in the same order give bit-identical trajectories (single thread, no randomness).
 
 C twin: fmu/plant/plant_core.c (tests/parity/test_plant_fmu_vs_mujoco.py).
 """
 from __future__ import annotations
 
+import logging
 import math
 from pathlib import Path
-from typing import Sequence
+from typing import Literal, Sequence
 
 import mujoco
 import numpy as np
@@ -19,6 +22,31 @@ from plant.base import Plant, PlantState, steps_for
 from plant.disturbances import Disturbances
 from plant.model import MODEL_PATH, Root, Variant, load_model
 from plant.servo import LIMP, ServoArray, ServoParams
+
+ServoCode = Literal["auto", "c", "python"]
+log = logging.getLogger(__name__)
+_FELL_BACK: list[str] = []
+
+
+def make_servos(cals, params: ServoParams, code: ServoCode = "auto"):
+    """(the servo array, "c" or "python"): servo.c through plant.native when it builds here ("auto", "c"), else
+    plant/servo.py ("auto" logs why once; "c" is a ValueError naming the reason). Both give the same numbers."""
+    if code not in ("auto", "c", "python"):
+        raise ValueError(f"plant.servo_code {code!r}: allowed auto, c, python")
+    if code != "python":
+        from common.cbuild import BuildError
+        from plant.native.servo import NativeServoArray
+
+        try:
+            return NativeServoArray(cals, params), "c"
+        except (BuildError, OSError) as e:
+            reason = str(e).splitlines()[0]
+            if code == "c":
+                raise ValueError(f"plant.servo_code c: the servo model's C code cannot be built here ({reason})") from None
+            if not _FELL_BACK:
+                _FELL_BACK.append(reason)
+                log.info("servo model in Python (its C twin cannot be built here: %s)", reason)
+    return ServoArray(cals, params), "python"
 
 
 def servo_params_from_config(config: Config) -> ServoParams:
@@ -42,6 +70,7 @@ class MujocoPlant(Plant):
         servo_params: ServoParams = ServoParams(),
         model_path: Path = MODEL_PATH,
         disturbances: Disturbances = Disturbances(),
+        servo_code: ServoCode = "auto",
     ):
         self.variant = Variant(root=root, ankles_driven=ankles_driven, physics_dt_s=physics_dt_s)
         self.physics_dt_s = physics_dt_s
@@ -55,12 +84,15 @@ class MujocoPlant(Plant):
             raise ValueError(f"servos {unknown} are not in the model (variant {root}, ankles_driven={ankles_driven}); it has {list(model_servos)}")
         cals = with_defaults(calibrations, model_servos)
         self.servo_names = tuple(c.name for c in cals)
-        self.servos = ServoArray(cals, servo_params)
+        self.servos, self.servo_code = make_servos(cals, servo_params, servo_code)
         self._act = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in self.servo_names])
         joints = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in self.servo_names]
         self._qadr = m.jnt_qposadr[joints].copy()
         self._dadr = m.jnt_dofadr[joints].copy()
         self._bit = (1 << m.actuator_group[self._act]).astype(np.int64)
+        # what the C step loop reads: the servos' qpos addresses, actuators and disable bits
+        self._c_args = (np.ascontiguousarray(self._qadr, dtype=np.int32), np.ascontiguousarray(self._act, dtype=np.int32),
+                        np.ascontiguousarray(self._bit, dtype=np.int64))
         self._torso = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "torso")
         self._hip_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "hip")
         self._floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
@@ -85,6 +117,7 @@ class MujocoPlant(Plant):
             servo_params=servo_params_from_config(config),
             model_path=model_path,
             disturbances=Disturbances.from_config(config),
+            servo_code=config.plant.servo_code,
         )
 
     @property
@@ -112,6 +145,14 @@ class MujocoPlant(Plant):
         n = steps_for(dt_s, self.physics_dt_s)
         m, d, servos, pdt = self.model, self.data, self.servos, self.physics_dt_s
         pushes = self.disturbances.pushes
+        if self.servo_code == "c" and not pushes:     # the same steps, in one call of steps.c
+            qadr, act, bit = self._c_args
+            servos.lib.native_plant_steps(m._address, d._address, servos.ptr, self._steps, n, pdt, qadr.ctypes.data,
+                                          act.ctypes.data, bit.ctypes.data)
+            self._steps += n
+            servos.after_steps()
+            self._power_version = servos.power_version   # steps.c set the actuator power itself
+            return self.state()
         for _ in range(n):
             t = self._steps * pdt
             setpoint, powered = servos.step(pdt, t, d.qpos[self._qadr])

@@ -20,7 +20,7 @@ What is modelled, and why (sources in docs/plant.md):
 - force_safe(limp): the plant's command watchdog or an ESTOP puts every servo in the safe state at once (pending
   and in-effect pulses forgotten); limp=True makes it LIMP whatever safe_state says (ESTOP), until a new pulse.
 
-C twin: fmu/plant/servo.c (tests/parity/test_servo_c_vs_servo_py.py).
+C twin: plant/native/servo.c (tests/parity/test_servo_c_vs_servo_py.py).
 """
 from __future__ import annotations
 

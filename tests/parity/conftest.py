@@ -7,6 +7,6 @@ from parity.servo_c import load_servo_lib
 
 
 @pytest.fixture(scope="session")
-def servo_lib(tmp_path_factory):
-    """fmu/plant/servo.c compiled alone through ctypes (parity.servo_c), once per session."""
-    return load_servo_lib(tmp_path_factory.mktemp("servo"))
+def servo_lib():
+    """plant/native/servo.c as the plant loads it, through ctypes (parity.servo_c)."""
+    return load_servo_lib()

@@ -1,4 +1,4 @@
-"""Parity: fmu/plant/servo.c's calibration limits and pulse -> angle conversion vs common/robot.py (ServoCalibration,
+"""Parity: plant/native/servo.c's calibration limits and pulse -> angle conversion vs common/robot.py (ServoCalibration,
 Calibrations), through ctypes on servo.c compiled alone with the robot.h generated from common/robot.py
 (parity.servo_c): many calibrations, pulses and parameter values, with NaN, infinities and the edges."""
 from __future__ import annotations

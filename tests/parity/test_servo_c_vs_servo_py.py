@@ -1,4 +1,4 @@
-"""Parity: fmu/plant/servo.c vs the Python servo model it re-implements (plant/servo.py), through ctypes on servo.c
+"""Parity: plant/native/servo.c vs the Python servo model it re-implements (plant/servo.py), through ctypes on servo.c
 compiled alone (parity.servo_c). Its calibration conversion and limits against common/robot.py:
 test_servo_c_vs_robot_py.py."""
 from __future__ import annotations
