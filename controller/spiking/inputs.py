@@ -80,6 +80,8 @@ class SensoryInputs:
             self._last[side] = on[side]
         ticks = np.arange(n)
         for sig, i, cur, hold in self.paths:
+            if cur == 0.0 and not sig.startswith("pitch"):   # adds exact zeros (a pitch may be NaN: 0 x NaN is not)
+                continue
             if sig.startswith("touchdown_"):
                 value = np.where(first[sig.split("_")[1]] + ticks < hold, 1.0, 0.0)
             elif sig.startswith("contact_"):

@@ -77,8 +77,9 @@ try:
     import numba
 
     _filter_and_sum = numba.njit(cache=True, nogil=True)(_filter_and_sum_py)
+    _filter_inline = numba.njit(cache=True, nogil=True, inline="always")(_filter_and_sum_py)   # inside _ticks
 except ImportError:  # pragma: no cover - numba is a declared dependency
-    _filter_and_sum = _filter_and_sum_py
+    _filter_and_sum = _filter_inline = _filter_and_sum_py
 
 
 def _ticks_py(n_ticks, substeps, stp0, currents, a0, run_args, ev_i, ev_t, n_ev, rate, decay, tau, neuron, gain, joint,
@@ -97,7 +98,7 @@ def _ticks_py(n_ticks, substeps, stp0, currents, a0, run_args, ev_i, ev_t, n_ev,
             ifa._RUN(stp, 1, *run_args)
             stp += 1
             n = n_ev[0]
-            _filter_and_sum(rate, decay, tau, neuron, gain, joint, offset, ev_i[:n], ev_t[:n], stp * dt, out)
+            _filter_inline(rate, decay, tau, neuron, gain, joint, offset, ev_i[:n], ev_t[:n], stp * dt, out)
 
 
 _ticks = numba.njit(cache=True, nogil=True)(_ticks_py) if ifa.numba is not None else _ticks_py
