@@ -3,6 +3,7 @@ go through the bus faults on simulated time. Without faults it is the lock-step 
 the lone frames of a lossy bus keep the watchdog fed, and a late frame takes effect at the servo's next PWM frame."""
 from __future__ import annotations
 
+import copy
 import json
 from pathlib import Path
 
@@ -21,9 +22,9 @@ GAIT = Path(__file__).resolve().parents[1] / "controller" / "data" / "gait_2hz_f
 FREE = load_params(GAIT)
 
 
-def loop(faults=(), timing=None, seed=0) -> ClosedLoop:
+def loop(faults=(), timing=None, seed=0, params=FREE) -> ClosedLoop:
     cfg = load_config(None, {**merge_faults(list(faults)), "plant.root": "planar", "faults.seed": seed})
-    return ClosedLoop(cfg, cpg=from_params(FREE, cfg), timing=timing)
+    return ClosedLoop(cfg, cpg=from_params(params, cfg), timing=timing)
 
 
 def test_without_faults_the_real_time_model_walks_the_lock_step_trajectory():
@@ -33,6 +34,65 @@ def test_without_faults_the_real_time_model_walks_the_lock_step_trajectory():
     assert np.array_equal(wa.x_m, wb.x_m) and np.array_equal(wa.pitch_rad, wb.pitch_rad)
     assert b.plant_side.counters.steps == 4000      # every physics step ran, commands or not
     assert b.plant_side.watchdog.events == 0
+
+
+def _step_by_step(lp: ClosedLoop, seconds: float) -> list:
+    """The oracle: the real-time model as its definition reads, physics step by physics step, every tick one
+    core.tick() run just before the first physics step at or after its time (with the feedback that arrived
+    by then), each frame through its path's injector. ClosedLoop runs ticks in spans between arrivals."""
+    import heapq
+
+    from bus.raw import RawFrame
+
+    core, ps = lp.core, lp.plant_side
+    pdt, tick = int(round(ps.physics_dt_s * 1e9)), lp.config.controller.tick_period_ns
+    to_plant, to_ctrl, order, states = [], [], [0], []
+    next_tick = -(core.ticks_per_command - 1) * tick
+
+    def carry(heap, inj, frames, t):
+        for raw in frames:
+            d = inj.decide(raw) if inj.applies(raw) else 0
+            if d is not None:
+                order[0] += 1
+                heapq.heappush(heap, (t + d, order[0], RawFrame(raw.can_id, raw.data, t + d)))
+
+    for step in range(int(round(seconds / ps.physics_dt_s))):
+        t = step * pdt
+        while next_tick <= t:
+            while to_ctrl and to_ctrl[0][0] <= next_tick:
+                core.on_raw(heapq.heappop(to_ctrl)[2])
+            lp._now_ns = next_tick
+            core.tick()
+            carry(to_plant, lp.injectors["cmd"], lp._to_plant.take(), next_tick)
+            next_tick += tick
+        due = []
+        while to_plant and to_plant[0][0] < t + pdt:
+            due.append(heapq.heappop(to_plant)[2])
+        ps.step_realtime(due)
+        carry(to_ctrl, lp.injectors["fb"], lp._to_ctrl.take(), t + pdt)
+        if (step + 1) % ps.steps_per_command == 0:
+            states.append((ps.state.x_m, ps.state.torso_pitch_rad, ps.state.torso_height_m))
+    return states
+
+
+@pytest.mark.parametrize("faults,seed", [(["loss=0.1"], 0), (["cmd:delay_ms=19.5", "cmd:jitter_ms=1"], 1),
+                                         (["delay_ms=5", "jitter_ms=2"], 2), (["burst=50ms@1s"], 0)])
+def test_the_ticks_in_spans_are_the_model_step_by_step(faults, seed):
+    # reflexes and a touchdown pathway that matter, so a tick that took its feedback late would walk otherwise
+    params = copy.deepcopy(FREE)
+    params.feedback = {**params.feedback, "reflexes": {**params.feedback["reflexes"], "pitch_kp": 0.6,
+                                                       "pitch_kd": 0.03},
+                       "inputs": [dict(i, current=200.0, hold_s=0.005) for i in params.feedback["inputs"]]}
+    fast, ref = loop(faults, seed=seed, params=params), loop(faults, seed=seed, params=params)
+    w = fast.run(3.0)
+    states = _step_by_step(ref, 3.0)
+    assert np.array_equal(w.x_m, [s[0] for s in states]) and np.array_equal(w.pitch_rad, [s[1] for s in states])
+    # the same commands out and the same frames lost or delayed on both paths (the oracle also ran the ticks
+    # between the last command and the last physics step, which send nothing)
+    assert fast.core.counters.commands == ref.core.counters.commands == 150
+    for path in ("cmd", "fb"):
+        assert fast.injectors[path].counters == ref.injectors[path].counters, path
+    assert fast.injectors["cmd"].counters != type(fast.injectors["cmd"].counters)()   # the faults did act
 
 
 def test_a_lossy_bus_is_seeded_and_its_lone_frames_keep_the_watchdog_fed():

@@ -122,13 +122,18 @@ class ClosedLoop:
                 return
 
     def _run_realtime(self, trace: "_Trace", n: int, until_fall: bool) -> None:
-        """Physics step by physics step on simulated time (ns): ticks due by a step's start run first (taking
-        the feedback that has arrived by then), then the plant's step with the frames that arrived in its slot."""
+        """Command period by command period on simulated time (ns). A tick takes the feedback that has arrived
+        by its time, then (on a period's last tick) sends the command; a physics step applies the frames that
+        arrive in its slot. Commands go out on command ticks only, so a period's physics steps depend on the
+        ticks up to its start alone, and a tick only on the feedback of steps that ended before it: the ticks
+        up to a command tick run first (each run of them between two feedback arrivals in one call of the
+        core, ControllerCore.tick_span), then the period's physics steps."""
         core, ps = self.core, self.plant_side
         cmd_f, fb_f = self.injectors["cmd"], self.injectors["fb"]
         pdt_ns = int(round(ps.physics_dt_s * 1e9))
         tick_ns = self.config.controller.tick_period_ns
         spc = ps.steps_per_command
+        period_ns = core.ticks_per_command * tick_ns
         to_plant: list = []     # heaps of (arrival ns, order, frame)
         to_ctrl: list = []
         order = 0
@@ -142,24 +147,27 @@ class ClosedLoop:
                     order += 1
                     heapq.heappush(heap, (t_ns + d, order, RawFrame(raw.can_id, raw.data, t_ns + d)))
 
-        for step in range(n * spc):
-            t_ns = step * pdt_ns
-            while next_tick_ns <= t_ns:
+        for c in range(n):
+            command_ns = c * period_ns
+            while next_tick_ns <= command_ns:
                 while to_ctrl and to_ctrl[0][0] <= next_tick_ns:
                     core.on_raw(heapq.heappop(to_ctrl)[2])
-                self._now_ns = next_tick_ns
-                core.tick()
-                carry(to_plant, cmd_f, self._to_plant.take(), next_tick_ns)
-                next_tick_ns += tick_ns
-            due = []
-            while to_plant and to_plant[0][0] < t_ns + pdt_ns:
-                due.append(heapq.heappop(to_plant)[2])
-            ps.step_realtime(due)
-            carry(to_ctrl, fb_f, self._to_ctrl.take(), t_ns + pdt_ns)
-            if (step + 1) % spc == 0:
-                trace.energy()
-                if trace.sample(ps.state) and until_fall:
-                    return
+                last_ns = command_ns if not to_ctrl else min(command_ns, to_ctrl[0][0] - 1)
+                span = (last_ns - next_tick_ns) // tick_ns + 1      # the ticks before the next arrival
+                self._now_ns = next_tick_ns + (span - 1) * tick_ns
+                core.tick_span(span)
+                next_tick_ns = self._now_ns + tick_ns
+            carry(to_plant, cmd_f, self._to_plant.take(), command_ns)
+            for step in range(c * spc, (c + 1) * spc):
+                t_ns = step * pdt_ns
+                due = []
+                while to_plant and to_plant[0][0] < t_ns + pdt_ns:
+                    due.append(heapq.heappop(to_plant)[2])
+                ps.step_realtime(due)
+                carry(to_ctrl, fb_f, self._to_ctrl.take(), t_ns + pdt_ns)
+            trace.energy()
+            if trace.sample(ps.state) and until_fall:
+                return
 
 
 class _Trace:

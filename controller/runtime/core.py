@@ -170,19 +170,26 @@ class ControllerCore:
         return self._command(angles)
 
     def tick_command(self) -> int:
-        """Tick to the end of this command period and send its command (lock step): what tick() does until it
-        returns a seq, in one call of the source's step_many when it has one and the sensors cannot change
-        in between (no feedback is taken between the ticks of a command)."""
-        n = self.ticks_per_command - self.counters.ticks % self.ticks_per_command
+        """Tick to the end of this command period and send its command (lock step: no feedback is taken
+        between the ticks of a command)."""
+        return self.tick_span(self.ticks_per_command - self.counters.ticks % self.ticks_per_command)
+
+    def tick_span(self, n: int) -> int | None:
+        """n ticks with no input taken between them: what n tick() calls do (a command on a command period's
+        last tick, which may only be the last of the n), in one call of the source's step_many when it has
+        one and the sensors are the same for all n ticks. The seq when a command went out, else None."""
+        to_command = self.ticks_per_command - self.counters.ticks % self.ticks_per_command
+        if not 1 <= n <= to_command:
+            raise ValueError(f"tick_span({n}): 1 .. {to_command} ticks (up to the next command)")
         many = getattr(self.source, "step_many", None)
         if many is not None and n > 1:
             uniform, sensors = self.sensing.tick_many(n)
             if uniform:
                 angles = many(n, sensors)
                 self.counters.ticks += n
-                return self._command(angles)
+                return self._command(angles) if n == to_command else None
         seq = None
-        while seq is None:
+        for _ in range(n):
             seq = self.tick()
         return seq
 
