@@ -57,6 +57,16 @@ class Plant(abc.ABC):
     def advance(self, dt_s: float) -> PlantState:
         """Simulate dt_s (a whole multiple of physics_dt_s, else ValueError) and return the new state."""
 
+    @property
+    def time_s(self) -> float:
+        """Plant time now (the state's time_s, without building the state where a plant can)."""
+        return self.state().time_s
+
+    def step(self, dt_s: float) -> None:
+        """advance(dt_s) without building the state (a loop that reads it only now and then); plants that can
+        skip the snapshot do."""
+        self.advance(dt_s)
+
     @abc.abstractmethod
     def state(self) -> PlantState:
         """The current state."""

@@ -93,6 +93,9 @@ class MujocoPlant(Plant):
         # what the C step loop reads: the servos' qpos addresses, actuators and disable bits
         self._c_args = (np.ascontiguousarray(self._qadr, dtype=np.int32), np.ascontiguousarray(self._act, dtype=np.int32),
                         np.ascontiguousarray(self._bit, dtype=np.int64))
+        self._c_ptrs = tuple(a.ctypes.data for a in self._c_args)        # kept alive by _c_args
+        self._c_steps = self.servos.lib.native_plant_steps if self.servo_code == "c" else None
+        self._c_model, self._c_data = m._address, self.data._address
         self._torso = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "torso")
         self._hip_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "hip")
         self._floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
@@ -142,17 +145,19 @@ class MujocoPlant(Plant):
         return self.servos.apply(pulses_us, t, enabled)
 
     def advance(self, dt_s: float) -> PlantState:
+        self.step(dt_s)
+        return self.state()
+
+    def step(self, dt_s: float) -> None:
         n = steps_for(dt_s, self.physics_dt_s)
         m, d, servos, pdt = self.model, self.data, self.servos, self.physics_dt_s
         pushes = self.disturbances.pushes
-        if self.servo_code == "c" and not pushes:     # the same steps, in one call of steps.c
-            qadr, act, bit = self._c_args
-            servos.lib.native_plant_steps(m._address, d._address, servos.ptr, self._steps, n, pdt, qadr.ctypes.data,
-                                          act.ctypes.data, bit.ctypes.data)
+        if self._c_steps is not None and not pushes:     # the same steps, in one call of steps.c
+            self._c_steps(self._c_model, self._c_data, servos.ptr, self._steps, n, pdt, *self._c_ptrs)
             self._steps += n
             servos.after_steps()
             self._power_version = servos.power_version   # steps.c set the actuator power itself
-            return self.state()
+            return
         for _ in range(n):
             t = self._steps * pdt
             setpoint, powered = servos.step(pdt, t, d.qpos[self._qadr])
@@ -163,7 +168,6 @@ class MujocoPlant(Plant):
                 self._push(t)
             mujoco.mj_step(m, d)
             self._steps += 1
-        return self.state()
 
     def _push(self, t_s: float) -> None:
         f = self.disturbances.force_n(t_s)

@@ -159,6 +159,19 @@ class PlantRole(BusRole):
         if plant is not None:
             self._bind(plant)
 
+    _state: PlantState | None = None
+
+    @property
+    def state(self) -> PlantState:
+        """The plant's state after the last step (built on first read)."""
+        if self._state is None:
+            self._state = self.plant.state()
+        return self._state
+
+    @state.setter
+    def state(self, st: PlantState) -> None:
+        self._state = st
+
     def _bind(self, plant: Plant) -> None:
         self.plant = plant
         self.n_servos = len(plant.servo_names)
@@ -357,11 +370,12 @@ class PlantRole(BusRole):
             cmd = self.receive(raw)
             if cmd is not None:
                 answers.append((cmd.seq, self.apply(cmd)))
-        self.state = self.plant.advance(self.physics_dt_s)
+        self.plant.step(self.physics_dt_s)
+        self._state = None                  # built when read (an answer, the watchdog's time, a status)
         self.counters.steps += 1
         for seq, applied_s in answers:
             self.answer(seq, applied_s)
-        if self.watchdog.check(self.state.time_s):
+        if self.watchdog.check(self.plant.time_s):
             self.plant.force_safe()
             self._forget_sender()
             self.publish_status()

@@ -75,6 +75,8 @@ class NativeServoArray:
         self.rejected = np.ctypeslib.as_array(self.c.rejected)[:n]
         self.timeouts = np.ctypeslib.as_array(self.c.timeouts)[:n]
         self._in = np.zeros(N_MAX)
+        self._in_ptr = self._in.ctypes.data
+        self._status_key = b""
         self._enabled = np.ones(N_MAX, dtype=np.uint8)
         self._accepted = np.zeros(N_MAX, dtype=np.uint8)
         self.power_version = 0
@@ -99,19 +101,23 @@ class NativeServoArray:
         if a.shape != (self.n,):
             raise ValueError(f"{name}: expected shape ({self.n},) for servos {list(self.names)}, got {a.shape}")
         self._in[:self.n] = a
-        return self._in.ctypes.data
+        return self._in_ptr
 
     def _power_changed(self) -> np.ndarray:
-        powered = self.status != LIMP
-        if not np.array_equal(powered, self._powered):
-            self._powered = powered
-            self.power_version += 1
+        key = self.status.tobytes()
+        if key != self._status_key:      # a status changed: maybe the power
+            self._status_key = key
+            powered = self.status != LIMP
+            if not np.array_equal(powered, self._powered):
+                self._powered = powered
+                self.power_version += 1
         return self._powered
 
     def reset(self, measured_rad) -> None:
         self.lib.servo_reset(self.ptr, self._vec(measured_rad, "measured_rad"))
         self.power_version += 1
         self._powered = self.status != LIMP
+        self._status_key = self.status.tobytes()
 
     def next_frame_s(self, t_s: float) -> float:
         return self.lib.servo_next_frame_s(self.ptr, float(t_s))
