@@ -48,27 +48,10 @@ class SensoryInputs:
 
     def currents(self, sensors) -> np.ndarray:
         """Each neuron's input current for the next step (zero without sensors: open loop)."""
-        if sensors is None:
-            return self._zero
-        on = {"left": sensors.contact_left, "right": sensors.contact_right}
-        for side in ("left", "right"):
-            self._since[side] = 0 if (on[side] and not self._last[side]) else self._since[side] + 1
-            self._last[side] = on[side]
-        out = np.zeros(len(self.neurons))
-        for sig, i, cur, hold in self.paths:
-            if sig.startswith("touchdown_"):
-                value = 1.0 if self._since[sig.split("_")[1]] < hold else 0.0
-            elif sig.startswith("contact_"):
-                value = 1.0 if on[sig.split("_")[1]] else 0.0
-            elif sig == "pitch_rad":
-                value = sensors.torso_pitch_rad
-            else:
-                value = sensors.torso_pitch_rate_rad_s
-            out[i] += cur * value
-        return out
+        return self._zero if sensors is None else self.currents_many(sensors, 1)[0]
 
     def currents_many(self, sensors, n: int) -> np.ndarray:
-        """(n, neurons): the rows n currents(sensors) calls return (the same sensors every tick), computed at once."""
+        """(n, neurons): the currents of the next n steps with the same sensors every tick (currents' rows)."""
         out = np.zeros((n, len(self.neurons)))
         if sensors is None:
             return out
