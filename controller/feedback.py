@@ -127,18 +127,7 @@ class FeedbackSource:
     def step(self, sensors=None):
         import numpy as np
 
-        deg = np.degrees(self.inner.step(sensors))
-        if sensors is not None and self.reflexes.active:
-            if sensors is not self._sensors:      # the reflexes read the sensors only: once per new feedback
-                zero = np.zeros(len(self.joint_names))
-                self._delta, self._sensors = self.reflexes.apply(zero, self.joint_names, sensors), sensors
-            deg += self._delta
-        self.ticks += 1
-        ramp = self.startup.ramp_s
-        if ramp > 0 and self.ticks * self.tick_s < ramp:
-            r = self.ticks * self.tick_s / ramp
-            deg = np.asarray(self._stand) + r * (deg - np.asarray(self._stand))
-        return np.radians(deg)
+        return self._finish(np.degrees(self.inner.step(sensors)), sensors, 1)
 
     def step_many(self, n: int, sensors=None):
         """n ticks with the same sensors: the angles of the last, as n step(sensors) calls give them (in one
@@ -146,13 +135,18 @@ class FeedbackSource:
         import numpy as np
 
         inner_many = getattr(self.inner, "step_many", None)
-        if inner_many is None or n == 1:
+        if inner_many is None:
             for _ in range(n):
                 out = self.step(sensors)
             return out
-        deg = np.degrees(inner_many(n, sensors))
+        return self._finish(np.degrees(inner_many(n, sensors)), sensors, n)
+
+    def _finish(self, deg, sensors, n: int):
+        """The inner source's angles (deg) after n more ticks: the reflexes on them, then the start-up ramp."""
+        import numpy as np
+
         if sensors is not None and self.reflexes.active:
-            if sensors is not self._sensors:
+            if sensors is not self._sensors:      # the reflexes read the sensors only: once per new feedback
                 zero = np.zeros(len(self.joint_names))
                 self._delta, self._sensors = self.reflexes.apply(zero, self.joint_names, sensors), sensors
             deg += self._delta
