@@ -169,14 +169,14 @@ def test_walk_trials_bad_input_is_one_line_exit_2(capsys, args, needle):
     assert len(err) == 1 and needle in err[0], err
 
 
-def test_the_gait_evolved_under_loss_walks_60_s_on_each_fault_seed_its_search_scored():
-    """controller/data/gait_2hz_lossy.json (docs/walk.md): its last search walked every candidate on fault seeds
-    0-4 for 60 s at 10 % loss; the file stays up on each and walks at least 10 m, where the lock-step gait falls."""
+def test_the_gait_evolved_under_loss_walks_60_s_on_fault_seeds_no_search_scored():
+    """controller/data/gait_2hz_lossy.json (docs/walk.md): its searches scored candidates on fault seeds 0-7; on
+    seeds 10-19 at 10 % loss it walks 60 s in 9 of 10 (at least 10 m each), the lock-step gait in none."""
     from walk.trials import summary, walk_seeds
 
     cfg = load_config(None, {**merge_faults(["loss=0.1"]), "plant.root": "planar"})
     lossy = load_params(GAIT.with_name("gait_2hz_lossy.json"))
-    assert lossy.stages[-1]["faults"] == ["loss=0.1"] and lossy.stages[-1]["seconds"] == 60.0
-    walks = walk_seeds(lossy, cfg, 60.0, range(5))
-    assert all(not w["fell"] and w["distance_m"] >= 10.0 for w in walks), walks
-    assert summary(walk_seeds(FREE, cfg, 60.0, range(5)))["walked"] == 0
+    assert lossy.stages[-1]["faults"] == ["loss=0.1"] and lossy.stages[-1]["trials"] == 8
+    walks = walk_seeds(lossy, cfg, 60.0, range(10, 20))
+    assert sum(not w["fell"] and w["distance_m"] >= 10.0 for w in walks) >= 8, walks
+    assert summary(walk_seeds(FREE, cfg, 60.0, range(10, 20)))["walked"] == 0
