@@ -75,8 +75,10 @@ def cache_dir() -> Path:
 
 
 def _key(header: str, lib: Path) -> str:
+    from common import cbuild
+
     h = hashlib.sha256(header.encode())
-    for p in (*SOURCES, *HEADERS):
+    for p in (*SOURCES, *HEADERS, Path(cbuild.__file__)):     # the sources and the compile step's flags
         h.update(p.read_bytes())
     h.update(lib.name.encode())
     return h.hexdigest()[:16]
