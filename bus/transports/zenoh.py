@@ -66,6 +66,13 @@ LEASE_MS = 2_000  # a silent peer is declared gone after this (default 10 s)
 CONNECT_RETRY = {"period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 2}
 CLOSE_WAIT_S = 0.5  # close() waits this long for the session to finish closing, then lets it finish alone
 RECEIVE_PATHS = ("direct", "thread", "fifo", "ring")  # first: the default (see module docstring)
+# The supervisor takes every frame of a run from two peers, at the loop's full rate in lock step: there the
+# direct callbacks of two Zenoh receive threads wait for the GIL side by side, and twice (2026-12-24, lock-step
+# runs, not reproduced since) a supervisor's main thread never came back from its receive, which is how a
+# Zenoh thread that holds the GIL while it waits for a lock another one holds (waiting for the GIL) looks.
+# zenoh-python's own callback thread leaves the receive threads without Python: one more wake-up per frame
+# where no loop waits for it.
+SUPERVISOR_RECEIVE_PATH = "thread"
 _STOP = object()  # queued by close() to wake a blocked recv
 
 
@@ -374,7 +381,8 @@ class ZenohTransport(Transport):
         listen, connect = endpoints(z, role)
         return cls(robot_id=cfg.robot_id, mode=z.mode, connect=connect, listen=listen,
                    multicast_scouting=z.multicast_scouting, low_latency=z.low_latency, zenoh_config=z.zenoh_config,
-                   subscribe=topics, any_robot=any_robot, queue_size=queue_size, record_to=record_to)
+                   subscribe=topics, any_robot=any_robot, queue_size=queue_size, record_to=record_to,
+                   receive_path=SUPERVISOR_RECEIVE_PATH if role == "supervisor" else RECEIVE_PATHS[0])
 
     def announce_clock(self, role: str):
         from bus import hosts
