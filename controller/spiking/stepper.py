@@ -82,26 +82,35 @@ except ImportError:  # pragma: no cover - numba is a declared dependency
     _filter_and_sum = _filter_inline = _filter_and_sum_py
 
 
-def _ticks_py(n_ticks, substeps, stp0, currents, a0, run_args, ev_i, ev_t, n_ev, rate, decay, tau, neuron, gain, joint,
-              offset, dt, out):
+def _ticks_py(n_ticks, substeps, stp0, currents, a0, run_args, rate, decay, tau, neuron, gain, joint, offset, out):
     """n_ticks ticks of one network in one call, with the arithmetic of as many NetworkStepper.step() calls:
-    per tick its row of input currents (none: the drive stays), per integration step ifa's compiled step
-    (run_args: the kernel's arguments after the step range) and the filters; the last tick's angles into out."""
-    q = run_args[1]
+    per tick its row of input currents (none: the drive stays), per integration step the step of ifa._run
+    (its phases, on run_args: the kernel's arguments after the step range) and the filters; the last tick's
+    angles into out."""
+    (Z, Q, X, E, masks, has_out, out_mask, w, pre, post, in_starts, in_order, out_starts, out_order, dt, tau_s,
+     counts, kmax, ev_p, ev_i, ev_t, n_ev, p_real, fired, cand, delta, done, leaf, sc) = run_args
+    dec_s = math.exp(-dt / tau_s)
+    f_avg = tau_s / dt * (1.0 - dec_s)
+    z, q, x, e, mask, ww, cnt = Z[0], Q[0], X[0], E[0], masks[0], w[0], counts[0]
+    xf, ef = X.reshape(X.size), E.reshape(E.size)
     stp = stp0
     for t in range(n_ticks):
         if currents.shape[0]:
             for i in range(a0.size):
-                q[0, ifa.A, i, 0] = a0[i] + currents[t, i]      # network 0's drive (ifa.Stepper.set_input)
+                q[ifa.A, i, 0] = a0[i] + currents[t, i]      # network 0's drive (ifa.Stepper.set_input)
         for _ in range(substeps):
             n_ev[0] = 0
-            ifa._RUN(stp, 1, *run_args)
+            ifa.vexp(xf, ef)
+            ifa._PROJECT(z, q, e, mask, dt, stp * dt)
+            ifa._EVENTS(stp, z, q, mask, ww, post, has_out, out_mask, out_starts, out_order, dt, tau_s, cnt, kmax,
+                        ev_p, ev_i, ev_t, n_ev, 0, p_real, fired, cand, delta, done, leaf, sc)
+            ifa._FINISH_START(stp, z, q, x, has_out, ww, pre, post, in_starts, in_order, dt, dec_s, f_avg)
             stp += 1
             n = n_ev[0]
             _filter_inline(rate, decay, tau, neuron, gain, joint, offset, ev_i[:n], ev_t[:n], stp * dt, out)
 
 
-_ticks = numba.njit(cache=True, nogil=True)(_ticks_py) if ifa.numba is not None else _ticks_py
+_ticks = numba.njit(cache=True, nogil=True, error_model="numpy")(_ticks_py) if ifa.numba is not None else _ticks_py
 
 
 _NO_CURRENTS = np.zeros((0, 0))
@@ -175,9 +184,8 @@ class NetworkStepper:
         k = core._k
         currents = self.inputs.currents_many(sensors, n) if self.inputs else _NO_CURRENTS
         out = np.empty(self._offset.size)
-        _ticks(n, self.substeps, k.n_steps, currents, core._a0, k.run_args(), k.ev_i, k.ev_t, k.n_ev, self._rate,
-               self._term_decay, self._term_tau, self._term_neuron, self._term_gain, self._term_joint, self._offset,
-               self.dt_s, out)
+        _ticks(n, self.substeps, k.n_steps, currents, core._a0, k.run_args(), self._rate, self._term_decay,
+               self._term_tau, self._term_neuron, self._term_gain, self._term_joint, self._offset, out)
         k.n_steps += n * self.substeps
         m = int(k.n_ev[0])
         self._ev = (k.ev_i[:m].astype(np.int64), k.ev_t[:m].copy())
