@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ from plant.process import Trajectory
 from walk.closedloop import ClosedLoop
 
 pytestmark = pytest.mark.integration   # real processes
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.parametrize("root", ["boom", "planar"])
@@ -30,3 +32,28 @@ def test_in_process_lock_step_equals_the_hil_lock_step_run(tmp_path, root):
     walk = loop.run(seconds)
     assert np.array_equal(np.array(mine.qpos), hil["qpos"]) and np.array_equal(np.array(mine.qvel), hil["qvel"])
     assert walk.distance_m == pytest.approx(json.loads(p.stdout)["distance_m"], abs=1e-3)
+
+
+def test_the_hil_lock_step_waits_for_the_body_state_the_reflexes_read(tmp_path):
+    """With reflexes on the torso pitch and speed (read from BODY_STATE, sent after the feedback frames), the
+    HIL lock step still gives the in-process trajectory bit for bit: the controller takes the plant's whole
+    answer, not just its feedback, before the next command's ticks."""
+    from controller.spiking.params import load_params, save_params
+    from controller.spiking.source import from_params
+
+    params = load_params(ROOT / "controller" / "data" / "gait_2hz_free.json")
+    params.feedback = {**params.feedback, "reflexes": {**params.feedback["reflexes"], "pitch_kp": 0.5,
+                                                       "pitch_kd": 0.05, "place_kv": 20.0}}
+    path = tmp_path / "reflexes.json"
+    save_params(params, path)
+    seconds, traj = 3.0, tmp_path / "hil.npz"
+    p = subprocess.run([sys.executable, "-m", "redbot_hil", "run", "--mode", "lockstep", "--seconds", str(seconds),
+                        "--root", "planar", "--params", str(path), "--json", "--trajectory", str(traj)],
+                       capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert p.returncode == 0, p.stderr
+    hil = np.load(traj)
+    cfg = load_config(overrides={"plant.root": "planar"})
+    loop = ClosedLoop(cfg, cpg=from_params(load_params(path), cfg))
+    loop.plant_side.trajectory = mine = Trajectory()
+    loop.run(seconds)
+    assert np.array_equal(np.array(mine.qpos), hil["qpos"]) and np.array_equal(np.array(mine.qvel), hil["qvel"])

@@ -313,11 +313,19 @@ class ControllerCore:
 
     def feedback_answers(self, seq: int) -> bool:
         """The last complete feedback answers command `seq` (running or wire seq) or a later one."""
-        fb = self.last_feedback
-        if fb is None:
-            return False
-        d = (fb.seq - seq_wrap(seq) + SEQ_MOD // 2) % SEQ_MOD - SEQ_MOD // 2
-        return d >= 0
+        return _answers(self.last_feedback, seq)
+
+    def answered(self, seq: int) -> bool:
+        """The plant's whole answer to command `seq` is in: its feedback and its BODY_STATE (sent after the
+        feedback frames; the reflexes read the torso from it), so lock step ticks on the state of seq."""
+        return _answers(self.last_feedback, seq) and _answers(self.sensing.body, seq)
+
+
+def _answers(frame, seq: int) -> bool:
+    """frame (a Feedback or BodyStateFrame, or None) answers command `seq` or a later one."""
+    if frame is None:
+        return False
+    return (frame.seq - seq_wrap(seq) + SEQ_MOD // 2) % SEQ_MOD - SEQ_MOD // 2 >= 0
 
 
 def status_every_ticks(tick_hz: float) -> int:

@@ -1,8 +1,9 @@
 """The controller's lock-step loop: one command period of ticks, one command, then wait for the plant.
 
-Step ticks_per_command ticks, send command k, wait (wall clock) for the feedback answering k, resending
-k after each controller.lockstep_resend_s without it (counted); no deadlines and no TICK_TIMING. `seconds` is plant
-time (commands x command period), so a run is deterministic and as fast as the bus allows.
+Step ticks_per_command ticks, send command k, wait (wall clock) for the plant's whole answer to k (its feedback
+and BODY_STATE: ControllerCore.answered), resending k after each controller.lockstep_resend_s without it
+(counted); no deadlines and no TICK_TIMING. `seconds` is plant time (commands x command period), so a run is
+deterministic and as fast as the bus allows.
 """
 from __future__ import annotations
 
@@ -26,7 +27,7 @@ class LockstepLoop:
         while not stop:
             seq = core.tick_command()
             sent = now_ns()
-            while not core.feedback_answers(seq) and not stop:
+            while not core.answered(seq) and not stop:
                 raw = tr.recv(0.05)
                 if raw is not None:
                     core.on_raw(raw)
