@@ -79,8 +79,10 @@ class StagedEvolution:
                  dt_s: float = ifa.DEFAULTS.dt_s, backend: str = "numba",
                  on_generation: Callable[[str, GenerationReport], None] | None = None,
                  period_term: bool = False, t_ref_s: float = ifa.DEFAULTS.t_ref,
-                 reference_dt_s: float | None = REFERENCE_DT_S, adaptation_reset: bool = True) -> None:
+                 reference_dt_s: float | None = REFERENCE_DT_S, adaptation_reset: bool = True,
+                 tau_s: float = ifa.DEFAULTS.tau_s, c: float = ifa.DEFAULTS.c) -> None:
         self.net = network
+        self.tau_s, self.c = float(tau_s), float(c)   # synapse time constant and reset value (a file's own)
         self.period_term = period_term   # extension: also score the measured period (fitness.frequency_fitness)
         self.freq_hz = float(freq_hz)
         self.period_s = 1.0 / self.freq_hz
@@ -118,7 +120,8 @@ class StagedEvolution:
     # ---------------------------------------------------------------- simulation helpers
     def simulate(self, genes: np.ndarray, neurons, dt_s: float | None = None) -> tuple[ifa.Spikes, list[str]]:
         dt = self.dt_s if dt_s is None else dt_s
-        pop, names = self.net.population(genes, self.t_reset_s, neurons=neurons, t_ref_s=self.t_ref_s)
+        pop, names = self.net.population(genes, self.t_reset_s, neurons=neurons, tau_s=self.tau_s, c=self.c,
+                                         t_ref_s=self.t_ref_s)
         if self.v0_shift:
             pop.v0 = pop.v0 + self.v0_shift * np.array([self._v0_pattern[n] for n in names])
         _, duration = window(self.period_s)
@@ -688,13 +691,14 @@ def refigured(params) -> dict:
     if not target.get("frequency_hz") or target.get("phase_deg") is None:
         raise ValueError("params: no target frequency and phase to measure against")
     ev = StagedEvolution(params.network, target["frequency_hz"], target["phase_deg"], dt_s=params.dt_s,
-                         period_term=bool(target.get("period_term")), t_ref_s=params.t_ref_s)
+                         period_term=bool(target.get("period_term")), t_ref_s=params.t_ref_s, tau_s=params.tau_s,
+                         c=params.c)
     ev.t_reset_s = params.t_reset_s
     hip_ref = knee_ref = None
     if target.get("profile_hip_deg") is not None and target.get("profile_knee_deg") is not None:
         hip_ref, knee_ref = np.asarray(target["profile_hip_deg"]), np.asarray(target["profile_knee_deg"])
     achieved = achieved_figures(ev, params.genes, hip_ref, knee_ref, int(target.get("profile_shift_samples", 0)))
-    staged = [s for s in params.stages if s.get("name") != "walk"]
+    staged = [s for s in params.stages if s.get("name") not in ("walk", "stretch")]
     achieved["accepted"] = accepted(achieved, target) and all(s.get("converged") for s in staged)
     return achieved
 
