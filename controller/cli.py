@@ -70,7 +70,8 @@ class GaitTarget(Number):
 def add_evolve_args(p: argparse.ArgumentParser) -> None:
     """The staged GA's options of `evolve` (walk/cli.py registers the command)."""
     p.add_argument("--freq", type=GaitTarget("freq"), metavar="HZ",
-                   help="walking frequency, 0.5..3.5 Hz (the staged GA needs it; the walk stage: evolve at it first)")
+                   help="walking frequency, 0.5..3.5 Hz (the staged GA needs it; the walk stage: evolve at it first, "
+                        "or with --params slow or speed that network to it)")
     p.add_argument("--phase", type=GaitTarget("phase"), metavar="DEG",
                    help="knee burst lag after the hip, 1..175 deg (the staged GA needs it)")
     p.add_argument("--profile", metavar="human|FILE.csv", type=NameOrFile("CSV gait profile", (".csv",)),

@@ -97,14 +97,23 @@ def add_walk_args(p: argparse.ArgumentParser) -> None:
 
 
 def base_network(args: argparse.Namespace, config):
-    """The network the walk stage starts from: --params, the staged GA's network at --freq, or the bundled."""
+    """The network the walk stage starts from: --params (with --freq: time-scaled to it, controller.spiking.timescale),
+    the staged GA's network at --freq, or the bundled."""
     from controller.spiking.params import bundled_params_path, load_params
 
     if args.params:
         try:
-            return load_params(args.params)
+            params = load_params(args.params)
         except (OSError, ValueError) as e:
             raise UsageError(f"--params {args.params}: {e}") from None
+        if args.freq is None:
+            return params
+        from controller.spiking.timescale import factor_for, stretched  # the same network, slowed or sped up
+
+        try:
+            return stretched(params, factor_for(params, args.freq), args.freq)
+        except ValueError as e:
+            raise UsageError(f"--freq {args.freq:g} from --params {args.params}: {e}") from None
     if args.freq is not None:         # the staged GA first, at --freq, to the profile (default: the human curve)
         from controller.spiking.gaitdata import GaitDataError, load_profile
         from controller.spiking.stages import EvolutionError, evolve
