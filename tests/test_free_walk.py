@@ -1,6 +1,6 @@
-"""The free planar RedBot walks without its boom: the bundled free gaits through `redbot-hil run` (three real
-processes over Zenoh on loopback) in lock step, and at a finer physics step; lost frames are not survived yet
-(a strict xfail that says so). Over CAN: tests/vcan (lock step in the user-mode kernel).
+"""The free planar RedBot walks without its boom: the bundled free gaits (2, 1.5 and 1 Hz) through
+`redbot-hil run` (three real processes over Zenoh on loopback) in lock step, and at a finer physics step; lost
+frames are not survived by these lock-step gaits (a strict xfail that says so). Over CAN: tests/vcan (lock step in the user-mode kernel).
 In real time the gaits walked 60 s in some runs and fell in others (2 Hz: 2 of 3 runs, one fall at 5.1 s;
 1.5 Hz: 1 of 2, one fall at 47.8 s), and with 5 ms added on every frame likewise (docs/feedback.md): not
 robust, so not claimed here."""
@@ -18,7 +18,7 @@ pytestmark = pytest.mark.integration
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "controller" / "data"
-GAITS = {"2hz": DATA / "gait_2hz_free.json", "1p5hz": DATA / "gait_1p5hz_free.json"}
+GAITS = {"2hz": DATA / "gait_2hz_free.json", "1p5hz": DATA / "gait_1p5hz_free.json", "1hz": DATA / "gait_1hz_free.json"}
 WALK_S, MIN_DISTANCE_M = 60, 10.0
 
 
