@@ -57,7 +57,9 @@ MODES = ("realtime", "lockstep")
 READY_TIMEOUT_S = 60.0       # start-up includes MuJoCo and numba imports on a loaded 2-core host
 STOP_GRACE_S = 5.0           # SIGTERM -> SIGKILL (roles promise to stop within 1 s)
 REPORT_GRACE_S = 15.0        # ... the supervisor longer: its report is the run's result (a loaded host is slow)
-LOCKSTEP_MARGIN_S = 120.0    # a lock-step controller ends by itself after S s of plant time; wait this long
+LOCKSTEP_MARGIN_S = 120.0    # a lock-step controller ends by itself after S s of plant time; wait this long more
+LOCKSTEP_SLOWDOWN = 5.0      # plus this many times S: lock step on a slow host runs slower than real time (3x in
+                             # the user-mode kernel of tests/vcan)
 
 
 class RoleError(RuntimeError):
@@ -526,7 +528,7 @@ def _run_roles(loop: Loop, opts: RunOptions, stop: threading.Event, progress, an
         announce(plan)
     started = now_ns()
     if plan.config.mode == "lockstep":
-        limit = opts.seconds + LOCKSTEP_MARGIN_S
+        limit = LOCKSTEP_SLOWDOWN * opts.seconds + LOCKSTEP_MARGIN_S
         while loop.wait_exit("controller", 0.2) is None:
             elapsed = (now_ns() - started) / NS_PER_S
             if stop.is_set():

@@ -25,7 +25,7 @@ def scenario(name: str, timeout_s: float = 90.0, *extra: str) -> uml.Scenario:
 CAN_UTILS = ("candump", "cansend")
 NEEDS_CAN_UTILS = ("candump_cantools", "cansend_inject")
 HAVE_CAN_UTILS = all(shutil.which(t, path=uml.PATH) for t in CAN_UTILS)
-SCENARIOS = [scenario("exchange"), scenario("bridge_zenoh"), scenario("walk_can", 900.0)] + ([scenario(n) for n in NEEDS_CAN_UTILS] if HAVE_CAN_UTILS else [])
+SCENARIOS = [scenario("exchange"), scenario("bridge_zenoh"), scenario("walk_can", 2400.0)] + ([scenario(n) for n in NEEDS_CAN_UTILS] if HAVE_CAN_UTILS else [])
 
 
 @pytest.fixture(scope="session")

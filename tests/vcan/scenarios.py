@@ -272,22 +272,22 @@ def receiver_until(ps: Procs, a, out: Path, marker: str) -> subprocess.Popen:
     return rx
 
 
-FREE_GAIT = REPO / "controller" / "data" / "gait_2hz_free.json"
+FREE_GAITS = {name: REPO / "controller" / "data" / f"gait_{name}_free.json" for name in ("2hz", "1p5hz", "1hz")}
 WALK_S = 60
 
 
 def walk_can(a: argparse.Namespace) -> dict:
     """The free planar RedBot walking over the CAN channel: `redbot-hil run --transport can`, three processes,
-    WALK_S seconds in lock step with the bundled free gait. Not in real time: the guest's timing is not the
+    WALK_S seconds in lock step with each bundled free gait. Not in real time: the guest's timing is not the
     host's (a 1 kHz tick in the user-mode kernel falls behind; the robot falls within a second)."""
     out = {}
-    for mode in ("lockstep",):
+    for gait, path in FREE_GAITS.items():
         cmd = [PY, "-m", "redbot_hil", "run", "--transport", "can", "--channel", a.channel, "--interface", "socketcan",
-               "--params", str(FREE_GAIT), "--root", "planar", "--mode", mode, "--seconds", str(WALK_S), "--json",
+               "--params", str(path), "--root", "planar", "--mode", "lockstep", "--seconds", str(WALK_S), "--json",
                "--ready-timeout", "400"]   # the guest loads numba and MuJoCo slowly
         t0 = time.monotonic()
         p = subprocess.run(cmd, capture_output=True, text=True, timeout=WALK_S * 4 + 500, stdin=subprocess.DEVNULL)
-        out[mode] = {"rc": p.returncode, "wall_s": round(time.monotonic() - t0, 1), "stderr": p.stderr[-3000:],
+        out[gait] = {"rc": p.returncode, "wall_s": round(time.monotonic() - t0, 1), "stderr": p.stderr[-3000:],
                      "report": json.loads(p.stdout.strip().splitlines()[-1]) if p.returncode == 0 else None}
     return out
 

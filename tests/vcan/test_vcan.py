@@ -13,7 +13,8 @@ from bus.codec import message_name
 from .roles import expected_signals, servo_limits
 from .scenarios import BRIDGE_TICKS, CANDUMP_TICKS, EXCHANGE_TICKS, GOOD
 
-pytestmark = pytest.mark.integration   # real processes or FMU builds: `pytest -m "not integration"` skips them
+pytestmark = [pytest.mark.integration,   # real processes or FMU builds: `pytest -m "not integration"` skips them
+              pytest.mark.timeout(3600)]   # the first test starts the guest, which walks three gaits 60 s each
 
 
 def without_stamp(signals: dict) -> dict:
@@ -81,23 +82,23 @@ def test_bridge_copies_frames_both_ways_between_vcan0_and_zenoh_unchanged_withou
     assert r["bridge_rc"] is not None, "bridge did not stop on SIGINT:\n" + r["bridge_output"]
 
 
-def test_the_free_planar_robot_walks_over_can_in_lock_step(scenario_result):
-    """`redbot-hil run --transport can --mode lockstep` with the bundled free gait: 60 s upright and >= 10 m, and
-    the same walk as a lock step over Zenoh on the host (to the millimetre): the transport changes nothing."""
+@pytest.mark.parametrize("gait", ["2hz", "1p5hz", "1hz"])
+def test_the_free_planar_robot_walks_over_can_in_lock_step(scenario_result, gait):
+    """`redbot-hil run --transport can --mode lockstep` with each bundled free gait: 60 s upright and >= 10 m,
+    and the same walk as a lock step over Zenoh on the host (to the millimetre): the transport changes nothing."""
     import json
     import subprocess
     import sys
 
-    from .scenarios import FREE_GAIT, REPO, WALK_S
+    from .scenarios import FREE_GAITS, REPO, WALK_S
 
-    r = scenario_result("walk_can")
-    for mode in ("lockstep",):
-        assert r[mode]["rc"] == 0, r[mode]["stderr"]
-        rep = r[mode]["report"]
-        assert rep["run"]["transport"] == "can" and rep["root"] == "planar", rep["run"]
-        assert rep["fell"] is False and rep["distance_m"] >= 10.0, (mode, rep["distance_m"], rep["fell_at_s"])
-    host = subprocess.run([sys.executable, "-m", "redbot_hil", "run", "--params", str(FREE_GAIT), "--root", "planar",
-                           "--mode", "lockstep", "--seconds", str(WALK_S), "--json"], cwd=REPO,
+    r = scenario_result("walk_can")[gait]
+    assert r["rc"] == 0, r["stderr"]
+    rep = r["report"]
+    assert rep["run"]["transport"] == "can" and rep["root"] == "planar", rep["run"]
+    assert rep["fell"] is False and rep["distance_m"] >= 10.0, (gait, rep["distance_m"], rep["fell_at_s"])
+    host = subprocess.run([sys.executable, "-m", "redbot_hil", "run", "--params", str(FREE_GAITS[gait]), "--root",
+                           "planar", "--mode", "lockstep", "--seconds", str(WALK_S), "--json"], cwd=REPO,
                           capture_output=True, text=True, timeout=300)
     assert host.returncode == 0, host.stderr[-2000:]
-    assert json.loads(host.stdout.strip().splitlines()[-1])["distance_m"] == r["lockstep"]["report"]["distance_m"]
+    assert json.loads(host.stdout.strip().splitlines()[-1])["distance_m"] == rep["distance_m"]
