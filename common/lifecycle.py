@@ -8,6 +8,9 @@ bridge and recorder.
     Role                          what a role implements: start, loop, close, report, summary
     Stop                          set by SIGTERM or SIGINT; a stop that has not finished STUCK_DUMP_S
                                   later prints every thread's stack, so a hang says where it is
+    a role still in its loop or close STOP_REPORT_S after the stop (or after its loop ended) is not
+    waited for: its report is written then, with `stuck_at_stop` (the phase, the main thread's stack),
+    and the process leaves; a hang in a library's teardown loses no report
     on_exit(waiter)               background work the exit waits for, bounded (Zenoh sessions closing)
     leave(rc)                     flush, wait for the waiters at most EXIT_WAIT_S, then os._exit(rc):
                                   interpreter finalization never holds a role that has said its last word
@@ -26,6 +29,7 @@ import os
 import signal
 import sys
 import threading
+import traceback
 from abc import ABC, abstractmethod
 from pathlib import Path
 from typing import Any, Callable
@@ -34,6 +38,7 @@ from common.clock import now_ns
 from common.errors import UsageError
 
 STUCK_DUMP_S = 5.0   # still running this long after SIGTERM: print every thread's stack
+STOP_REPORT_S = 4.0  # still in loop or close this long after the stop: write the report without waiting
 EXIT_WAIT_S = 3.0    # at exit: wait this long for background work (Zenoh sessions closing), then leave anyway
 
 log = logging.getLogger(__name__)
@@ -46,6 +51,7 @@ class Stop:
     def __init__(self) -> None:
         self.event = threading.Event()
         self.signal: int | None = None
+        self.hooks: list[Callable[[], None]] = []   # called once the stop is set (run_role's end watch)
 
     def install(self) -> "Stop":
         for sig in (signal.SIGTERM, signal.SIGINT):
@@ -56,10 +62,12 @@ class Stop:
         if not self.event.is_set():
             faulthandler.dump_traceback_later(STUCK_DUMP_S, exit=False)
         self.signal = signum
-        self.event.set()
+        self.set()
 
     def set(self) -> None:
         self.event.set()
+        for hook in self.hooks:
+            hook()
 
     def is_set(self) -> bool:
         return self.event.is_set()
@@ -139,6 +147,55 @@ class Role(ABC):
         return "stopped"
 
 
+class _End:
+    """Watches the end of one run_role: the first of the main thread and this watch to reach the report
+    writes it. The watch starts at the stop or when loop() returns; after STOP_REPORT_S still in loop
+    or close, it writes the report (marked stuck_at_stop) and leaves the process."""
+
+    def __init__(self, role: Role, emit: Callable[[dict], int], deadline_s: float = STOP_REPORT_S):
+        self.role, self.emit, self.deadline_s = role, emit, deadline_s
+        self.phase = "loop"
+        self.lock = threading.Lock()
+        self.taken = False          # the report is being written (by whichever side came first)
+        self.reporting = threading.Event()
+        self._begun = threading.Event()
+        self._main = threading.get_ident()
+        threading.Thread(target=self._watch, name="role-end-watch", daemon=True).start()
+
+    def begin(self) -> None:
+        self._begun.set()
+
+    def take(self) -> bool:
+        """The main thread's turn to write the report; False: the watch has written it."""
+        with self.lock:
+            if self.taken:
+                return False
+            self.taken = True
+            self.phase = "report"
+        self.reporting.set()
+        return True
+
+    def _watch(self) -> None:
+        self._begun.wait()
+        if self.reporting.wait(self.deadline_s):
+            return
+        with self.lock:
+            if self.taken:
+                return
+            self.taken = True
+        frame = sys._current_frames().get(self._main)
+        stack = [ln.strip() for ln in traceback.format_stack(frame)[-8:]] if frame is not None else []
+        log.error("%s still in %s %g s after the stop; writing its report without waiting (stack of every "
+                  "thread follows)", self.role.name, self.phase, self.deadline_s)
+        faulthandler.dump_traceback(all_threads=True)
+        try:
+            report = self.role.report()
+        except Exception as e:  # noqa: BLE001 - the report of a role stuck in teardown: what it can give
+            report = {"report_error": f"{type(e).__name__}: {e}"}
+        report["stuck_at_stop"] = {"phase": self.phase, "after_s": self.deadline_s, "stack": stack}
+        leave(self.emit(report) or 1)
+
+
 def run_role(role: Role, report_path: str | None = None, *, json_out: bool = False, out=None,
              stop: Stop | None = None, exit_now: bool = True) -> int:
     """The lifecycle of `role` (see the module docstring); returns its exit code, or with exit_now leaves
@@ -155,21 +212,32 @@ def run_role(role: Role, report_path: str | None = None, *, json_out: bool = Fal
         raise
     ready_ns = now_ns()
     print(f"READY {role.name}", file=out, flush=True)
+
+    def emit(body: dict) -> int:
+        report = {"role": role.name, "ready_ns": ready_ns, **body}
+        rc = role.exit_code
+        if report_path is not None:
+            try:
+                write_report(report_path, report)
+            except OSError as e:
+                log.error("--report %s: %s", report_path, e.strerror or e)
+                rc = rc or 2
+        log.info("%s", role.summary(report))
+        if json_out:
+            print(json.dumps(json_safe(report), allow_nan=False), file=out, flush=True)
+        return rc
+
+    end = _End(role, emit)
+    stop.hooks.append(end.begin)
     try:
         role.loop(stop)
     finally:
+        end.begin()
+        end.phase = "close"
         role.close()
-    report = {"role": role.name, "ready_ns": ready_ns, **role.report()}
-    rc = role.exit_code
-    if report_path is not None:
-        try:
-            write_report(report_path, report)
-        except OSError as e:
-            log.error("--report %s: %s", report_path, e.strerror or e)
-            rc = rc or 2
-    log.info("%s", role.summary(report))
-    if json_out:
-        print(json.dumps(json_safe(report), allow_nan=False), file=out, flush=True)
+    if not end.take():        # the watch wrote the report and is leaving the process
+        threading.Event().wait()
+    rc = emit(role.report())
     if exit_now:
         leave(rc)
     return rc

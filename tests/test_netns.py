@@ -144,7 +144,7 @@ class Proc:
         for line in reversed(self.lines):
             if line.startswith(prefix):
                 return json.loads(line)
-        raise AssertionError(f"{self.name}: no JSON line in stdout {self.lines[-5:]} stderr {self.err[-5:]}")
+        raise AssertionError(f"{self.name}: no JSON line in stdout {self.lines[-5:]} stderr:\n" + "\n".join(self.err[-80:]))
 
     def plant_summary(self) -> dict:
         return self.json_line('{"role": "plant"')
@@ -347,6 +347,8 @@ def test_secured_profile_only_the_authorised_controller_drives_the_plant(netns, 
             p.stop(signal.SIGKILL)
         loop.close()
     print(json.dumps(results))
+    if "stuck_at_stop" in report:   # reported by the lifecycle's end watch: where the supervisor hung
+        print("supervisor stuck at stop:", json.dumps(report["stuck_at_stop"]), *loop.procs["supervisor"].err, sep="\n")
     assert not results["no certificate"]["opened"] and not results["other CA"]["opened"]
     op = results["operator (not authorised)"]
     assert op["opened"] and op["sent"] > 100
