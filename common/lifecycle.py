@@ -46,23 +46,39 @@ _waiters: list[Callable[[float], bool]] = []
 
 
 class Stop:
-    """Set by SIGTERM or SIGINT (install()) or by set(); loops poll it or wait on it with short timeouts."""
+    """Set by SIGTERM or SIGINT (install()) or by set(); loops poll it or wait on it with short timeouts.
+
+    The signal handler takes no lock: it runs in the main thread between two bytecodes, possibly while that
+    thread holds the lock of this very Event (inside stop.wait()), and Event.set() there never returns. It
+    marks the stop and writes to a pipe; a relay thread sets the Event and runs the hooks."""
 
     def __init__(self) -> None:
         self.event = threading.Event()
         self.signal: int | None = None
         self.hooks: list[Callable[[], None]] = []   # called once the stop is set (run_role's end watch)
+        self._wake_fd: int | None = None
 
     def install(self) -> "Stop":
+        r, w = os.pipe()
+        os.set_blocking(w, False)
+        self._wake_fd = w
+        threading.Thread(target=self._relay, args=(r,), name="stop-relay", daemon=True).start()
         for sig in (signal.SIGTERM, signal.SIGINT):
             signal.signal(sig, self._on_signal)
         return self
 
     def _on_signal(self, signum, frame) -> None:  # noqa: ARG002
-        if not self.event.is_set():
+        if self.signal is None and not self.event.is_set():
             faulthandler.dump_traceback_later(STUCK_DUMP_S, exit=False)
         self.signal = signum
-        self.set()
+        try:
+            os.write(self._wake_fd, b"\0")
+        except OSError:   # the pipe is full: the relay has a stop to pass on already
+            pass
+
+    def _relay(self, fd: int) -> None:
+        while os.read(fd, 64):
+            self.set()
 
     def set(self) -> None:
         self.event.set()
@@ -70,13 +86,13 @@ class Stop:
             hook()
 
     def is_set(self) -> bool:
-        return self.event.is_set()
+        return self.signal is not None or self.event.is_set()
 
     def wait(self, timeout_s: float | None = None) -> bool:
         return self.event.wait(timeout_s)
 
     def __bool__(self) -> bool:
-        return self.event.is_set()
+        return self.is_set()
 
 
 def on_exit(waiter: Callable[[float], bool]) -> None:

@@ -77,3 +77,33 @@ def test_a_role_stuck_after_the_stop_still_reports_and_leaves(tmp_path, hang):
     assert json.loads((tmp_path / "r.json").read_text()) == rep   # the file too
     assert f"still in {hang}" in err and "Thread 0x" in err       # every thread's stack on stderr
     assert STOP_REPORT_S - 0.5 < wall < STOP_REPORT_S + 10
+
+
+WAITER = """
+import sys
+from common.lifecycle import Stop
+stop = Stop().install()
+print("READY", flush=True)
+n = 0
+while not stop.wait(0):    # the main thread inside the Event's lock most of the time
+    n += 1
+print("stopped", n, flush=True)
+"""
+
+
+def test_sigterm_while_the_main_thread_waits_on_the_stop_never_deadlocks():
+    """A handler that set the Event itself deadlocked here in about half the runs: the signal lands while the
+    main thread holds the Event's lock inside wait()."""
+    for run in range(8):
+        p = subprocess.Popen([sys.executable, "-c", WAITER], cwd=ROOT, text=True, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE)
+        assert p.stdout.readline().strip() == "READY"
+        time.sleep(0.2)
+        p.send_signal(signal.SIGTERM)
+        try:
+            out, err = p.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            out, err = p.communicate()
+            raise AssertionError(f"run {run}: still waiting 10 s after SIGTERM; stderr {err[-1500:]}") from None
+        assert p.returncode == 0 and out.startswith("stopped"), (run, out, err)
