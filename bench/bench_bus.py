@@ -20,7 +20,7 @@ figures, its ratio to raw UDP and to zenoh-python alone (median of the per-round
 and mode), and a SUMMARY line: project transport / zenoh-python alone, one-way p50 (target <= 1.2x).
 Asserts nothing.
 
-    .venv/bin/python bench/bench_bus.py --n 300 --rounds 5 --modes free 0   # both modes, all variants
+    .venv/bin/python bench/bench_bus.py --n 300 --rounds 15 --modes free 0   # both modes, all variants
     .venv/bin/python bench/bench_bus.py --n 300 --rounds 5 --cpus 0         # one mode: every row on CPU 0
     .venv/bin/python bench/bench_bus.py --n 300 --no-variants --modes free 0 --burst 0   # quicker
 """

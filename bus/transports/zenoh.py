@@ -15,7 +15,7 @@ and the variants tried are in docs/transports.md):
 - priority REAL_TIME for servo/cmd (ESTOP included), INTERACTIVE_HIGH for servo/state, DATA for the
   rest, so commands overtake status frames on a congested link;
 - receive path: a callback in Zenoh's own receive thread (indirect=False) stamps the arrival, decodes
-  and appends to a bounded queue read with get(timeout): a receive with a timeout and counted drops
+  and appends to a bounded bus.inbox.Inbox read with get(timeout): a receive with a timeout and counted drops
   with one thread wake-up per frame, as a FIFO channel has (a FIFO channel blocks Zenoh's receive
   thread when full and has no timeout; a ring channel drops silently and needs polling; zenoh-python's
   own callback thread costs one more wake-up). That thread keeps its Python thread state after its
@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import ctypes
 import json
-import queue
 import re
 import threading
 import time
@@ -44,6 +43,7 @@ from typing import Iterable, NoReturn
 import zenoh
 
 from bus.ids import Function, key_expr, split_id, topic_of
+from bus.inbox import Inbox
 from bus.raw import MAX_DLC, MAX_STD_ID, RawFrame, from_wire, to_wire
 from bus.transport import ALL_TOPICS, FrameSink, Transport, TransportError, check_robot_id, check_topics
 from common import lifecycle
@@ -66,13 +66,6 @@ LEASE_MS = 2_000  # a silent peer is declared gone after this (default 10 s)
 CONNECT_RETRY = {"period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 2}
 CLOSE_WAIT_S = 0.5  # close() waits this long for the session to finish closing, then lets it finish alone
 RECEIVE_PATHS = ("direct", "thread", "fifo", "ring")  # first: the default (see module docstring)
-# The supervisor takes every frame of a run from two peers, at the loop's full rate in lock step: there the
-# direct callbacks of two Zenoh receive threads wait for the GIL side by side, and twice (2026-12-24, lock-step
-# runs, not reproduced since) a supervisor's main thread never came back from its receive, which is how a
-# Zenoh thread that holds the GIL while it waits for a lock another one holds (waiting for the GIL) looks.
-# zenoh-python's own callback thread leaves the receive threads without Python: one more wake-up per frame
-# where no loop waits for it.
-SUPERVISOR_RECEIVE_PATH = "thread"
 _STOP = object()  # queued by close() to wake a blocked recv
 
 
@@ -221,7 +214,7 @@ class ZenohTransport(Transport):
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._wire_by_id: dict[int, tuple[zenoh.Publisher, bytes]] = {}  # publisher and wire prefix per identifier
         self._pub_lock = threading.Lock()
-        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._queue = Inbox()
         self._handlers: list = []  # fifo/ring handlers, polled by _recv
         self._subscribers = []
         keys = [] if self.topics == () else subscription_keys(self.robot_id, self.topics, any_robot)
@@ -247,7 +240,7 @@ class ZenohTransport(Transport):
         direct: it runs in Zenoh's own receive thread (one wake-up per frame, as a FIFO channel's
         recv has), which keeps its Python thread state after the first frame (_keep_thread_state).
         Everything it needs is bound here, so a frame costs no attribute lookups."""
-        counters, put, qsize, limit = self.counters, self._queue.put, self._queue.qsize, self.queue_size
+        counters, put, qsize, limit = self.counters, self._queue.put, self._queue.__len__, self.queue_size
         stamp, make, max_len, max_id = time.monotonic_ns, _make_frame, 2 + MAX_DLC, MAX_STD_ID
         kept = _thread_kept
 
@@ -269,15 +262,7 @@ class ZenohTransport(Transport):
     def _recv(self, timeout_s: float | None) -> RawFrame | None:
         if self._handlers:
             return self._recv_polled(timeout_s)
-        try:
-            if timeout_s is None:
-                item = self._queue.get()
-            elif timeout_s > 0:
-                item = self._queue.get(True, timeout_s)
-            else:
-                item = self._queue.get_nowait()
-        except queue.Empty:
-            return None
+        item = self._queue.get(timeout_s)
         return None if item is _STOP else item
 
     def _recv_polled(self, timeout_s: float | None) -> RawFrame | None:
@@ -382,7 +367,7 @@ class ZenohTransport(Transport):
         return cls(robot_id=cfg.robot_id, mode=z.mode, connect=connect, listen=listen,
                    multicast_scouting=z.multicast_scouting, low_latency=z.low_latency, zenoh_config=z.zenoh_config,
                    subscribe=topics, any_robot=any_robot, queue_size=queue_size, record_to=record_to,
-                   receive_path=SUPERVISOR_RECEIVE_PATH if role == "supervisor" else RECEIVE_PATHS[0])
+                   receive_path=RECEIVE_PATHS[0])
 
     def announce_clock(self, role: str):
         from bus import hosts
