@@ -99,3 +99,41 @@ def test_resume_is_bit_identical_and_a_dying_worker_is_retried_and_counted(tmp_p
     assert np.array_equal(resumed.best_x, whole.best_x) and resumed.best_score == whole.best_score
     assert [g["best"] for g in resumed.generations] == [g["best"] for g in whole.generations]
     assert whole.evaluations == resumed.evaluations == 3 * 4 - 2              # the elite is not walked again
+
+
+class _SeedRecorder:
+    """An engine that walks nothing: a bowl score plus noise that depends on the fault seed, and a log of the
+    fault seed every batch walked on (the real walks are tests/test_walk_realtime_model.py's)."""
+    name, retries, worker_crashes = "fake", 0, 0
+
+    def __init__(self):
+        self.batches: list[tuple[int, int]] = []     # (fault seed, candidates)
+
+    def evaluate(self, genome, xs, config, seconds, trials=1):
+        seed = config.faults.seed
+        self.batches.append((seed, len(xs)))
+        return [{"score": float(s) + 0.05 * ((seed * 7 + 3) % 5), "distance_m": 0.0, "fell": False}
+                for s in _bowl(xs, genome)]
+
+
+@pytest.mark.parametrize("fresh", [False, True])
+def test_fresh_faults_give_each_generation_new_seeds_and_walk_the_carried_over_population_again(fresh, tmp_path):
+    cfg = load_config(overrides={"plant.root": "planar", "faults.cmd.loss": 0.1, "faults.seed": 40})
+    target = WalkTarget(1.0, "planar", "breeder", 6, 3, base_hash(BASE), faults=("loss=0.1",), trials=4,
+                        fresh_faults=fresh)
+    engine = _SeedRecorder()
+    result = run_walk(BASE, cfg, target, 3, engine, tmp_path / "c.pkl")
+    if not fresh:
+        assert {s for s, _ in engine.batches} == {40} and result.rewalked == 0
+        return
+    # generation g walks seeds 40 + 4 g ..: first the population carried over (6), then its new candidates
+    assert [s for s, _ in engine.batches] == [40, 44, 44, 48, 48, 52, 52]
+    assert [n for _, n in engine.batches][1::2] == [6, 6, 6] and result.rewalked == 18
+    assert result.evaluations == sum(n for _, n in engine.batches) - 18
+    # the best is scored on the last generation's seeds, not a lucky score under earlier ones
+    noise_52 = 0.05 * ((52 * 7 + 3) % 5)
+    assert result.best_score == pytest.approx(_bowl([result.best_x], WalkGenome(BASE))[0] + noise_52)
+    part = run_walk(BASE, cfg, target, 1, _SeedRecorder(), tmp_path / "part.pkl")
+    assert part.rewalked == 6
+    resumed = run_walk(BASE, cfg, target, 3, _SeedRecorder(), tmp_path / "rest.pkl", resume=tmp_path / "part.pkl")
+    assert np.array_equal(resumed.best_x, result.best_x) and resumed.best_score == result.best_score

@@ -59,6 +59,7 @@ def test_confirm_runs_the_best_through_the_hil_run(tmp_path):
     (["--generations", "0"], ["--generations"]),
     (["--ray-address", "nohost"], ["--ray-address", "HOST:PORT"]),
     (["--trials", "2"], ["--trials", "--fault"]),
+    (["--fresh-faults"], ["--fresh-faults", "--fault"]),
     (["--fault", "loss=2"], ["--fault", "loss"]),
     (["--fault", "cmd:loss=0.1", "--trials", "0"], ["--trials"]),
 ])

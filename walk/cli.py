@@ -91,6 +91,9 @@ def add_walk_args(p: argparse.ArgumentParser) -> None:
                         "late frames, the watchdog); repeatable")
     g.add_argument("--trials", type=Number(1, 100, integer=True), default=None, metavar="N",
                    help="with --fault: walks per candidate, successive fault seeds; score the mean (default 3)")
+    g.add_argument("--fresh-faults", action="store_true",
+                   help="with --fault: new fault seeds every generation (the carried-over population walked again "
+                        "on them), so the search cannot fit one set of loss patterns")
     g.add_argument("--confirm", action="store_true",
                    help="run the best candidate through `redbot-hil run` (real time over Zenoh) and report the "
                         "supervisor's figures")
@@ -201,6 +204,8 @@ def run_walk_stage(args: argparse.Namespace) -> int:
 
     if args.trials is not None and not args.faults:
         raise UsageError("--trials: only with --fault (a walk without faults is the same every time)")
+    if args.fresh_faults and not args.faults:
+        raise UsageError("--fresh-faults: only with --fault (there are no fault seeds to draw without one)")
     trials = (args.trials or 3) if args.faults else 1
     config = load_config(getattr(args, "config", None), merge_faults(args.faults))
     base = base_network(args, config)
@@ -216,7 +221,7 @@ def run_walk_stage(args: argparse.Namespace) -> int:
                         frequency_hz=args.freq, assist_nm_per_rad=args.assist,
                         assist_until=args.assist_until if args.assist else 0.0,
                         assist_generations=args.generations if args.assist else 0,
-                        faults=tuple(args.faults), trials=trials)
+                        faults=tuple(args.faults), trials=trials, fresh_faults=args.fresh_faults)
     engine = RayEngine(workers=args.workers, address=args.ray_address)
     try:
         with _Progress(sys.stderr.isatty() and not args.json, args.generations) as progress:
@@ -233,6 +238,7 @@ def run_walk_stage(args: argparse.Namespace) -> int:
         "wall_s": None, "converged": False,   # no wall time: a resumed run writes the same file
         "seed": args.seed, "optimizer": args.optimizer, "population": args.population, "seconds": args.seconds,
         "root": args.root, "base_sha256": target.base_sha256, "faults": list(args.faults), "trials": trials,
+        **({"fresh_faults": True} if args.fresh_faults else {}),   # only when set: older runs' files unchanged
         "distance_m": walked.get("distance_m"), "fell": walked.get("fell")}]
     try:
         save_params(best, out)
@@ -242,13 +248,14 @@ def run_walk_stage(args: argparse.Namespace) -> int:
     report = {
         "stage": "walk", "engine": engine.name, "workers": engine.workers, "ray_address": args.ray_address,
         "optimizer": args.optimizer, "population": args.population, "seconds": args.seconds, "root": args.root,
-        "evaluations": result.evaluations,
+        "evaluations": result.evaluations, "rewalked": result.rewalked,
         "evaluations_per_s": round(result.evaluations / result.eval_wall_s, 3) if result.eval_wall_s else None,
         "retries": result.retries, "worker_crashes": result.worker_crashes, "diverged": result.diverged,
         "best": {"distance_m": walk.get("distance_m"), "fell": walk.get("fell"), "fell_at_s": walk.get("fell_at_s"),
                  "fitness": None if not math.isfinite(result.best_score) else round(result.best_score, 4)},
         "generations": result.generations, "confirmed": None, "checkpoint": str(checkpoint),
         "params_file": str(out), "seed": args.seed, "faults": list(args.faults), "trials": trials,
+        "fresh_faults": args.fresh_faults,
     }
     if args.confirm:
         report["confirmed"] = confirm(out, args, walk)

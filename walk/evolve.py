@@ -3,6 +3,10 @@
     WalkTarget(seconds, root, optimizer, population, seed, base_sha256)   what a run evolves for
     run_walk(base, config, target, generations, engine, checkpoint, resume=None, progress=None) -> WalkResult
 
+With faults (the real-time model) every candidate walks `trials` times on successive fault seeds: the same
+seeds every generation, or with fresh_faults a new block each generation (fault_seed), the population carried
+over walked again on it, so the search cannot fit a fixed set of loss patterns.
+
 Each generation the optimiser asks for a population, the engine walks every candidate in the closed loop
 (walk.closedloop: the controller's CPG source and the MuJoCo plant in lock step, no bus), and the optimiser
 is told the scores (walk.fitness). After every generation the whole state (optimiser, history, counters)
@@ -44,6 +48,7 @@ class WalkTarget:
                                      # run resumed with another --generations is refused instead of re-planned)
     faults: tuple[str, ...] = ()     # --fault specs the candidates walk under (the real-time model) ...
     trials: int = 1                  # ... this many times each, with successive fault seeds
+    fresh_faults: bool = False       # ... drawn afresh each generation (seed + generation x trials on)
 
     def assist_at(self, generation: int, generations: int) -> float:
         """The soft boom's stiffness in this generation (linear fade; 0 from assist_until on)."""
@@ -61,6 +66,7 @@ class WalkResult:
     best_walk: dict
     generations: list[dict] = field(default_factory=list)   # {generation, best, median, wall_s}
     evaluations: int = 0
+    rewalked: int = 0          # carried-over candidates walked again (new conditions: the assist, fresh faults)
     eval_wall_s: float = 0.0
     retries: int = 0
     worker_crashes: int = 0
@@ -99,14 +105,23 @@ def load_checkpoint(path: str | Path, target: WalkTarget):
     return d["optimizer"], d["result"]
 
 
+def fault_seed(config, target: WalkTarget, generation: int) -> int:
+    """The first fault seed generation `generation` walks on (its trials take the next ones): the config's,
+    or with fresh_faults a new block of `trials` seeds per generation, so no search fits one set of patterns."""
+    return config.faults.seed + (generation * target.trials if target.fresh_faults else 0)
+
+
 def run_walk(base, config, target: WalkTarget, generations: int, engine, checkpoint: Path | None,
              resume: str | None = None, progress=None) -> WalkResult:
     genome = WalkGenome(base)
 
     def config_at(generation: int):
         k = target.assist_at(generation, generations)
-        return config.model_copy(update={"plant": config.plant.model_copy(update={
-            "root": target.root, "pitch_assist_nm_per_rad": k, "pitch_assist_damping": 0.05 * k})})
+        update = {"plant": config.plant.model_copy(update={
+            "root": target.root, "pitch_assist_nm_per_rad": k, "pitch_assist_damping": 0.05 * k})}
+        if target.fresh_faults:
+            update["faults"] = config.faults.model_copy(update={"seed": fault_seed(config, target, generation)})
+        return config.model_copy(update=update)
 
     if resume is not None:
         opt, result = load_checkpoint(resume, target)
@@ -117,8 +132,12 @@ def run_walk(base, config, target: WalkTarget, generations: int, engine, checkpo
         t0 = time.perf_counter()
         gen = opt.generation
         cfg, assist = config_at(gen), target.assist_at(gen, generations)
-        if gen and assist != target.assist_at(gen - 1, generations) and hasattr(opt, "rescore"):
-            opt.rescore(lambda xs_, c=cfg: [w["score"] for w in engine.evaluate(genome, xs_, c, target.seconds, target.trials)])
+        changed = assist != target.assist_at(gen - 1, generations) or target.fresh_faults
+        if gen and changed and hasattr(opt, "rescore"):   # the carried-over scores, walked again under this one's
+            def rewalk(xs_, c=cfg):
+                result.rewalked += len(xs_)
+                return [w["score"] for w in engine.evaluate(genome, xs_, c, target.seconds, target.trials)]
+            opt.rescore(rewalk)
         xs = opt.ask()
         walks = engine.evaluate(genome, xs, cfg, target.seconds, target.trials)
         scores = np.array([w["score"] for w in walks], dtype=float)
@@ -132,7 +151,7 @@ def run_walk(base, config, target: WalkTarget, generations: int, engine, checkpo
         x_best, s_best = opt.best
         if assist:                        # under the soft boom: not a free walk, not a result yet
             s_best = float("inf")
-        if s_best <= result.best_score:
+        if s_best <= result.best_score or (target.fresh_faults and not assist):   # fresh: only this generation's
             result.best_x, result.best_score = x_best, s_best
             if scores[i] <= s_best:
                 result.best_walk = walks[i]
