@@ -29,7 +29,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import queue
 import random
 import socket
 import struct
@@ -184,22 +183,21 @@ def raw_echo(endpoint: str, k: int = 1) -> None:
 def stamp_echo(endpoint: str, indirect: bool) -> None:
     """Breakdown echo: the zenoh callback stamps when Python first sees the sample (in Zenoh's
     receive thread, or in zenoh-python's callback thread if `indirect`), the reading thread stamps
-    when it gets it from a SimpleQueue (the project transport's hand-off); both stamps go back."""
+    when it gets it from a bus.inbox.Inbox (the project transport's hand-off); both stamps go back."""
     zenoh, s = _raw_session(endpoint, listen=False)
     pub = s.declare_publisher("redbot/1/servo/state", congestion_control=zenoh.CongestionControl.BLOCK)
-    q: queue.SimpleQueue = queue.SimpleQueue()
+    from bus.inbox import Inbox
+
+    q = Inbox()
     cb = zenoh.handlers.Callback(lambda smp: q.put((now_ns(), smp.payload.to_bytes())), indirect=indirect)
     sub = s.declare_subscriber("redbot/1/servo/cmd", cb)
     while not _matching(pub):
         time.sleep(0.005)
     print("ready", flush=True)
     end = END_ID.to_bytes(2, "little")
-    try:
-        while (item := q.get(timeout=IDLE_END_S * 5))[1][:2] != end:
-            t_read = now_ns()
-            pub.put(FB_WIRE + STAMP.pack(item[0]) + STAMP.pack(t_read))
-    except queue.Empty:
-        pass
+    while (item := q.get(IDLE_END_S * 5)) is not None and item[1][:2] != end:
+        t_read = now_ns()
+        pub.put(FB_WIRE + STAMP.pack(item[0]) + STAMP.pack(t_read))
     del sub
     s.close()
 
@@ -245,8 +243,8 @@ def breakdown(n: int, rounds: int) -> None:
             else:
                 rows[j].append(breakdown_pingpong(n, indirect=j == "indirect"))
     names = {"udp": "raw UDP (recvfrom returns = first Python)",
-             "direct": "zenoh-python, callback in Zenoh's thread -> SimpleQueue",
-             "indirect": "zenoh-python, callback thread (indirect) -> SimpleQueue"}
+             "direct": "zenoh-python, callback in Zenoh's thread -> Inbox",
+             "indirect": "zenoh-python, callback thread (indirect) -> Inbox"}
     print(f"\nbreakdown, {rounds} rounds x {n}, medians, microseconds")
     print(f"{'path':58s} {'send call':>9s} {'t0 -> first Python':>19s} {'-> reader thread':>17s} {'one-way':>8s}")
     for j, rs in rows.items():
