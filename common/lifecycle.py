@@ -181,13 +181,14 @@ class _End:
     def begin(self) -> None:
         self._begun.set()
 
-    def take(self) -> bool:
-        """The main thread's turn to write the report; False: the watch has written it."""
+    def take(self, phase: str = "report") -> bool:
+        """The main thread's turn to write the report (or, phase "error", to let an exception end the role);
+        False: the watch has written it."""
         with self.lock:
             if self.taken:
                 return False
             self.taken = True
-            self.phase = "report"
+            self.phase = phase
         self.reporting.set()
         return True
 
@@ -246,11 +247,16 @@ def run_role(role: Role, report_path: str | None = None, *, json_out: bool = Fal
     end = _End(role, emit)
     stop.hooks.append(end.begin)
     try:
-        role.loop(stop)
-    finally:
-        end.begin()
-        end.phase = "close"
-        role.close()
+        try:
+            role.loop(stop)
+        finally:
+            end.begin()
+            end.phase = "close"
+            role.close()
+    except BaseException:
+        if not end.take("error"):     # loop or close raised: the error is the role's end, not a hang
+            threading.Event().wait()
+        raise
     if not end.take():        # the watch wrote the report and is leaving the process
         threading.Event().wait()
     rc = emit(role.report())

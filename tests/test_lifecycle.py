@@ -107,3 +107,31 @@ def test_sigterm_while_the_main_thread_waits_on_the_stop_never_deadlocks():
             out, err = p.communicate()
             raise AssertionError(f"run {run}: still waiting 10 s after SIGTERM; stderr {err[-1500:]}") from None
         assert p.returncode == 0 and out.startswith("stopped"), (run, out, err)
+
+
+RAISER = """
+import time
+from common.lifecycle import STOP_REPORT_S, Role, run_role
+
+class Broken(Role):
+    name = "broken"
+    def loop(self, stop):
+        raise RuntimeError("the loop failed")
+    def report(self):
+        return {}
+
+try:
+    run_role(Broken(), None, json_out=True)
+except RuntimeError as e:
+    print("raised", e, flush=True)
+time.sleep(STOP_REPORT_S + 1.0)   # the end watch must not take an error for a hang and end the process
+print("alive", flush=True)
+"""
+
+
+def test_a_role_whose_loop_raises_is_ended_by_the_error_not_by_the_end_watch():
+    p = subprocess.run([sys.executable, "-c", RAISER], cwd=ROOT, text=True, capture_output=True,
+                       timeout=STOP_REPORT_S + 30)
+    lines = p.stdout.splitlines()
+    assert lines[-2:] == ["raised the loop failed", "alive"] and p.returncode == 0, (p.stdout, p.stderr)
+    assert "stuck_at_stop" not in p.stdout
