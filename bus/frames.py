@@ -411,6 +411,8 @@ class _GroupAssembler:
     starts over (`resync`) instead of calling the next 8192 frames stale. A group a vector
     already has is a `duplicate` (the newer frame wins); a group beyond n_servos is `extra`.
     `taken` says whether the last frame added joined a vector (it was neither stale, extra nor given up).
+    A frame of the vector just emitted is a `repeat`, not stale: a sender that sends each vector more than
+    once on a lossy bus (controller.command_repeat), or a bridge that loops frames back.
     """
 
     def __init__(self, n_servos: int, max_pending: int = 4, reorder_window: int = 64):
@@ -420,7 +422,9 @@ class _GroupAssembler:
         self.reorder_window = reorder_window
         self._pending: dict[int, dict[int, object]] = {}
         self._floor_seq: int | None = None
-        self.counters = {"complete": 0, "incomplete": 0, "stale": 0, "duplicate": 0, "extra": 0, "resync": 0}
+        self._done_seq: int | None = None      # the seq of the vector emitted last
+        self.counters = {"complete": 0, "incomplete": 0, "stale": 0, "duplicate": 0, "extra": 0, "resync": 0,
+                         "repeat": 0}
         self.taken = False
 
     def add(self, frame):
@@ -434,7 +438,7 @@ class _GroupAssembler:
             behind = -seq_diff(seq, self._floor_seq)
             if behind >= 0:
                 if behind <= self.reorder_window:
-                    self.counters["stale"] += 1
+                    self.counters["repeat" if seq == self._done_seq else "stale"] += 1
                     return None
                 self.counters["resync"] += 1
                 self.flush()
@@ -463,7 +467,7 @@ class _GroupAssembler:
         for s in [s for s in self._pending if seq_diff(s, seq) < 0]:
             del self._pending[s]
             self.counters["incomplete"] += 1
-        self._floor_seq = seq
+        self._floor_seq = self._done_seq = seq
         self.counters["complete"] += 1
         return self._build([parts[k] for k in range(self.n_groups)])
 

@@ -132,6 +132,9 @@ class ControllerConfig(_Model):
     feedback: dict = {}
     # Lock step: resend a command whose feedback has not come in this long (wall clock).
     lockstep_resend_s: float = Field(1.0, gt=0.0, le=60.0)
+    # Real time: send every command's frames this many times, back to back (a lossy bus: the plant takes the
+    # first complete copy, counts the others `repeat`). Lock step sends once (it resends on a timeout instead).
+    command_repeat: int = Field(1, ge=1, le=4)
 
     @model_validator(mode="after")
     def _command_divides_tick(self) -> "ControllerConfig":

@@ -12,12 +12,15 @@ them.
 Observed loss is the supervisor's seq gaps on the path's streams; `lost_expected` is what the injection
 explains, frame by frame: the frames the sender dropped whose seq lies inside the window the supervisor saw (a
 frame lost before its first arrival or after its last cannot show as a gap) and, on the feedback path, the
-seqs of commands that lost a frame (never complete, so never answered). `loss_exact` says whether the two
-agree. Observed delay is the one-way latency (sender stamp to arrival) of the path's frames, which includes the
+seqs of commands that lost a frame (never complete, so never answered). With controller.command_repeat N
+a command's frame counts as lost when all N copies of it were (a lost copy whose twin came leaves no gap).
+`loss_exact` says whether the two agree. Observed delay is the one-way latency (sender stamp to arrival) of the path's frames, which includes the
 transport's own latency (tens of microseconds on loopback). A lost command that lock step sends again arrives
 once, late, so in lock step a loss shows as resends, not as gaps.
 """
 from __future__ import annotations
+
+from collections import Counter
 
 from bus.faults import PATHS
 from bus.frames import SEQ_MOD
@@ -40,18 +43,25 @@ def _window(seqs, stream: dict) -> set[int]:
     return {s for s in seqs if first <= s <= last}
 
 
+def _all_copies_lost(lost_seqs: dict, copies: int) -> dict:
+    """Per stream, the seqs whose every copy was lost (a seq listed once per copy the sender dropped)."""
+    return {name: [seq for seq, k in Counter(seqs).items() if k >= copies] for name, seqs in lost_seqs.items()}
+
+
 def _faults(report: dict, faults_config: dict) -> dict:
     out = {}
     streams = report.get("streams") or {}
     sent = {path: (_role(report, SENDER[path]).get("faults") or {}).get(path) or {} for path in PATHS}
+    copies = {"cmd": int(_role(report, "controller").get("command_repeat") or 1), "fb": 1}
+    gone = {path: _all_copies_lost(sent[path].get("lost_seqs") or {}, copies[path]) for path in PATHS}
     # a command with a lost frame is never answered: its seq is missing from every feedback stream too
-    unanswered = {seq for seqs in (sent["cmd"].get("lost_seqs") or {}).values() for seq in seqs}
+    unanswered = {seq for seqs in gone["cmd"].values() for seq in seqs}
     for path in PATHS:
         spec = faults_config.get(path) or {}
         if not any(spec.get(k) for k in ("loss", "delay_ms", "jitter_ms", "bursts")):
             continue
         seen = {name: streams[name] for name in STREAMS[path] if name in streams}
-        lost_seqs = sent[path].get("lost_seqs") or {}
+        lost_seqs = gone[path]
         wraps = any((s.get("received", 0) + s.get("missing", 0)) >= SEQ_MOD for s in seen.values())
         explained = None
         if not wraps:
@@ -63,6 +73,7 @@ def _faults(report: dict, faults_config: dict) -> dict:
         out[path] = {
             "injected": {"loss": spec.get("loss", 0.0), "delay_ms": spec.get("delay_ms", 0.0),
                          "jitter_ms": spec.get("jitter_ms", 0.0), "bursts": spec.get("bursts", []),
+                         "copies": copies[path],
                          "frames": c.get("frames"), "lost": (c.get("lost") or 0) + (c.get("burst_lost") or 0),
                          "lost_random": c.get("lost"), "lost_in_bursts": c.get("burst_lost"),
                          "delayed": c.get("delayed"), "mean_delay_ms": c.get("mean_delay_ms")},

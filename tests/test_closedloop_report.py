@@ -4,8 +4,8 @@ from __future__ import annotations
 from supervisor.closedloop import STREAMS, summarize
 
 
-def _report(cmd_lost_seqs, fb_lost_seqs, streams, fb_missing_extra=0):
-    return {
+def _report(cmd_lost_seqs, fb_lost_seqs, streams, fb_missing_extra=0, command_repeat=None):
+    rep = {
         "streams": streams,
         "command_latency_us": {"p50": 300.0, "p99": 900.0, "max": 1500.0},
         "feedback_latency_us": {"p50": 5300.0, "p99": 6000.0, "max": 7000.0},
@@ -20,6 +20,9 @@ def _report(cmd_lost_seqs, fb_lost_seqs, streams, fb_missing_extra=0):
                                            "pushes_applied": [[3.0, 0.5], [6.0, -0.4]]}}},
         },
     }
+    if command_repeat is not None:
+        rep["roles"]["controller"]["report"]["command_repeat"] = command_repeat
+    return rep
 
 
 def stream(first, last, missing, received=None):
@@ -48,6 +51,19 @@ def test_loss_is_exact_only_when_every_gap_is_explained():
     streams["FEEDBACK_1"] = stream(0, 30, 3)      # a gap nothing injected: not exact
     out = summarize(_report(cmd, fb, streams), {"cmd": {"loss": 0.1}, "fb": {"loss": 0.05}}, None)["faults"]
     assert out["fb"]["observed"]["loss_exact"] is False
+
+
+def test_with_repeated_commands_a_frame_is_lost_only_when_every_copy_is():
+    cmd = {"SERVO_CMD_0": [5, 5, 9], "SERVO_CMD_1": [9, 12]}   # seq 5's group 0: both copies lost; the rest once
+    streams = {"SERVO_CMD_0": stream(0, 30, 1), "SERVO_CMD_1": stream(0, 30, 0),
+               "FEEDBACK_0": stream(0, 30, 1), "FEEDBACK_1": stream(0, 30, 1), "BODY_STATE": stream(0, 30, 1)}
+    faults = {"cmd": {"loss": 0.1}, "fb": {"loss": 0.05}}
+    out = summarize(_report(cmd, {}, streams, command_repeat=2), faults, None)["faults"]
+    assert out["cmd"]["injected"]["lost"] == 5 and out["cmd"]["injected"]["copies"] == 2
+    assert out["cmd"]["observed"]["lost_expected"] == 1 and out["cmd"]["observed"]["loss_exact"] is True
+    assert out["fb"]["observed"]["lost_expected"] == 3 and out["fb"]["observed"]["loss_exact"] is True  # seq 5
+    once = summarize(_report(cmd, {}, streams), faults, None)["faults"]     # read as single copies: not exact
+    assert once["cmd"]["observed"]["lost_expected"] == 4 and once["cmd"]["observed"]["loss_exact"] is False
 
 
 def test_a_path_without_faults_is_left_out_and_latency_is_in_ms():

@@ -245,8 +245,9 @@ def test_command_assembler_any_order_and_stale():
     assert asm.add(a1) is None
     got = asm.add(a0)
     assert got.pulse_us == (1000, 1100, 1200, 1300) and got.enabled == (True, True, False, True) and got.seq == 10
-    assert asm.add(a0) is None and asm.counters["stale"] == 1
+    assert asm.add(a0) is None and asm.counters["repeat"] == 1 and asm.counters["stale"] == 0   # a copy of seq 10
     assert asm.add(b0) is None and asm.add(b1).seq == 11
+    assert asm.add(a1) is None and asm.counters["stale"] == 1 and asm.counters["repeat"] == 1  # seq 10, now late
 
 
 def test_command_assembler_counts_incomplete_when_newer_completes():

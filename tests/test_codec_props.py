@@ -155,7 +155,8 @@ def test_command_assembler_in_vector_shuffle_loses_nothing(seed, n_servos):
         rnd.shuffle(frs)
         got += [v for f in frs if (v := asm.add(f)) is not None]
     assert [list(v.pulse_us) for v in got] == [p for p, _, _ in vecs]
-    assert asm.counters == {"complete": 30, "incomplete": 0, "stale": 0, "duplicate": 0, "extra": 0, "resync": 0}
+    assert asm.counters == {"complete": 30, "incomplete": 0, "stale": 0, "duplicate": 0, "extra": 0, "resync": 0,
+                            "repeat": 0}
 
 
 @settings(max_examples=100)
@@ -170,7 +171,7 @@ def test_feedback_assembler_duplicates_are_counted_not_emitted_twice(seed):
         rnd.shuffle(stream)
         got += [v for f in stream if (v := asm.add(f)) is not None]
     assert [v.seq for v in got] == list(range(20))
-    assert asm.counters["stale"] + asm.counters["duplicate"] == 20
+    assert asm.counters["stale"] + asm.counters["duplicate"] + asm.counters["repeat"] == 20
 
 
 def test_strategies_cover_every_encoder():

@@ -47,10 +47,11 @@ class Clock:
         return self.t_ns
 
 
-def make_core(source=None, tpc=20, servo_map=None, servos=CFG.servos, clock=None, on_gait_set=None):
+def make_core(source=None, tpc=20, servo_map=None, servos=CFG.servos, clock=None, on_gait_set=None, repeat=1):
     sent = []
     core = ControllerCore(source or NetworkStepper(PARAMS), servo_map or PARAMS.servo_map, servos, 1, tpc,
-                          sent.append, 1_000_000, clock_ns=clock or Clock(), on_gait_set=on_gait_set)
+                          sent.append, 1_000_000, clock_ns=clock or Clock(), on_gait_set=on_gait_set,
+                          command_repeat=repeat)
     return core, sent
 
 
@@ -74,6 +75,32 @@ def test_one_command_per_period_on_its_last_tick_with_seq_plus_one():
     assert [c.seq for c in cmds] == list(range(20))
     assert asm.counters["incomplete"] == 0 and len(sent) == 2 * 20   # two group frames per 4-servo command
     assert core.counters.commands == 20 and core.counters.ticks == 400
+
+
+def test_a_repeated_command_goes_out_as_whole_copies_that_the_plant_counts_as_repeats():
+    core, sent = make_core(tpc=10, repeat=3)
+    for _ in range(50):
+        core.tick()
+    assert len(sent) == 5 * 3 * 2                     # 5 commands, 3 copies of 2 group frames
+    frames = [decode(r) for r in sent]
+    for k in range(5):                                # copy by copy: groups 0, 1, 0, 1, 0, 1 of one seq and stamp
+        copy = frames[6 * k: 6 * k + 6]
+        assert [f.group for f in copy] == [0, 1] * 3 and {(f.seq, f.stamp_us, f.pulse_us) for f in copy[::2]} \
+            == {(copy[0].seq, copy[0].stamp_us, copy[0].pulse_us)}
+    cmds, asm = commands_of(sent)
+    assert [c.seq for c in cmds] == list(range(5)) and core.counters.commands == 5
+    assert asm.counters["repeat"] == 5 * 2 * 2 and asm.counters["stale"] == 0
+    while core.tick() is None:
+        pass
+    n = len(sent)
+    core.resend()                                     # a resend (lock step) goes out as often
+    assert len(sent) - n == 3 * 2
+
+
+@pytest.mark.parametrize("bad", [0, 5, 1.5, "2"])
+def test_a_command_repeat_outside_1_to_4_is_refused(bad):
+    with pytest.raises(ValueError, match="command_repeat"):
+        make_core(repeat=bad)
 
 
 def test_pulses_follow_the_network_through_the_calibration():

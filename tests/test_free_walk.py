@@ -1,6 +1,8 @@
 """The free planar RedBot walks without its boom: the bundled free gaits (2, 1.5 and 1 Hz) through
 `redbot-hil run` (three real processes over Zenoh on loopback) in lock step, and at a finer physics step; lost
-frames are not survived by these lock-step gaits (a strict xfail that says so). Over CAN: tests/vcan (lock step in the user-mode kernel).
+frames are not survived by these lock-step gaits (a strict xfail that says so); the gait evolved under loss,
+with every command sent twice, walks through 10 % loss and 5 ms more on every frame in real time. Over CAN:
+tests/vcan (lock step in the user-mode kernel).
 In real time the gaits walked 60 s in some runs and fell in others (2 Hz: 2 of 3 runs, one fall at 5.1 s;
 1.5 Hz: 1 of 2, one fall at 47.8 s), and with 5 ms added on every frame likewise (docs/feedback.md): not
 robust, so not claimed here."""
@@ -18,7 +20,8 @@ pytestmark = pytest.mark.integration
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "controller" / "data"
-GAITS = {"2hz": DATA / "gait_2hz_free.json", "1p5hz": DATA / "gait_1p5hz_free.json", "1hz": DATA / "gait_1hz_free.json"}
+GAITS = {"2hz": DATA / "gait_2hz_free.json", "1p5hz": DATA / "gait_1p5hz_free.json", "1hz": DATA / "gait_1hz_free.json",
+         "lossy": DATA / "gait_2hz_lossy.json"}
 WALK_S, MIN_DISTANCE_M = 60, 10.0
 
 
@@ -76,3 +79,19 @@ def test_it_keeps_walking_with_a_tenth_of_the_frames_lost(tmp_path):
     for path in ("cmd", "fb"):
         f = rep["faults"][path]
         assert f["injected"]["lost"] > 0 and f["observed"]["loss_exact"] is True, (path, f)
+
+
+def test_with_every_command_sent_twice_the_lossy_gait_walks_through_a_tenth_lost_and_5_ms_more(tmp_path):
+    """gait_2hz_lossy.json, real time over Zenoh, 10 % of the frames lost and 5 ms added on both paths,
+    controller.command_repeat 2: a command is lost only when both copies of one of its frames are, and the
+    supervisor's seq gaps are those frames exactly (docs/walk.md: 100 of 100 unseen fault seeds in the model)."""
+    rep = run(tmp_path, "--seconds", str(WALK_S), "--fault", "loss=0.1", "--fault", "delay_ms=5",
+              "-o", "controller.command_repeat=2", gait="lossy")
+    assert walked(rep), (rep["distance_m"], rep["fell_at_s"])
+    cmd, fb = rep["faults"]["cmd"], rep["faults"]["fb"]
+    assert cmd["injected"]["copies"] == 2 and cmd["injected"]["lost"] > 0.08 * cmd["injected"]["frames"]
+    assert 0 < cmd["observed"]["lost"] < 0.2 * cmd["injected"]["lost"]      # most lost copies had a twin
+    for f in (cmd, fb):
+        assert f["observed"]["loss_exact"] is True, f
+        assert 5.0 < f["observed"]["one_way_latency_ms"]["p50"] < 5.5, f
+    assert rep["roles"]["plant"]["report"]["assembler"]["repeat"] > cmd["injected"]["frames"] / 4

@@ -180,3 +180,25 @@ def test_the_gait_evolved_under_loss_walks_60_s_on_fault_seeds_no_search_scored(
     walks = walk_seeds(lossy, cfg, 60.0, range(10, 20))
     assert sum(not w["fell"] and w["distance_m"] >= 10.0 for w in walks) >= 8, walks
     assert summary(walk_seeds(FREE, cfg, 60.0, range(10, 20)))["walked"] == 0
+
+
+def test_with_each_command_sent_twice_the_lossy_gait_walks_60_s_on_every_unseen_seed():
+    """controller.command_repeat 2 at 10 % loss: a command is lost only when both copies of a group are (about
+    2 % of commands, not 19 %), and gait_2hz_lossy.json walks 60 s on fault seeds 10-19, where it fell on
+    one or two with single commands (the test above). The same walk's plant counts the copies as repeats."""
+    from walk.trials import walk_seeds
+
+    cfg = load_config(None, {**merge_faults(["loss=0.1"]), "plant.root": "planar"})
+    twice = cfg.model_copy(update={"controller": cfg.controller.model_copy(update={"command_repeat": 2})})
+    lossy = load_params(GAIT.with_name("gait_2hz_lossy.json"))
+    walks = walk_seeds(lossy, twice, 60.0, range(10, 20))
+    assert all(not w["fell"] and w["distance_m"] >= 10.0 for w in walks), walks
+    once, two = (ClosedLoop(c.model_copy(update={"faults": c.faults.model_copy(update={"seed": 3})}),
+                            cpg=from_params(lossy, c)) for c in (cfg, twice))
+    once.run(10.0)
+    two.run(10.0)
+    n = two.core.counters.commands
+    assert two.injectors["cmd"].counters.frames == 2 * once.injectors["cmd"].counters.frames == 2 * 2 * n
+    inc1, inc2 = (r.plant_side.assembler.counters["incomplete"] for r in (once, two))
+    assert inc1 > 0.12 * n and inc2 < 0.05 * n, (inc1, inc2, n)
+    assert two.plant_side.assembler.counters["repeat"] > 0.6 * 2 * n     # a copy after its command was whole

@@ -90,7 +90,8 @@ class ClosedLoop:
         self._now_ns = 0
         self.core = ControllerCore(source, self.cpg.servo_map, self.cpg.servos, config.robot_id,
                                    c.ticks_per_command, self._to_plant.send, c.tick_period_ns,
-                                   clock_ns=lambda: self._now_ns, feedback_timeout_s=c.feedback_timeout_s)
+                                   clock_ns=lambda: self._now_ns, feedback_timeout_s=c.feedback_timeout_s,
+                                   command_repeat=c.command_repeat if self.timing == "realtime" else 1)
         self.plant_side = PlantRole(config, self.plant)
         self.plant_side.transport = self._to_ctrl
         self.period_s = c.command_period_s

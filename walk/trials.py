@@ -4,7 +4,7 @@
     walk_seeds(params, config, seconds, seeds) -> list[dict]   one walk per fault seed (Walk.as_dict + seed)
     summary(walks) -> dict                                     walked, fell, median and range of the falls
 
-    python -m walk.trials PARAMS --root planar --seconds 60 --fault loss=0.1 --seeds 10 30 [--json]
+    python -m walk.trials PARAMS --root planar --seconds 60 --fault loss=0.1 --seeds 10 30 [--command-repeat N] [--json]
 
 The seeds are data: a gait searched with `evolve --stage walk --fault ... --trials N` (fault seeds 0..N-1)
 is judged here on seeds it never saw.
@@ -56,6 +56,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="as `run --fault` (repeatable); at least one")
     p.add_argument("--seeds", nargs=2, type=Number(0, 2**31, integer=True), default=(10, 30),
                    metavar=("FIRST", "END"), help="fault seeds FIRST..END-1 (default 10 30)")
+    p.add_argument("--command-repeat", type=Number(1, 4, integer=True), default=1, metavar="N",
+                   help="send every command's frames N times (controller.command_repeat; default 1)")
     p.add_argument("--json", action="store_true", help="one JSON object: the summary and every walk")
     args = parse(p, argv)
     return args if isinstance(args, int) else guard("walk.trials", lambda: _run(args))
@@ -74,12 +76,13 @@ def _run(args) -> int:
     first, end = (int(s) for s in args.seeds)
     if end <= first:
         raise UsageError(f"--seeds {first} {end}: END must be above FIRST")
-    config = load_config(None, {**merge_faults(args.faults), "plant.root": args.root})
+    config = load_config(None, {**merge_faults(args.faults), "plant.root": args.root,
+                                "controller.command_repeat": int(args.command_repeat)})
     walks = walk_seeds(load_params(args.params), config, args.seconds, range(first, end))
     s = summary(walks)
     if args.json:
         print(json.dumps({"params": args.params, "root": args.root, "seconds": args.seconds,
-                          "faults": args.faults, "seeds": [first, end], **s, "runs": walks}))
+                          "faults": args.faults, "command_repeat": int(args.command_repeat), "seeds": [first, end], **s, "runs": walks}))
     else:
         for w in walks:
             print(f"seed {w['seed']}: {w['distance_m']:.3f} m, " + (f"fell at {w['fell_at_s']} s" if w["fell"]

@@ -8,7 +8,8 @@ the servo calibrations and a frame sink (`send(RawFrame)`):
                                     tick of each command period) map joint angles to servo pulses
                                     (calibration, clamped to min_us..max_us), encode one command
                                     (seq + 1 per command, stamp = send time) and send it; returns
-                                    the running seq of the command sent, else None
+                                    the running seq of the command sent, else None (command_repeat > 1:
+                                    the command's frames go out that many times, back to back)
     resend() -> int                 send the last command again (same seq and pulses, new stamp)
     catch_up(n)                     step n ticks without I/O (deadlines lost in a stall; counted missed)
     record_lateness(lateness_ns)    one tick's lateness: missed-tick count, status maximum, and a
@@ -120,9 +121,13 @@ class ControllerCore:
     def __init__(self, source: AngleSource, servo_map: dict, servos: Sequence[ServoCalibration], robot_id: int,
                  ticks_per_command: int, send: Callable[[RawFrame], None], tick_period_ns: int,
                  clock_ns: Callable[[], int] = now_ns,
-                 on_gait_set: Callable[[GaitSetFrame], None] | None = None, feedback_timeout_s: float = 0.1):
+                 on_gait_set: Callable[[GaitSetFrame], None] | None = None, feedback_timeout_s: float = 0.1,
+                 command_repeat: int = 1):
         if ticks_per_command < 1:
             raise ValueError(f"ticks_per_command {ticks_per_command} must be >= 1")
+        if not (isinstance(command_repeat, int) and 1 <= command_repeat <= 4):
+            raise ValueError(f"command_repeat {command_repeat!r} must be a whole number 1..4")
+        self.command_repeat = command_repeat        # copies of each command's frames sent (a lossy bus)
         self.source = source
         self.mapper = ServoMapper(source.joint_names, servo_map, servos)
         self.robot_id = robot_id
@@ -208,9 +213,11 @@ class ControllerCore:
         t = self.clock_ns()
         if first:
             self.sent_ns[seq_wrap(self.seq)] = t
-        for raw in encode_command(self.robot_id, self.last_pulses_us.tolist(), self.mapper.enabled, self.seq,
-                                  stamp_us_from_ns(t)):
-            self._emit(raw)
+        frames = encode_command(self.robot_id, self.last_pulses_us.tolist(), self.mapper.enabled, self.seq,
+                                stamp_us_from_ns(t))
+        for _ in range(self.command_repeat):      # whole copies in turn: a copy's groups stay together
+            for raw in frames:
+                self._emit(raw)
 
     def resend(self) -> int:
         """Send the last command again (lock step after a feedback timeout); its seq."""

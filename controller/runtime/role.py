@@ -92,7 +92,8 @@ class ControllerRole(BusRole):
         try:
             self.core = ControllerCore(self.source, self.cpg.servo_map, self.cpg.servos, self.config.robot_id,
                                        c.ticks_per_command, self.transport.send, c.tick_period_ns,
-                                       feedback_timeout_s=c.feedback_timeout_s)
+                                       feedback_timeout_s=c.feedback_timeout_s,
+                                       command_repeat=c.command_repeat if self.mode == "realtime" else 1)
         except (ValueError, KeyError) as e:   # a joint mapped to a servo the config lacks
             raise UsageError(str(e).splitlines()[0]) from None
         if live:
@@ -157,7 +158,7 @@ class ControllerRole(BusRole):
         return {
             "mode": self.mode, "duration_s": (self.t_end_ns - self.t_start_ns) / NS_PER_S,
             "cpu_s": round(self._cpu_s, 3), "tick_hz": c.tick_hz, "command_hz": c.command_hz,
-            "spin_us": self.spin_us, **asdict(core.counters),
+            "spin_us": self.spin_us, "command_repeat": core.command_repeat, **asdict(core.counters),
             **self.loop_impl.report(),
             "missed_stalls_dropped": core.stalls_dropped,
             "gc": ins.gc_report() if ins is not None else None,
