@@ -62,6 +62,8 @@ def test_confirm_runs_the_best_through_the_hil_run(tmp_path):
     (["--fresh-faults"], ["--fresh-faults", "--fault"]),
     (["--fault", "loss=2"], ["--fault", "loss"]),
     (["--fault", "cmd:loss=0.1", "--trials", "0"], ["--trials"]),
+    (["--command-repeat", "2"], ["--command-repeat", "--fault"]),
+    (["--fault", "loss=0.1", "--command-repeat", "5"], ["--command-repeat", "1..4"]),
 ])
 def test_bad_input_is_one_line_exit_2(tmp_path, args, needles):
     p = subprocess.run([*EVOLVE, *args, "--out", "x.json"], capture_output=True, text=True, cwd=tmp_path, timeout=120)
@@ -107,3 +109,24 @@ def test_a_search_under_faults_records_them_and_its_best_walks_so_again(tmp_path
     p = subprocess.run([*EVOLVE, *SMALL, "--generations", "1", "--seconds", "3", "--out", "g.json",
                         "--resume", "f.json.ckpt"], capture_output=True, text=True, cwd=tmp_path, timeout=120)
     assert p.returncode == 2 and "faults" in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr
+
+
+def test_a_search_with_repeated_commands_scores_and_records_them(tmp_path):
+    from common.config import load_config
+    from controller.spiking.params import load_params
+    from walk.trials import walk_seeds
+
+    args = ("--generations", "1", "--seconds", "3", "--fault", "loss=0.1", "--trials", "2")
+    rep = evolve(tmp_path, *args, "--command-repeat", "2", "--out", "r.json")
+    assert rep["command_repeat"] == 2
+    made = json.loads((tmp_path / "r.json").read_text())["stages"][-1]
+    assert made["command_repeat"] == 2 and made["faults"] == ["loss=0.1"]
+    # its best walk is the one the written file walks with two copies of every command (not with one)
+    cfg = load_config(None, {"faults.cmd.loss": 0.1, "faults.fb.loss": 0.1, "plant.root": "planar",
+                             "controller.command_repeat": 2})
+    walks = walk_seeds(load_params(tmp_path / "r.json"), cfg, 3.0, range(2))
+    worst = min(walks, key=lambda w: (not w["fell"], w["distance_m"]))
+    assert rep["best"]["distance_m"] == pytest.approx(worst["distance_m"], abs=1e-4)
+    p = subprocess.run([*EVOLVE, *SMALL, *args, "--out", "s.json", "--resume", "r.json.ckpt"],
+                       capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert p.returncode == 2 and "command_repeat" in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr

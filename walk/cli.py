@@ -94,6 +94,8 @@ def add_walk_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--fresh-faults", action="store_true",
                    help="with --fault: new fault seeds every generation (the carried-over population walked again "
                         "on them), so the search cannot fit one set of loss patterns")
+    g.add_argument("--command-repeat", type=Number(1, 4, integer=True), default=1, metavar="N",
+                   help="with --fault: every command's frames sent N times (controller.command_repeat; default 1)")
     g.add_argument("--confirm", action="store_true",
                    help="run the best candidate through `redbot-hil run` (real time over Zenoh) and report the "
                         "supervisor's figures")
@@ -167,7 +169,8 @@ def confirm(params_file: Path, args: argparse.Namespace, in_process: dict) -> di
     """The best candidate through `redbot-hil run` (controller, plant and supervisor as processes over Zenoh,
     in real time): the supervisor's distance, fall and timing, beside the in-process walk."""
     cmd = [sys.executable, "-m", "redbot_hil", "run", "--params", str(params_file), "--root", args.root,
-           "--seconds", f"{args.seconds:g}", "--json"] + [f"--fault={f}" for f in args.faults]
+           "--seconds", f"{args.seconds:g}", "--json"] + [f"--fault={f}" for f in args.faults] \
+        + (["-o", f"controller.command_repeat={args.command_repeat}"] if args.command_repeat != 1 else [])
     try:
         p = subprocess.run(cmd, capture_output=True, text=True, timeout=args.seconds + CONFIRM_MARGIN_S)
     except subprocess.TimeoutExpired:
@@ -206,8 +209,12 @@ def run_walk_stage(args: argparse.Namespace) -> int:
         raise UsageError("--trials: only with --fault (a walk without faults is the same every time)")
     if args.fresh_faults and not args.faults:
         raise UsageError("--fresh-faults: only with --fault (there are no fault seeds to draw without one)")
+    if args.command_repeat != 1 and not args.faults:
+        raise UsageError("--command-repeat: only with --fault (lock step sends every command once)")
     trials = (args.trials or 3) if args.faults else 1
-    config = load_config(getattr(args, "config", None), merge_faults(args.faults))
+    repeat = int(args.command_repeat)
+    config = load_config(getattr(args, "config", None),
+                         {**merge_faults(args.faults), "controller.command_repeat": repeat})
     base = base_network(args, config)
     out = Path(args.out)
     checkpoint = Path(args.checkpoint) if args.checkpoint else Path(str(out) + ".ckpt")
@@ -221,7 +228,8 @@ def run_walk_stage(args: argparse.Namespace) -> int:
                         frequency_hz=args.freq, assist_nm_per_rad=args.assist,
                         assist_until=args.assist_until if args.assist else 0.0,
                         assist_generations=args.generations if args.assist else 0,
-                        faults=tuple(args.faults), trials=trials, fresh_faults=args.fresh_faults)
+                        faults=tuple(args.faults), trials=trials, fresh_faults=args.fresh_faults,
+                        command_repeat=repeat)
     engine = RayEngine(workers=args.workers, address=args.ray_address)
     try:
         with _Progress(sys.stderr.isatty() and not args.json, args.generations) as progress:
@@ -239,6 +247,7 @@ def run_walk_stage(args: argparse.Namespace) -> int:
         "seed": args.seed, "optimizer": args.optimizer, "population": args.population, "seconds": args.seconds,
         "root": args.root, "base_sha256": target.base_sha256, "faults": list(args.faults), "trials": trials,
         **({"fresh_faults": True} if args.fresh_faults else {}),   # only when set: older runs' files unchanged
+        **({"command_repeat": repeat} if repeat != 1 else {}),
         "distance_m": walked.get("distance_m"), "fell": walked.get("fell")}]
     try:
         save_params(best, out)
@@ -255,7 +264,7 @@ def run_walk_stage(args: argparse.Namespace) -> int:
                  "fitness": None if not math.isfinite(result.best_score) else round(result.best_score, 4)},
         "generations": result.generations, "confirmed": None, "checkpoint": str(checkpoint),
         "params_file": str(out), "seed": args.seed, "faults": list(args.faults), "trials": trials,
-        "fresh_faults": args.fresh_faults,
+        "fresh_faults": args.fresh_faults, "command_repeat": repeat,
     }
     if args.confirm:
         report["confirmed"] = confirm(out, args, walk)

@@ -49,6 +49,7 @@ class WalkTarget:
     faults: tuple[str, ...] = ()     # --fault specs the candidates walk under (the real-time model) ...
     trials: int = 1                  # ... this many times each, with successive fault seeds
     fresh_faults: bool = False       # ... drawn afresh each generation (seed + generation x trials on)
+    command_repeat: int = 1          # ... with every command's frames sent this many times (controller.command_repeat)
 
     def assist_at(self, generation: int, generations: int) -> float:
         """The soft boom's stiffness in this generation (linear fade; 0 from assist_until on)."""
@@ -99,8 +100,9 @@ def load_checkpoint(path: str | Path, target: WalkTarget):
     if d.get("version") != CHECKPOINT_VERSION:
         raise UsageError(f"--resume {str(path)!r}: checkpoint version {d.get('version')}, this version reads "
                          f"{CHECKPOINT_VERSION}")
-    if d.get("target") != asdict(target):
-        diff = sorted(k for k in asdict(target) if d["target"].get(k) != asdict(target)[k])
+    saved = {"command_repeat": 1, **(d.get("target") or {})}     # a checkpoint from before the field: 1 copy
+    if saved != asdict(target):
+        diff = sorted(k for k in asdict(target) if saved.get(k) != asdict(target)[k])
         raise UsageError(f"--resume {str(path)!r}: written for another target (differs in {', '.join(diff)})")
     return d["optimizer"], d["result"]
 
