@@ -3,9 +3,10 @@
 frames are not survived by these lock-step gaits (a strict xfail that says so); the gait evolved under loss,
 with every command sent twice, walks through 10 % loss and 5 ms more on every frame in real time. Over CAN:
 tests/vcan (lock step in the user-mode kernel).
-In real time the gaits walked 60 s in some runs and fell in others (2 Hz: 2 of 3 runs, one fall at 5.1 s;
-1.5 Hz: 1 of 2, one fall at 47.8 s), and with 5 ms added on every frame likewise (docs/feedback.md): not
-robust, so not claimed here."""
+In real time the lock-step 2 and 1.5 Hz gaits walked 60 s in some runs and fell in others (2 Hz: 2 of 3 runs,
+one fall at 5.1 s; 1.5 Hz: 1 of 2, one fall at 47.8 s; docs/feedback.md): a command that slips a servo frame
+topples them. The gaits that take a held command (the 2 Hz gait evolved under loss, it slowed to 1.5 Hz, the
+1 Hz gait) are the ones run in real time here."""
 from __future__ import annotations
 
 import json
@@ -21,7 +22,7 @@ pytestmark = pytest.mark.integration
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "controller" / "data"
 GAITS = {"2hz": DATA / "gait_2hz_free.json", "1p5hz": DATA / "gait_1p5hz_free.json", "1hz": DATA / "gait_1hz_free.json",
-         "lossy": DATA / "gait_2hz_lossy.json"}
+         "lossy": DATA / "gait_2hz_lossy.json", "1p5hz_lossy": DATA / "gait_1p5hz_lossy.json"}
 WALK_S, MIN_DISTANCE_M = 60, 10.0
 
 
@@ -79,6 +80,15 @@ def test_it_keeps_walking_with_a_tenth_of_the_frames_lost(tmp_path):
     for path in ("cmd", "fb"):
         f = rep["faults"][path]
         assert f["injected"]["lost"] > 0 and f["observed"]["loss_exact"] is True, (path, f)
+
+
+@pytest.mark.parametrize("gait", ["1hz", "1p5hz_lossy", "lossy"])
+def test_in_real_time_over_zenoh_the_gaits_that_take_a_held_command_walk_60_s(tmp_path, gait, lockstep):
+    """1.0, 1.5 and 2.0 Hz free planar in real time (three processes, Zenoh on loopback), within 5 % of the same
+    gait's lock-step distance (docs/feedback.md)."""
+    rep = run(tmp_path, "--seconds", str(WALK_S), gait=gait)
+    assert walked(rep), (rep["distance_m"], rep["fell_at_s"])
+    assert rep["distance_m"] == pytest.approx(lockstep["distance_m"], rel=0.05)
 
 
 def test_with_every_command_sent_twice_the_lossy_gait_walks_through_a_tenth_lost_and_5_ms_more(tmp_path):

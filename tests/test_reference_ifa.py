@@ -101,7 +101,7 @@ def test_a_fresh_evolve_gives_the_committed_file(tmp_path, name):
             assert fresh["achieved"][k] == pytest.approx(v, rel=1e-6), k
 
 
-WALKED = {"gait_2hz_free", "gait_2hz_lossy", "gait_1p5hz_free", "gait_1hz_free"}
+WALKED = {"gait_2hz_free", "gait_2hz_lossy", "gait_1p5hz_free", "gait_1hz_free", "gait_1p5hz_lossy"}
 
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=[] if n == "gait_2hz_free" else [pytest.mark.integration])
@@ -110,7 +110,8 @@ def test_a_walked_files_achieved_figures_are_its_own(name):
     # the walk stage re-shapes motor pools and offsets: the file's figures must be re-measured, not the base
     # network's (whose profile MSEs were under 7.5 deg^2); the independent integrator agrees with them
     d = json.loads((BUNDLED.parent / f"{name}.json").read_text())
-    assert d["stages"][-1]["name"] == "walk"
+    names = [st["name"] for st in d["stages"]]
+    assert names[-1] == "walk" or names[-2:] == ["walk", "timescale"]   # walked (then slowed: its own figures too)
     got, a = ref.figures(BUNDLED.parent / f"{name}.json"), d["achieved"]
     assert got["frequency_hz"] == pytest.approx(a["frequency_hz_at_reference_dt"], rel=0.005)
     assert got["phase_deg"] == pytest.approx(a["phase_deg_at_reference_dt"], abs=1.0)

@@ -97,3 +97,14 @@ def test_the_walk_stage_starts_from_the_network_slowed_to_freq(tmp_path):
     made = json.loads((tmp_path / "w.json").read_text())
     assert [s["name"] for s in made["stages"][-2:]] == ["timescale", "walk"]
     assert made["achieved"]["frequency_hz_at_reference_dt"] == pytest.approx(1.0, abs=2e-3)
+
+
+def test_the_bundled_1p5hz_lossy_gait_is_the_2hz_lossy_gait_slowed(tmp_path):
+    """controller/data/gait_1p5hz_lossy.json is made by the command line from gait_2hz_lossy.json (docs/walk.md):
+    made again here, the same file."""
+    data = ROOT / "controller" / "data"
+    out = tmp_path / "g.json"
+    p = subprocess.run([sys.executable, "-m", "controller.spiking.timescale", str(data / "gait_2hz_lossy.json"),
+                        "--freq", "1.5", "--out", str(out)], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert json.loads(out.read_text()) == json.loads((data / "gait_1p5hz_lossy.json").read_text())

@@ -202,3 +202,24 @@ def test_with_each_command_sent_twice_the_lossy_gait_walks_60_s_on_every_unseen_
     inc1, inc2 = (r.plant_side.assembler.counters["incomplete"] for r in (once, two))
     assert inc1 > 0.12 * n and inc2 < 0.05 * n, (inc1, inc2, n)
     assert two.plant_side.assembler.counters["repeat"] > 0.6 * 2 * n     # a copy after its command was whole
+
+
+LOSSY_TWICE = (["loss=0.1"], 2)
+SLIPS = (["cmd:delay_ms=19.5", "cmd:jitter_ms=1"], 1)      # commands across a servo frame start: some slip one
+
+
+@pytest.mark.parametrize("name, bus", [("gait_1p5hz_lossy", LOSSY_TWICE), ("gait_1hz_free", LOSSY_TWICE),
+                                       ("gait_1p5hz_lossy", SLIPS), ("gait_2hz_lossy", SLIPS)],
+                         ids=["1p5hz-lossy-twice", "1hz-lossy-twice", "1p5hz-slips", "2hz-slips"])
+def test_the_gaits_that_take_a_held_command_walk_a_lossy_bus_and_slipped_frames(name, bus):
+    """With two copies of every command at 10 % loss, or with commands arriving 19.5 ms late with 1 ms of
+    jitter (some slip a servo frame), these gaits walk 60 s on fault seeds 10-19 (docs/feedback.md has them
+    on 100 unseen seeds); the 2 Hz lock-step gait falls on the slips."""
+    from walk.trials import walk_seeds
+
+    faults, copies = bus
+    cfg = load_config(None, {**merge_faults(faults), "plant.root": "planar", "controller.command_repeat": copies})
+    walks = walk_seeds(load_params(GAIT.with_name(f"{name}.json")), cfg, 60.0, range(10, 20))
+    assert all(not w["fell"] and w["distance_m"] >= 10.0 for w in walks), walks
+    if bus is SLIPS:
+        assert all(w["fell"] for w in walk_seeds(FREE, cfg, 60.0, range(10, 13)))
