@@ -15,8 +15,9 @@ frame lost before its first arrival or after its last cannot show as a gap) and,
 seqs of commands that lost a frame (never complete, so never answered). With controller.command_repeat N
 (`copies`) a command's frame counts as lost when all N copies of it were (a lost copy whose twin came leaves
 no gap). `loss_exact` says whether the two agree. Observed delay is the one-way latency (sender stamp to
-arrival) of the path's frames, which includes the transport's own latency (tens of microseconds on loopback). A lost command that lock step sends again arrives
-once, late, so in lock step a loss shows as resends, not as gaps.
+arrival) of the path's frames, which includes the transport's own latency (tens of microseconds on loopback).
+A lost command that lock step sends again arrives once, late, so in lock step a loss shows as resends, not as
+gaps.
 """
 from __future__ import annotations
 
