@@ -75,7 +75,9 @@ def add_evolve_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--phase", type=GaitTarget("phase"), metavar="DEG",
                    help="knee burst lag after the hip, 1..175 deg (the staged GA needs it)")
     p.add_argument("--profile", metavar="human|FILE.csv", type=NameOrFile("CSV gait profile", (".csv",)),
-                   help="also evolve the hip and knee pools to this profile ('human' = bundled measured curve)")
+                   help="also evolve the hip and knee pools to this profile ('human' = bundled measured curve); the "
+                        "walk stage: first fit the start network's pools to it, its oscillator kept (e.g. "
+                        "controller/data/planned_gait_1p5hz.csv, a profile the free planar robot can walk)")
     p.add_argument("--seed", type=Number(0, 2**32 - 1, integer=True), default=0, metavar="N",
                    help="GA seed, 0..4294967295 (same seed, same result; default 0)")
     p.add_argument("--topology", default="redbot", metavar="NAME|FILE.json",

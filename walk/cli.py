@@ -102,24 +102,13 @@ def add_walk_args(p: argparse.ArgumentParser) -> None:
 
 
 def base_network(args: argparse.Namespace, config):
-    """The network the walk stage starts from: --params (with --freq: time-scaled to it, controller.spiking.timescale),
-    the staged GA's network at --freq, or the bundled."""
+    """The network the walk stage starts from: --params (with --freq: time-scaled to it,
+    controller.spiking.timescale), the staged GA's network at --freq, or the bundled; with --profile (and
+    not the staged GA's run, which fits it itself) its pools fitted to that profile first
+    (controller.spiking.reprofile: the oscillator stays)."""
     from controller.spiking.params import bundled_params_path, load_params
 
-    if args.params:
-        try:
-            params = load_params(args.params)
-        except (OSError, ValueError) as e:
-            raise UsageError(f"--params {args.params}: {e}") from None
-        if args.freq is None:
-            return params
-        from controller.spiking.timescale import factor_for, stretched  # the same network, slowed or sped up
-
-        try:
-            return stretched(params, factor_for(params, args.freq), args.freq)
-        except ValueError as e:
-            raise UsageError(f"--freq {args.freq:g} from --params {args.params}: {e}") from None
-    if args.freq is not None:         # the staged GA first, at --freq, to the profile (default: the human curve)
+    if args.freq is not None and not args.params:   # the staged GA first, at --freq, to the profile
         from controller.spiking.gaitdata import GaitDataError, load_profile
         from controller.spiking.stages import EvolutionError, evolve
 
@@ -131,7 +120,29 @@ def base_network(args: argparse.Namespace, config):
                           dt_s=args.dt_ms * 1e-3).params
         except (GaitDataError, EvolutionError) as e:
             raise UsageError(f"--freq {args.freq:g}: the staged GA found no base network ({e})") from None
-    return load_params(bundled_params_path())
+    if args.params:
+        try:
+            params = load_params(args.params)
+        except (OSError, ValueError) as e:
+            raise UsageError(f"--params {args.params}: {e}") from None
+        if args.freq is not None:
+            from controller.spiking.timescale import factor_for, stretched  # the same network, slowed or sped up
+
+            try:
+                params = stretched(params, factor_for(params, args.freq), args.freq)
+            except ValueError as e:
+                raise UsageError(f"--freq {args.freq:g} from --params {args.params}: {e}") from None
+    else:
+        params = load_params(bundled_params_path())
+    if args.profile is None:
+        return params
+    from controller.spiking.gaitdata import GaitDataError, load_profile
+    from controller.spiking.reprofile import reprofiled
+
+    try:
+        return reprofiled(params, load_profile(args.profile), seed=args.seed)
+    except (GaitDataError, ValueError) as e:
+        raise UsageError(f"--profile {args.profile}: {e}") from None
 
 
 class _Progress:
