@@ -35,6 +35,19 @@ def test_a_live_re_evolution_keeps_the_files_model_and_feedback():
     assert d["feedback"] == params.feedback       # a walk file's reflexes survive a `set`
 
 
+def test_a_live_re_evolution_fits_the_files_own_profile_when_its_csv_is_gone():
+    """The profile a `set` re-fits is the cycle the file holds: a file moved away from the CSV it was made from
+    (target.profile names a path that no longer loads) re-fits the same profile, gains and all."""
+    import copy
+
+    moved = copy.deepcopy(PARAMS)
+    moved.target = {**PARAMS.target, "profile": "/nonexistent/profile.csv"}
+    a = evolve_stepper(PARAMS, 2.0, 45.0, seed=0).params_dict
+    b = evolve_stepper(moved, 2.0, 45.0, seed=0).params_dict
+    assert [s["name"] for s in b["stages"]][-2:] == ["profile_knee", "profile_hip"]
+    assert b["genes"] == a["genes"] and b["target"]["profile_shift_samples"] == a["target"]["profile_shift_samples"]
+
+
 def test_requests_outside_the_network_range_are_named():
     assert check_request(2.0, 45.0) is None and check_request(0.5, 1.0) is None and check_request(3.5, 175.0) is None
     assert "0.5..3.5 Hz" in check_request(0.49, 45.0)

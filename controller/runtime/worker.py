@@ -92,10 +92,19 @@ def evolve_stepper(params, freq_hz: float, phase_deg: float, seed: int = 0, pop_
 
 
 def _profile_of(params):
-    """The joint profile the params were evolved to (target.profile: 'human' or a CSV), if it still loads."""
-    from controller.spiking.gaitdata import GaitDataError, load_profile
+    """The joint profile the params were evolved to: the resampled cycle the file holds (target.profile_hip_deg,
+    profile_knee_deg), so the file alone is enough, else target.profile ('human' or a CSV) if it still loads."""
+    import numpy as np
 
-    name = (params.target or {}).get("profile")
+    from controller.spiking.gaitdata import GaitDataError, GaitProfile, load_profile
+
+    target = params.target or {}
+    name = target.get("profile")
+    hip, knee = target.get("profile_hip_deg"), target.get("profile_knee_deg")
+    if hip is not None and knee is not None and len(hip) == len(knee) >= 3:
+        n = len(hip)
+        return GaitProfile(np.arange(n) * 100.0 / n, np.asarray(hip, float), np.asarray(knee, float),
+                           name or "<params target>")
     if not name:
         return None
     try:
