@@ -1,12 +1,14 @@
-"""The free planar RedBot walks without its boom: the bundled free gaits (2, 1.5 and 1 Hz) through
-`redbot-hil run` (three real processes over Zenoh on loopback) in lock step, and at a finer physics step; lost
-frames are not survived by these lock-step gaits (a strict xfail that says so); the gait evolved under loss,
-with every command sent twice, walks through 10 % loss and 5 ms more on every frame in real time. Over CAN:
-tests/vcan (lock step in the user-mode kernel).
+"""The free planar RedBot walks without its boom: the bundled free gaits (2, 1.5 and 1 Hz, and the 1.5 Hz gait
+walked from the bundled human-gait network re-fitted to the plan) through `redbot-hil run` (three real
+processes over Zenoh on loopback) in lock step, and at a finer physics step; lost frames are not survived by
+these lock-step gaits (a strict xfail that says so); the gait evolved under loss, with every command sent
+twice, walks through 10 % loss and 5 ms more on every frame in real time. Over CAN: tests/vcan (lock step in
+the user-mode kernel).
 In real time the lock-step 2 and 1.5 Hz gaits walked 60 s in some runs and fell in others (2 Hz: 2 of 3 runs,
-one fall at 5.1 s; 1.5 Hz: 1 of 2, one fall at 47.8 s; docs/feedback.md): a command that slips a servo frame
-topples them. The gaits that take a held command (the 2 Hz gait evolved under loss, it slowed to 1.5 Hz, the
-1 Hz gait) are the ones run in real time here."""
+one fall at 5.1 s; 1.5 Hz: 1 of 2, one fall at 47.8 s; the gait from the human-gait network: 4 of 5, one fall
+at 4.8 s; docs/feedback.md, docs/walk.md): a command that slips a servo frame topples them. The gaits that
+take a held command (the 2 Hz gait evolved under loss, it slowed to 1.5 Hz, the 1 Hz gait) are the ones run in
+real time here."""
 from __future__ import annotations
 
 import json
@@ -22,7 +24,8 @@ pytestmark = pytest.mark.integration
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "controller" / "data"
 GAITS = {"2hz": DATA / "gait_2hz_free.json", "1p5hz": DATA / "gait_1p5hz_free.json", "1hz": DATA / "gait_1hz_free.json",
-         "lossy": DATA / "gait_2hz_lossy.json", "1p5hz_lossy": DATA / "gait_1p5hz_lossy.json"}
+         "lossy": DATA / "gait_2hz_lossy.json", "1p5hz_lossy": DATA / "gait_1p5hz_lossy.json",
+         "from_human": DATA / "gait_1p5hz_from_human.json"}   # the bundled network, re-fitted to the plan, walked
 WALK_S, MIN_DISTANCE_M = 60, 10.0
 
 

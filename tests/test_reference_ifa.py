@@ -101,7 +101,8 @@ def test_a_fresh_evolve_gives_the_committed_file(tmp_path, name):
             assert fresh["achieved"][k] == pytest.approx(v, rel=1e-6), k
 
 
-WALKED = {"gait_2hz_free", "gait_2hz_lossy", "gait_1p5hz_free", "gait_1hz_free", "gait_1p5hz_lossy"}
+WALKED = {"gait_2hz_free", "gait_2hz_lossy", "gait_1p5hz_free", "gait_1hz_free", "gait_1p5hz_lossy",
+          "gait_1p5hz_from_human"}
 
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=[] if n == "gait_2hz_free" else [pytest.mark.integration])

@@ -3,6 +3,7 @@ oscillator (genes, frequency, phase) and fit its pools to the new profile at bot
 from such a network with --profile."""
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import subprocess
@@ -95,3 +96,29 @@ def test_the_walk_stage_starts_from_the_bundled_network_fitted_to_the_profile(tm
     assert made["stages"][-1]["base_sha256"] == base_hash(new)      # it walked the re-fitted network
     resumed = evolve("--generations", "2", "--resume", str(tmp_path / "w.ckpt"))
     assert [g["generation"] for g in resumed["generations"]] == [0, 1, 2]
+
+
+def test_the_bundled_from_human_gait_is_the_bundled_network_re_fitted_then_walked(pair):
+    """controller/data/gait_1p5hz_from_human.json was made from the bundled network by `evolve --stage walk
+    --profile controller/data/planned_gait_1p5hz.csv` (docs/walk.md): its reprofile stage names the bundled file,
+    and its walk stage the network reprofiled() makes of it (made again here)."""
+    from walk.evolve import base_hash
+
+    base, _ = pair
+    made = json.loads((ROOT / "controller" / "data" / "gait_1p5hz_from_human.json").read_text())
+    reprofile, walk = made["stages"][-2:]
+    assert reprofile["name"] == "reprofile" and reprofile["base_sha256"] == base_hash(base)
+    plan = dataclasses.replace(load_profile(str(ROOT / reprofile["profile"])), source=reprofile["profile"])
+    again = reprofiled(base, plan, seed=reprofile["seed"])
+    assert walk["name"] == "walk" and walk["base_sha256"] == base_hash(again)
+    assert walk["root"] == "planar" and walk["seconds"] == 60 and walk["fell"] is False
+
+
+def test_a_live_set_change_re_evolves_the_from_human_gait_with_its_profile_and_reflexes():
+    from controller.runtime.worker import evolve_stepper
+
+    params = load_params(ROOT / "controller" / "data" / "gait_1p5hz_from_human.json")
+    d = evolve_stepper(params, 1.0, 45.0, seed=0).params_dict
+    assert d["feedback"] == params.feedback
+    assert [s["name"] for s in d["stages"]][-2:] == ["profile_knee", "profile_hip"]
+    assert abs(1.0 - d["achieved"]["frequency_hz"]) < 0.02

@@ -156,13 +156,14 @@ def test_another_topology_compiles_and_matches(tmp_path):
     assert n > 50 and worst_t < 1e-9 and worst_map == 0.0
 
 
-def test_the_walk_evolved_free_gait_builds_and_matches(tmp_path):
-    """The walk stage's file (controller/data/gait_2hz_free.json, a feedback section beside the network) in the
-    SpikingCPG FMU: the network part, spike for spike and pulse for pulse. The FMU has no sensor inputs, so its
-    reflexes, sensory inputs and start-up ramp stay with the controller (docs/fmu-cpg.md)."""
+@pytest.mark.parametrize("name", ["gait_2hz_free", "gait_1p5hz_from_human"])
+def test_the_walk_evolved_free_gait_builds_and_matches(tmp_path, name):
+    """The walk stage's files (a feedback section beside the network) in the SpikingCPG FMU: the network part,
+    spike for spike and pulse for pulse. The FMU has no sensor inputs, so its reflexes, sensory inputs and
+    start-up ramp stay with the controller (docs/fmu-cpg.md)."""
     from controller.spiking.params import load_params
 
-    path = Path(__file__).resolve().parents[2] / "controller" / "data" / "gait_2hz_free.json"
+    path = Path(__file__).resolve().parents[2] / "controller" / "data" / f"{name}.json"
     params = load_params(path)
     assert params.feedback and params.stages[-1]["name"] == "walk"
     s = Slave(build_cpg_fmu(path, 2, tmp_path))
