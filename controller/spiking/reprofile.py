@@ -27,15 +27,10 @@ def reprofiled(params: NetworkParams, profile, seed: int = 0) -> NetworkParams:
     the two profile stages' results and {"name": "reprofile", "profile", "seed", "base_sha256"}. The same
     inputs give the same file (no wall times in it), so a walk stage from it can be resumed."""
     from controller.spiking import fitness as fit
-    from controller.spiking.stages import StagedEvolution, refigured
+    from controller.spiking.stages import evolution_for, refigured
 
-    target = dict(params.target or {})
-    if not target.get("frequency_hz") or target.get("phase_deg") is None:
-        raise ValueError("params: no target frequency and phase (the oscillator the profile stages keep)")
-    ev = StagedEvolution(params.network, target["frequency_hz"], target["phase_deg"], seed=seed, dt_s=params.dt_s,
-                         period_term=bool(target.get("period_term")), t_ref_s=params.t_ref_s, tau_s=params.tau_s,
-                         c=params.c)
-    ev.t_reset_s = params.t_reset_s          # the file's own adaptation reset, not the stage's default
+    ev = evolution_for(params, seed)         # the file's own target and model; ValueError without a target
+    target = dict(params.target)
     hip_ref, knee_ref = profile.resample(fit.N_PROFILE)
     genes, results, info = ev.run_profile(params.genes, hip_ref, knee_ref)
     d = copy.deepcopy(params.to_dict())

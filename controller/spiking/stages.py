@@ -681,6 +681,19 @@ def achieved_figures(ev: StagedEvolution, genes: np.ndarray, hip_ref=None, knee_
     return {k: clean(v) for k, v in out.items()}
 
 
+def evolution_for(params, seed: int = 0) -> StagedEvolution:
+    """The stages for a parameter file's own target and model (its step, refractory period, synapse, reset
+    and adaptation reset), to measure it or to run a stage on it again."""
+    target = params.target or {}
+    if not target.get("frequency_hz") or target.get("phase_deg") is None:
+        raise ValueError("params: no target frequency and phase to measure against")
+    ev = StagedEvolution(params.network, target["frequency_hz"], target["phase_deg"], seed=seed, dt_s=params.dt_s,
+                         period_term=bool(target.get("period_term")), t_ref_s=params.t_ref_s, tau_s=params.tau_s,
+                         c=params.c)
+    ev.t_reset_s = params.t_reset_s
+    return ev
+
+
 def refigured(params) -> dict:
     """The `achieved` block of a parameter file measured again for its own genes, the way evolve measures it.
 
@@ -688,12 +701,7 @@ def refigured(params) -> dict:
     with no longer describe it; frequency and phase are re-measured too. `accepted` keeps its meaning: the
     seed's targets hold at both steps and every staged-GA stage converged."""
     target = params.target or {}
-    if not target.get("frequency_hz") or target.get("phase_deg") is None:
-        raise ValueError("params: no target frequency and phase to measure against")
-    ev = StagedEvolution(params.network, target["frequency_hz"], target["phase_deg"], dt_s=params.dt_s,
-                         period_term=bool(target.get("period_term")), t_ref_s=params.t_ref_s, tau_s=params.tau_s,
-                         c=params.c)
-    ev.t_reset_s = params.t_reset_s
+    ev = evolution_for(params)
     hip_ref = knee_ref = None
     if target.get("profile_hip_deg") is not None and target.get("profile_knee_deg") is not None:
         hip_ref, knee_ref = np.asarray(target["profile_hip_deg"]), np.asarray(target["profile_knee_deg"])
