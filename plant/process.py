@@ -104,6 +104,7 @@ class Trajectory:
             qvel=rows(self.qvel),
             watchdog_trip_s=np.array(watchdog.trips_s if watchdog else [], dtype=float),
             watchdog_resume_s=np.array(watchdog.resumes_s if watchdog else [], dtype=float),
+            watchdog_last_frame_s=np.array(watchdog.trip_last_frame_s if watchdog else [], dtype=float),
         )
 
 

@@ -10,7 +10,9 @@ Pure state machine on plant time, so it behaves the same at any wall-clock speed
              counted in `events`; the next valid complete command re-arms it (OK), a lone frame does not
 
 The caller applies the safe state when `check` reports a trip (Plant.force_safe), and reports `state` and
-`events` in STATUS_PLANT. Trip and resume times are kept for the trajectory dump.
+`events` in STATUS_PLANT. Trip and resume times, and the last frame before each trip, are kept for the
+trajectory dump: a sender killed between the two frames of a command leaves a lone frame one period after its
+last complete command, and the timeout counts from that frame.
 """
 from __future__ import annotations
 
@@ -32,6 +34,7 @@ class CommandWatchdog:
         self.events = 0
         self.last_command_s = -math.inf
         self.trips_s: list[float] = []      # plant time of each trip
+        self.trip_last_frame_s: list[float] = []   # for each trip: the last valid frame (command or lone) before it
         self.resumes_s: list[float] = []    # plant time of each command that re-armed it after a trip
 
     def command(self, t_s: float) -> bool:
@@ -54,5 +57,6 @@ class CommandWatchdog:
             self.state = WatchdogState.TRIPPED
             self.events += 1
             self.trips_s.append(t_s)
+            self.trip_last_frame_s.append(self.last_command_s)
             return True
         return False

@@ -86,18 +86,25 @@ def test_controller_killed_the_plant_is_safe_within_3_command_periods(loop):
     trips = r["watchdog_trips"]
     assert trips, "the supervisor never saw the plant report its safe state"
     last = trips[-1]
-    # in plant time (the simulated robot's time): from the last command applied to the trip, at most three
-    # command periods plus the one physics step the watchdog is checked in
+    # in plant time (the simulated robot's time): from the last valid frame the plant got to the trip, at most
+    # three command periods plus the one physics step the watchdog is checked in. That frame is the last
+    # applied command, or (the controller killed between a command's two frames) that next command's lone
+    # first frame, one period later: a lone frame is a sign of life, so a lossy bus does not trip the watchdog
     traj = np.load(loop.trajectory)
+    step_ms = loop.plan.config.plant.physics_dt_s * 1e3
     trip_s = float(traj["watchdog_trip_s"][-1])
+    last_frame_s = float(traj["watchdog_last_frame_s"][-1])
     applied = traj["applied_s"][traj["applied_s"] <= trip_s]
-    safe_after_ms = (trip_s - float(applied[-1])) * 1e3
+    safe_after_ms = (trip_s - last_frame_s) * 1e3
+    lone_after_ms = (last_frame_s - float(applied[-1])) * 1e3
     # the TRIPPED status the supervisor got is that trip (plant time in ms on the wire)
     assert last["sim_time_ms"] == pytest.approx(trip_s * 1e3, abs=1.0)
-    print(f"plant safe {safe_after_ms:.1f} ms of plant time after the last command applied (3 periods = "
-          f"{3 * period_ms:.0f} ms); seen by the supervisor {last['after_last_command_ms']:.1f} ms of wall time after "
-          f"the last command (includes the plant running behind the wall clock on this host)")
-    assert safe_after_ms <= 3 * period_ms + 1.0 + 1e-6
+    print(f"plant safe {safe_after_ms:.1f} ms of plant time after the last frame it got, {lone_after_ms:.1f} ms "
+          f"after the last command applied (3 periods = {3 * period_ms:.0f} ms); seen by the supervisor "
+          f"{last['after_last_command_ms']:.1f} ms of wall time after the last command (includes the plant "
+          f"running behind the wall clock on this host)")
+    assert safe_after_ms <= 3 * period_ms + step_ms + 1e-6
+    assert 0.0 <= lone_after_ms <= period_ms + step_ms + 1e-6
     assert r["watchdog_events"] >= 1
     assert r["roles"]["plant"]["exit_codes"] == [0]
     assert all(gone(pid) for pid in loop.pids())

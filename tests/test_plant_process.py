@@ -314,6 +314,7 @@ def test_watchdog_state_machine_on_plant_time() -> None:
     assert not wd.command(1.21)
     assert not wd.check(1.21 + 0.059) and wd.check(1.21 + 0.06)
     assert wd.events == 2 and wd.trips_s == pytest.approx([1.06, 1.27]) and wd.resumes_s == [1.2]
+    assert wd.trip_last_frame_s == [1.0, 1.21]    # each trip names the frame it timed out from
     with pytest.raises(ValueError, match="timeout_s"):
         CommandWatchdog(0.0)
 
@@ -327,6 +328,7 @@ def test_watchdog_is_kept_by_a_lone_frame_but_only_a_command_resumes_it() -> Non
     wd.command(1.0)
     wd.feed(1.05)                                 # one group of a command whose other frame was lost
     assert not wd.check(1.1) and wd.check(1.11)   # timed from the frame, not from the last complete command
+    assert wd.trip_last_frame_s == [1.05]
     wd.feed(1.2)
     assert wd.state == WatchdogState.TRIPPED      # the servos are safe until a whole command drives them
     assert wd.command(1.2) and wd.state == WatchdogState.OK
