@@ -78,7 +78,7 @@ def test_the_command_line_refuses_in_one_line(tmp_path, args, needle):
 def test_the_walk_stage_starts_from_the_bundled_network_fitted_to_the_profile(tmp_path, pair):
     """No --params: the bundled network, its pools fitted to --profile, then walked; the same network again on
     --resume (a checkpoint is refused for another base), so the search goes on."""
-    from walk.evolve import base_hash
+    from controller.spiking.params import params_sha256
 
     _, new = pair
 
@@ -93,7 +93,7 @@ def test_the_walk_stage_starts_from_the_bundled_network_fitted_to_the_profile(tm
     evolve("--generations", "1")
     made = json.loads((tmp_path / "w.json").read_text())
     assert [s["name"] for s in made["stages"][-2:]] == ["reprofile", "walk"]
-    assert made["stages"][-1]["base_sha256"] == base_hash(new)      # it walked the re-fitted network
+    assert made["stages"][-1]["base_sha256"] == params_sha256(new)      # it walked the re-fitted network
     resumed = evolve("--generations", "2", "--resume", str(tmp_path / "w.ckpt"))
     assert [g["generation"] for g in resumed["generations"]] == [0, 1, 2]
 
@@ -102,15 +102,15 @@ def test_the_bundled_from_human_gait_is_the_bundled_network_re_fitted_then_walke
     """controller/data/gait_1p5hz_from_human.json was made from the bundled network by `evolve --stage walk
     --profile controller/data/planned_gait_1p5hz.csv` (docs/walk.md): its reprofile stage names the bundled file,
     and its walk stage the network reprofiled() makes of it (made again here)."""
-    from walk.evolve import base_hash
+    from controller.spiking.params import params_sha256
 
     base, _ = pair
     made = json.loads((ROOT / "controller" / "data" / "gait_1p5hz_from_human.json").read_text())
     reprofile, walk = made["stages"][-2:]
-    assert reprofile["name"] == "reprofile" and reprofile["base_sha256"] == base_hash(base)
+    assert reprofile["name"] == "reprofile" and reprofile["base_sha256"] == params_sha256(base)
     plan = dataclasses.replace(load_profile(str(ROOT / reprofile["profile"])), source=reprofile["profile"])
     again = reprofiled(base, plan, seed=reprofile["seed"])
-    assert walk["name"] == "walk" and walk["base_sha256"] == base_hash(again)
+    assert walk["name"] == "walk" and walk["base_sha256"] == params_sha256(again)
     assert walk["root"] == "planar" and walk["seconds"] == 60 and walk["fell"] is False
 
 

@@ -10,8 +10,8 @@ import pytest
 
 from common.config import load_config
 from common.errors import UsageError
-from controller.spiking.params import bundled_params_path, load_params, params_from_dict
-from walk.evolve import WalkTarget, base_hash, load_checkpoint, run_walk, save_checkpoint
+from controller.spiking.params import bundled_params_path, load_params, params_from_dict, params_sha256
+from walk.evolve import WalkTarget, load_checkpoint, run_walk, save_checkpoint
 from walk.genome import WalkGenome
 from walk.optimizers import OPTIMIZERS, make
 
@@ -58,7 +58,7 @@ def test_an_optimizer_pickled_mid_run_continues_exactly_as_the_uninterrupted_one
 
 def test_a_checkpoint_of_another_target_or_version_is_refused_with_one_line(tmp_path):
     g = WalkGenome(BASE)
-    t = WalkTarget(5.0, "planar", "cma", 6, 0, base_hash(BASE))
+    t = WalkTarget(5.0, "planar", "cma", 6, 0, params_sha256(BASE))
     opt = make("cma", g, 6, 0)
     path = tmp_path / "c.pkl"
     from walk.evolve import WalkResult
@@ -66,7 +66,7 @@ def test_a_checkpoint_of_another_target_or_version_is_refused_with_one_line(tmp_
     save_checkpoint(path, t, opt, WalkResult(t, g.start, float("inf"), {}))
     load_checkpoint(path, t)
     with pytest.raises(UsageError, match="another target.*population"):
-        load_checkpoint(path, WalkTarget(5.0, "planar", "cma", 8, 0, base_hash(BASE)))
+        load_checkpoint(path, WalkTarget(5.0, "planar", "cma", 8, 0, params_sha256(BASE)))
     d = pickle.loads(path.read_bytes())
     d["version"] = 999
     path.write_bytes(pickle.dumps(d))
@@ -82,7 +82,7 @@ def test_resume_is_bit_identical_and_a_dying_worker_is_retried_and_counted(tmp_p
     from walk.engine import CRASH_HOOK_ENV, RayEngine
 
     cfg = load_config(overrides={"plant.root": "planar"})
-    target = WalkTarget(1.0, "planar", "breeder", 4, 2, base_hash(BASE))
+    target = WalkTarget(1.0, "planar", "breeder", 4, 2, params_sha256(BASE))
     hook = tmp_path / "crash-once"
     hook.write_text("x")
     os.environ[CRASH_HOOK_ENV] = str(hook)
@@ -119,7 +119,7 @@ class _SeedRecorder:
 @pytest.mark.parametrize("fresh", [False, True])
 def test_fresh_faults_give_each_generation_new_seeds_and_walk_the_carried_over_population_again(fresh, tmp_path):
     cfg = load_config(overrides={"plant.root": "planar", "faults.cmd.loss": 0.1, "faults.seed": 40})
-    target = WalkTarget(1.0, "planar", "breeder", 6, 3, base_hash(BASE), faults=("loss=0.1",), trials=4,
+    target = WalkTarget(1.0, "planar", "breeder", 6, 3, params_sha256(BASE), faults=("loss=0.1",), trials=4,
                         fresh_faults=fresh)
     engine = _SeedRecorder()
     result = run_walk(BASE, cfg, target, 3, engine, tmp_path / "c.pkl")

@@ -210,10 +210,10 @@ def _finite(v: float) -> float | None:
 def run_walk_stage(args: argparse.Namespace) -> int:
     from bus.faults import merge_faults
     from common.config import load_config
-    from controller.spiking.params import save_params
+    from controller.spiking.params import params_sha256, save_params
     from controller.spiking.stages import refigured
     from walk.engine import RayEngine
-    from walk.evolve import WalkTarget, base_hash, run_walk
+    from walk.evolve import WalkTarget, run_walk
     from walk.genome import WalkGenome
 
     if args.trials is not None and not args.faults:
@@ -235,7 +235,7 @@ def run_walk_stage(args: argparse.Namespace) -> int:
                 path.parent.mkdir(parents=True, exist_ok=True)
             except OSError as e:
                 raise UsageError(f"{flag} {path}: cannot create its directory ({e.strerror})") from None
-    target = WalkTarget(args.seconds, args.root, args.optimizer, args.population, args.seed, base_hash(base),
+    target = WalkTarget(args.seconds, args.root, args.optimizer, args.population, args.seed, params_sha256(base),
                         frequency_hz=args.freq, assist_nm_per_rad=args.assist,
                         assist_until=args.assist_until if args.assist else 0.0,
                         assist_generations=args.generations if args.assist else 0,

@@ -16,8 +16,6 @@ is refused with one line.
 """
 from __future__ import annotations
 
-import hashlib
-import json
 import pickle
 import time
 from dataclasses import asdict, dataclass, field
@@ -72,10 +70,6 @@ class WalkResult:
     retries: int = 0
     worker_crashes: int = 0
     diverged: int = 0
-
-
-def base_hash(params) -> str:
-    return hashlib.sha256(json.dumps(params.to_dict(), sort_keys=True).encode()).hexdigest()
 
 
 def save_checkpoint(path: Path, target: WalkTarget, optimizer, result: WalkResult) -> None:

@@ -55,6 +55,11 @@ def topology_hash(topology: Topology) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+def params_sha256(params: "NetworkParams") -> str:
+    """SHA-256 (hex) of a parameter file's dict as saved (sorted keys): how a derived file names its base."""
+    return hashlib.sha256(json.dumps(params.to_dict(), sort_keys=True).encode()).hexdigest()
+
+
 @dataclass
 class NetworkParams:
     """An evolved network plus what it was evolved for."""

@@ -14,11 +14,10 @@ from __future__ import annotations
 
 import argparse
 import copy
-import hashlib
 import json
 import sys
 
-from controller.spiking.params import NetworkParams, params_from_dict
+from controller.spiking.params import NetworkParams, params_from_dict, params_sha256
 
 
 def reprofiled(params: NetworkParams, profile, seed: int = 0) -> NetworkParams:
@@ -34,7 +33,7 @@ def reprofiled(params: NetworkParams, profile, seed: int = 0) -> NetworkParams:
     hip_ref, knee_ref = profile.resample(fit.N_PROFILE)
     genes, results, info = ev.run_profile(params.genes, hip_ref, knee_ref)
     d = copy.deepcopy(params.to_dict())
-    base_sha256 = hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
+    base_sha256 = params_sha256(params)
     d["genes"] = {n: float(v) for n, v in zip(params.network.gene_names, genes)}
     target.update(profile=profile.source, profile_shift_samples=int(info["shift"]),
                   profile_hip_deg=hip_ref.tolist(), profile_knee_deg=knee_ref.tolist())

@@ -21,12 +21,11 @@ from __future__ import annotations
 
 import argparse
 import copy
-import hashlib
 import json
 import math
 import sys
 
-from controller.spiking.params import NetworkParams, params_from_dict
+from controller.spiking.params import NetworkParams, params_from_dict, params_sha256
 
 RATES = ("a", "b", "ginc")          # per-group genes divided by k
 TIMES = ("tau",)                    # per-group genes multiplied by k
@@ -75,7 +74,7 @@ def stretched(params: NetworkParams, factor: float, freq_hz: float | None = None
     if not (math.isfinite(k) and k > 0):
         raise ValueError(f"time factor {factor!r}: must be a finite number > 0")
     d = copy.deepcopy(params.to_dict())
-    base_sha256 = hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
+    base_sha256 = params_sha256(params)
     topo = d["topology"] if isinstance(d["topology"], dict) else params.topology.to_dict()
     d["topology"] = topo
     d.pop("topology_sha256", None)          # an inline topology: its hash is written anew
