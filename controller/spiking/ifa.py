@@ -60,6 +60,7 @@ from __future__ import annotations
 
 import math
 import threading
+import types
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -253,11 +254,30 @@ def _free_time(t_last, t_ref, t, dt):
     return dt - r0
 
 
+def _lanes(z):
+    """Networks in a block: the last axis of the packed state."""
+    return z.shape[2]
+
+
+def _one_lane(z):
+    """A block of one network (the controller's stepper): the lane loops have one trip, known when compiled."""
+    return 1
+
+
+def _single_network(f):
+    """f with _lanes fixed at one: the same arithmetic, without the loop over networks (about half the time
+    of the dense phases for one network)."""
+    h = types.FunctionType(f.__code__, dict(f.__globals__, _lanes=_one_lane), f.__name__, f.__defaults__,
+                           f.__closure__)
+    h.__qualname__ = f"{f.__qualname__}_single"     # its own cache entry
+    return h
+
+
 def _project(z, q, ex, masks, dt, t):
     """Dense, one block: each neuron's end-of-step value on its held path (which starts at the end of its
     refractory period, v held at c until then); bit i of masks[i // BITS, lane] set if it may cross
     threshold in this step."""
-    N, L = z.shape[1], z.shape[2]
+    N, L = z.shape[1], _lanes(z)
     for i in range(N):
         wd = i // BITS
         bit = np.int64(1) << (i % BITS)
@@ -283,7 +303,7 @@ def _events(stp, z, q, masks, w, post, has_out, out_mask, out_starts, out_order,
     """Event phase, one block: in each network, neurons fire in the order they cross; a spike resets its
     neuron and raises its targets' inputs for the rest of the step (moving their projections and
     crossings), and leaves its share of g and s at the step's end in GADD and SADD."""
-    L = z.shape[2]
+    L = _lanes(z)
     t = stp * dt
     n_leaf = 0
     M = z.shape[1] * L   # flat rows with an unsigned index: no negative-index wraparound code on hot accesses
@@ -485,7 +505,7 @@ def _finish_start(stp, z, q, x, has_out, w, pre, post, in_starts, in_order, dt, 
     """Dense, one block: end step stp (v from its projection; g and s decayed plus the step's spikes, s only
     for neurons with targets) and start step stp + 1 (adaptation reset after t_reset of silence, X = -k dt
     for exp(), step-average inputs)."""
-    N, L = z.shape[1], z.shape[2]
+    N, L = z.shape[1], _lanes(z)
     t = (stp + 1) * dt
     # short loops that each write one row, so LLVM's runtime alias checks stay few and the loops vectorise
     for i in range(N):
@@ -556,11 +576,15 @@ def _compact(counts, kmax, ev_p, ev_i, ev_t, n, starts, flat):
 
 if numba is not None:
     _jit = numba.njit(cache=True, error_model="numpy")   # numpy: x / 0 is inf or nan, as in the NumPy path
+    _lanes, _one_lane = (numba.njit(inline="always")(f) for f in (_lanes, _one_lane))
     _CROSS, _FREE_TIME, _PROJECT, _EVENTS, _FINISH_START, _RUN, _COMPACT = (
         _jit(f) for f in (_cross, _free_time, _project, _events, _finish_start, _run, _compact))
+    # one network per block (controller.spiking.stepper)
+    _PROJECT1, _EVENTS1, _FINISH_START1 = (_jit(_single_network(f)) for f in (_project, _events, _finish_start))
 else:  # pragma: no cover - exercised only on a broken install
     _CROSS, _FREE_TIME, _PROJECT, _EVENTS, _FINISH_START, _RUN, _COMPACT = (
         _cross, _free_time, _project, _events, _finish_start, _run, _compact)
+    _PROJECT1, _EVENTS1, _FINISH_START1 = _project, _events, _finish_start
 
 
 _POOL = threading.local()

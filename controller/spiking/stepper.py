@@ -85,8 +85,8 @@ except ImportError:  # pragma: no cover - numba is a declared dependency
 def _ticks_py(n_ticks, substeps, stp0, currents, a0, run_args, rate, decay, tau, neuron, gain, joint, offset, out):
     """n_ticks ticks of one network in one call, with the arithmetic of as many NetworkStepper.step() calls:
     per tick its row of input currents (none: the drive stays), per integration step the step of ifa._run
-    (its phases, on run_args: the kernel's arguments after the step range) and the filters; the last tick's
-    angles into out."""
+    (its phases compiled for one network, on run_args: the kernel's arguments after the step range) and the
+    filters; the last tick's angles into out."""
     (Z, Q, X, E, masks, has_out, out_mask, w, pre, post, in_starts, in_order, out_starts, out_order, dt, tau_s,
      counts, kmax, ev_p, ev_i, ev_t, n_ev, p_real, fired, cand, delta, done, leaf, sc) = run_args
     dec_s = math.exp(-dt / tau_s)
@@ -101,10 +101,10 @@ def _ticks_py(n_ticks, substeps, stp0, currents, a0, run_args, rate, decay, tau,
         for _ in range(substeps):
             n_ev[0] = 0
             ifa.vexp(xf, ef)
-            ifa._PROJECT(z, q, e, mask, dt, stp * dt)
-            ifa._EVENTS(stp, z, q, mask, ww, post, has_out, out_mask, out_starts, out_order, dt, tau_s, cnt, kmax,
+            ifa._PROJECT1(z, q, e, mask, dt, stp * dt)
+            ifa._EVENTS1(stp, z, q, mask, ww, post, has_out, out_mask, out_starts, out_order, dt, tau_s, cnt, kmax,
                         ev_p, ev_i, ev_t, n_ev, 0, p_real, fired, cand, delta, done, leaf, sc)
-            ifa._FINISH_START(stp, z, q, x, has_out, ww, pre, post, in_starts, in_order, dt, dec_s, f_avg)
+            ifa._FINISH_START1(stp, z, q, x, has_out, ww, pre, post, in_starts, in_order, dt, dec_s, f_avg)
             stp += 1
             n = n_ev[0]
             _filter_inline(rate, decay, tau, neuron, gain, joint, offset, ev_i[:n], ev_t[:n], stp * dt, out)
@@ -136,6 +136,7 @@ class NetworkStepper:
         self.neuron_names = list(params.topology.neurons)
         self.joint_names = [j.name for j in params.topology.joints]
         self._core = ifa.Stepper(params.population(), self.dt_s)
+        assert self._core._k.Z.shape[-1] == 1      # one network per block: step_many runs ifa's single-lane phases
         self.inputs = SensoryInputs(getattr(params, "feedback", {}).get("inputs"), self.neuron_names, self.dt_s)
         col = {n: k for k, n in enumerate(self.neuron_names)}
         rows = [(jk, col[n], params.genes[net.gene(f"gain.{g}")], j.lpf_tau_s)
