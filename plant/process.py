@@ -42,12 +42,14 @@ from bus.frames import (
     Command,
     CommandAssembler,
     EStopFrame,
+    Feedback,
     PlantStatusFrame,
     ProcessState,
     ServoCommandFrame,
     WatchdogState,
 )
 from bus.raw import RawFrame
+from bus.received import received_body, received_feedback
 from bus.role import BusRole
 from bus.transport import TransportError
 from common.clock import NS_PER_S, Deadlines, now_ns
@@ -273,26 +275,44 @@ class PlantRole(BusRole):
         except TransportError:
             self.counters.send_errors += 1
 
-    def answer(self, seq: int, applied_s: float) -> None:
-        """Feedback answering seq and BODY_STATE, both from the current state."""
+    def _answer_values(self, seq: int) -> tuple[list[float], bool, bool, BodyStateFrame]:
+        """The current state as the answer to seq carries it: joint angles (rad, inside +-179.9 deg),
+        contacts, and BODY_STATE."""
         st = self.state
-        angles = np.clip(st.joint_angles_rad, -_ANGLE_MAX_RAD, _ANGLE_MAX_RAD).tolist()
+        angles = np.minimum(np.maximum(st.joint_angles_rad, -_ANGLE_MAX_RAD), _ANGLE_MAX_RAD).tolist()   # = np.clip
         left, right = bool(st.foot_contacts[0]), bool(st.foot_contacts[1])
-        frames = encode_feedback(self.robot_id, angles, left, right, seq)
-        frames.append(encode(BodyStateFrame(
+        body = BodyStateFrame(
             robot_id=self.robot_id,
             height_mm=int(min(max(round(st.torso_height_m * 1000.0), 0), 4095)),
             pitch_deg=min(max(math.degrees(st.torso_pitch_rad), -180.0), 180.0),
             x_mm=int(min(max(round(st.x_m * 1000.0), -524288), 524287)),
             contact_left=left, contact_right=right, seq=seq % SEQ_MOD,
-        )))
+        )
+        return angles, left, right, body
+
+    def answer(self, seq: int, applied_s: float) -> None:
+        """Feedback answering seq and BODY_STATE, both from the current state."""
+        angles, left, right, body = self._answer_values(seq)
+        frames = encode_feedback(self.robot_id, angles, left, right, seq)
+        frames.append(encode(body))
         for f in frames:
             self._send(f)
         self._last_answer = (seq % SEQ_MOD, frames)
+        self._answered(seq, applied_s)
+
+    def answer_received(self, seq: int, applied_s: float) -> tuple[Feedback, BodyStateFrame]:
+        """The answer to seq as the controller's assemblers get it from answer()'s frames (bus.received), for
+        the in-process loop: the same values, no bytes."""
+        angles, left, right, body = self._answer_values(seq)
+        fb = received_feedback(self.robot_id, angles, left, right, seq)
+        self._answered(seq, applied_s)
+        return fb, received_body(body)
+
+    def _answered(self, seq: int, applied_s: float) -> None:
         self.counters.answers += 1
         self._last_answer_ns = now_ns()
         if self.trajectory is not None:
-            self.trajectory.add(seq, applied_s, self.plant, st)
+            self.trajectory.add(seq, applied_s, self.plant, self.state)
 
     def _resend_answer(self) -> None:
         assert self._last_answer is not None

@@ -1,16 +1,18 @@
 """The controller and the plant in one process without a bus: the same code on both sides as a
-`redbot-hil run` (controller.runtime.core.ControllerCore, plant.process.PlantRole), with every frame through
-the codec as on the wire, so a lock-step run here gives the same trajectory as that HIL run (a real-time one
-is a model of what the real-time HIL run does: real processes add their own scheduling).
+`redbot-hil run` (controller.runtime.core.ControllerCore, plant.process.PlantRole), with every command and
+answer as its receiver gets it, so a lock-step run here gives the same trajectory as that HIL run (a
+real-time one is a model of what the real-time HIL run does: real processes add their own scheduling).
 
-    ClosedLoop(config, cpg=None, plant=None, timing=None)
+    ClosedLoop(config, cpg=None, plant=None, timing=None, frames=False)
         .run(seconds, until_fall=False) -> Walk  distance, fall, pitch and height over time, energy
     Walk                                         what one walk did (figures in SI units)
 
 timing "lockstep" (the default without faults) is `run --mode lockstep`: per command the core ticks
-ticks_per_command times (the source gets the sensors of the last feedback) and sends the command's frames;
-the plant applies the complete command, advances one command period and answers, and the core takes the
-answer before its next tick.
+ticks_per_command times (the source gets the sensors of the last feedback) and sends the command; the plant
+applies the complete command, advances one command period and answers, and the core takes the answer before
+its next tick. The command and the answer go over as the values the receiving assemblers would build from
+their frames (bus.received: the same rounding, no bytes), which keeps the controller's share of an evaluation
+small; frames=True encodes and decodes every frame instead (the same walk, bit for bit).
 
 timing "realtime" (the default when config.faults injects any) is `run` in real time on a simulated clock:
 the plant steps every physics step whether a command came or not (PlantRole.step_realtime: a command is
@@ -28,6 +30,7 @@ import numpy as np
 
 from bus.faults import FaultInjector
 from bus.raw import RawFrame
+from bus.received import received_command
 from common.config import Config, fallen
 from controller.cpgs import Cpg
 from controller.runtime.core import ControllerCore
@@ -71,7 +74,8 @@ class Walk:
 
 
 class ClosedLoop:
-    def __init__(self, config: Config, cpg: Cpg | None = None, plant=None, timing: str | None = None):
+    def __init__(self, config: Config, cpg: Cpg | None = None, plant=None, timing: str | None = None,
+                 frames: bool = False):
         from controller.runtime.role import assemble_source, build_cpg
 
         faulty = config.faults.active
@@ -98,6 +102,14 @@ class ClosedLoop:
         self.fall = config.supervisor
         f = config.faults
         self.injectors = {p: FaultInjector(p, getattr(f, p), f.seed, self.period_s) for p in ("cmd", "fb")}
+        self.frames = frames or self.timing == "realtime"   # lock step: values as received, unless asked
+        self._commands: list = []
+        if not self.frames:
+            limits, robot_id, box = self.plant_side.decoder.limits, config.robot_id, self._commands
+
+            def deliver(pulses_us, enabled, seq, stamp_us):
+                box.append(received_command(robot_id, pulses_us, enabled, seq, stamp_us, limits))
+            self.core.deliver = deliver
 
     def run(self, seconds: float, until_fall: bool = False) -> Walk:
         n = int(round(seconds / self.period_s))
@@ -106,6 +118,8 @@ class ClosedLoop:
         return trace.walk(self.plant_side.state.time_s)
 
     def _run_lockstep(self, trace: "_Trace", n: int, until_fall: bool) -> None:
+        if not self.frames:
+            return self._run_lockstep_received(trace, n, until_fall)
         core, ps, plant = self.core, self.plant_side, self.plant
         for _ in range(n):
             core.tick_command()
@@ -119,6 +133,22 @@ class ClosedLoop:
                 trace.energy()
             for raw in self._to_ctrl.take():
                 core.on_raw(raw)
+            if trace.sample(ps.state) and until_fall:
+                return
+
+    def _run_lockstep_received(self, trace: "_Trace", n: int, until_fall: bool) -> None:
+        """_run_lockstep with each command and answer handed over as its receiver assembles it from the frames
+        (bus.received): the same values, without encoding and decoding them."""
+        core, ps, plant, box = self.core, self.plant_side, self.plant, self._commands
+        period_s = self.period_s
+        for _ in range(n):
+            core.tick_command()
+            cmd = box.pop() if box else None
+            if cmd is not None:
+                applied = ps.apply(cmd)
+                ps.state = plant.advance(period_s)
+                core.take_answer(*ps.answer_received(cmd.seq, applied))
+                trace.energy()
             if trace.sample(ps.state) and until_fall:
                 return
 
@@ -180,11 +210,15 @@ class _Trace:
         self.fell_at: float | None = None
         self.diverged = False
         self.energy_j = 0.0
+        self._views = None
 
     def energy(self) -> None:
         if self.qvel_of is not None:
-            d = self.plant.data
-            self.energy_j += float(np.abs(d.actuator_force * d.qvel[self.qvel_of]).sum()) * self.period_s
+            if self._views is None:      # MjData's arrays stay where they are: views taken once
+                d = self.plant.data
+                self._views = (d.actuator_force, d.qvel)
+            force, qvel = self._views
+            self.energy_j += float(np.abs(force * qvel[self.qvel_of]).sum()) * self.period_s
 
     def sample(self, st) -> bool:
         """Record one period's end; True when the robot fell (or the physics diverged) now."""

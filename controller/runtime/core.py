@@ -22,6 +22,8 @@ the servo calibrations and a frame sink (`send(RawFrame)`):
                                     previous status, ticks); the caller sends it at 10 Hz
     on_raw(raw) -> frame | None     one received frame: feedback groups are assembled (last_feedback,
                                     loop latency of the seq it answers), GAIT_SET goes to on_gait_set
+    deliver, take_answer(fb, body)  the in-process loop without frames (walk.closedloop): a command as
+                                    its values to `deliver`, an answer as the plant's assembled view
 
 Nothing here sleeps or reads the wall clock except through `clock_ns` (default common.clock.now_ns),
 so tests drive it tick by tick. `ServoMapper` is the joint -> servo path alone.
@@ -156,6 +158,8 @@ class ControllerCore:
         self.deadlines = 0                          # deadlines accounted so far (record_lateness + count_missed)
         self.stalls: list[list[int]] = []          # [first deadline index, missed ticks, max lateness us]
         self.stalls_dropped = 0                     # missed ticks beyond MAX_STALLS runs (no time kept)
+        # the in-process loop: each command as (pulses_us, enabled, seq, stamp_us) instead of its frames
+        self.deliver: Callable[[list, tuple, int, int], None] | None = None
 
     # -- output -------------------------------------------------------------------------------
     def _emit(self, raw: RawFrame) -> None:
@@ -213,6 +217,9 @@ class ControllerCore:
         t = self.clock_ns()
         if first:
             self.sent_ns[seq_wrap(self.seq)] = t
+        if self.deliver is not None:
+            self.deliver(self.last_pulses_us.tolist(), self.mapper.enabled, self.seq, stamp_us_from_ns(t))
+            return
         frames = encode_command(self.robot_id, self.last_pulses_us.tolist(), self.mapper.enabled, self.seq,
                                 stamp_us_from_ns(t))
         for _ in range(self.command_repeat):      # whole copies in turn: a copy's groups stay together
@@ -308,6 +315,12 @@ class ControllerCore:
             if frame.state == GaitSetState.REQUEST and self.on_gait_set is not None:
                 self.on_gait_set(frame)
         return frame
+
+    def take_answer(self, fb: Feedback, body: BodyStateFrame) -> None:
+        """A plant's answer as the assemblers would build it from its frames (the in-process loop): what
+        on_raw does with its feedback frames and then its BODY_STATE."""
+        self._on_feedback(fb)
+        self.sensing.on_body(body)
 
     def _on_feedback(self, fb: Feedback) -> None:
         self.counters.feedback += 1
