@@ -6,6 +6,7 @@ leaning forward); SI units throughout. Pulses are in microseconds, in the order 
 from __future__ import annotations
 
 import abc
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,7 +34,7 @@ def steps_for(dt_s: float, physics_dt_s: float) -> int:
         ratio = float(dt_s) / physics_dt_s
     except (TypeError, ValueError):
         raise ValueError(f"dt_s = {dt_s!r}: must be a number") from None
-    n = round(ratio) if np.isfinite(ratio) else 0
+    n = round(ratio) if math.isfinite(ratio) else 0
     if n < 1 or abs(ratio - n) > 1e-6:
         raise ValueError(f"dt_s = {dt_s!r}: must be a positive whole multiple of the physics step {physics_dt_s} s")
     return n

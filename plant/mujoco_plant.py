@@ -186,14 +186,14 @@ class MujocoPlant(Plant):
 
     def state(self) -> PlantState:
         d = self.data
-        touching = set()
+        left = right = False
         if d.ncon:
+            floor, (lf, rf) = self._floor, self._feet
             for g1, g2 in d.contact.geom[: d.ncon].tolist():
-                if g1 == self._floor:
-                    touching.add(g2)
-                elif g2 == self._floor:
-                    touching.add(g1)
-        contacts = np.array([foot in touching for foot in self._feet])
+                other = g2 if g1 == floor else g1 if g2 == floor else None
+                if other is not None:
+                    left, right = left or other == lf, right or other == rf
+        contacts = np.array((left, right))
         r = d.xmat[self._torso]  # row-major 3x3
         hip = d.site_xpos[self._hip_site]
         return PlantState(

@@ -125,10 +125,10 @@ class NativeServoArray:
     def apply(self, pulses_us, now_s: float, enabled=None) -> np.ndarray:
         en = None
         if enabled is not None:
-            e = np.asarray(enabled, dtype=float)
+            e = np.asarray(enabled)
             if e.shape != (self.n,):
                 raise ValueError(f"enabled: expected shape ({self.n},) for servos {list(self.names)}, got {e.shape}")
-            self._enabled[:self.n] = e != 0.0
+            self._enabled[:self.n] = e if e.dtype == bool else e.astype(float) != 0.0
             en = self._enabled.ctypes.data
         self.lib.servo_apply(self.ptr, self._vec(pulses_us, "pulses_us"), en, float(now_s), self._accepted.ctypes.data)
         return self._accepted[:self.n].astype(bool)
