@@ -73,9 +73,12 @@ def received_command(robot_id: int, pulses_us: Sequence[float], enabled: Sequenc
         pul = None
     en = [bool(e) for e in enabled]
     plain = (pul is not None and _plain(robot_id, n) and len(en) == n and type(stamp_us) is int
-             and all(0 <= p <= _PULSE_MAX for p in pul))
+             and 0 <= min(pul) and max(pul) <= _PULSE_MAX)
     if plain and limits is not None:
-        plain = len(limits) >= n and all(not e or lo <= p <= hi for p, e, (lo, hi) in zip(pul, en, limits))
+        plain = len(limits) >= n
+        for p, e, (lo, hi) in zip(pul, en, limits):
+            if e and not lo <= p <= hi:
+                plain = False
     if not plain:
         return _assembled(encode_command(robot_id, pulses_us, enabled, seq, stamp_us), CommandAssembler(n),
                           Decoder(robot_id=robot_id, limits=limits))
@@ -92,7 +95,7 @@ def received_feedback(robot_id: int, angles_rad: Sequence[float], contact_left: 
     except (ValueError, OverflowError, TypeError):
         raw = None
     if (raw is None or not _plain(robot_id, n) or type(stamp) is not int
-            or not all(-ANGLE_RAW_MAX <= r <= ANGLE_RAW_MAX for r in raw)):
+            or not -ANGLE_RAW_MAX <= min(raw) or not max(raw) <= ANGLE_RAW_MAX):
         return _assembled(encode_feedback(robot_id, angles_rad, contact_left, contact_right, seq, stamp),
                           FeedbackAssembler(n), Decoder(robot_id=robot_id))
     return Feedback(robot_id, seq % SEQ_MOD, stamp % STAMP_MOD, tuple(r * ANGLE_SCALE for r in raw),

@@ -70,7 +70,9 @@ def joint_range_deg(servo: str) -> tuple[float, float]:
 def _pulse_us(centre, scale, lo, hi, angle_deg, round_us: bool):
     with np.errstate(invalid="ignore", over="ignore"):
         pulse = centre + scale * np.asarray(angle_deg, dtype=np.float64)
-    pulse = np.where(np.isnan(pulse), centre, pulse)     # no command -> centre, never out of range
+    nan = np.isnan(pulse)
+    if nan.any():
+        pulse = np.where(nan, centre, pulse)             # no command -> centre, never out of range
     if round_us:
         pulse = np.rint(pulse)
     return np.minimum(np.maximum(pulse, lo), hi)     # np.clip's result, in a third of its time

@@ -33,6 +33,7 @@ GAINS: dict[str, tuple[float, float, float, str]] = {
     "place_kv": (0.0, -100.0, 100.0, "swing hip deg per m/s of forward speed"),
 }
 _DEG = 180.0 / math.pi
+_LEGS = (("left", "left_hip", "left_knee"), ("right", "right_hip", "right_knee"))
 
 
 @dataclass
@@ -48,6 +49,8 @@ class Reflexes:
             if not (math.isfinite(v) and low <= v <= high):
                 raise ValueError(f"reflex gain {name} = {v!r}: must be in [{low}, {high}]")
             setattr(self, name, v)
+        self._names: tuple | None = None
+        self._idx: dict[str, int] = {}
 
     @property
     def active(self) -> bool:
@@ -58,28 +61,28 @@ class Reflexes:
         out = angles_deg.copy()
         if sensors is None or not self.active:
             return out
-        idx = {n: i for i, n in enumerate(joint_names)}
+        names = tuple(joint_names)
+        if names != self._names:           # the joints' indices, once per joint list
+            self._names, self._idx = names, {n: i for i, n in enumerate(names)}
+        idx = self._idx
         phi = sensors.torso_pitch_rad * _DEG
         q = dict(zip(sensors.servo_names, sensors.joint_angles_rad))
         legs = []
-        for side in ("left", "right"):
-            hip, knee = f"{side}_hip", f"{side}_knee"
+        for side, hip, knee in _LEGS:
             if hip not in idx or hip not in q:
                 return out
             thigh = q[hip] - sensors.torso_pitch_rad                 # thigh from the vertical (+ forward)
             shank = thigh - q.get(knee, 0.0)
             legs.append((side, thigh, -(THIGH_M * math.sin(thigh) + SHANK_M * math.sin(shank))))
-        contact = {"left": sensors.contact_left, "right": sensors.contact_right}
-        if contact["left"] != contact["right"]:
-            stance = "left" if contact["left"] else "right"
+        if sensors.contact_left != sensors.contact_right:
+            stance = 0 if sensors.contact_left else 1
         else:
-            stance = min(legs, key=lambda leg: leg[1])[0]           # the leg further behind carries the weight
-        swing = "right" if stance == "left" else "left"
-        d = next(leg[2] for leg in legs if leg[0] == stance)          # hip ahead of the stance foot (m)
+            stance = 1 if legs[1][1] < legs[0][1] else 0             # the leg further behind carries the weight
+        d = legs[stance][2]                                           # hip ahead of the stance foot (m)
         v = sensors.speed_m_s
-        out[idx[f"{stance}_hip"]] += self.pitch_kp * (self.pitch_ref_deg - phi) \
+        out[idx[_LEGS[stance][1]]] += self.pitch_kp * (self.pitch_ref_deg - phi) \
             - self.pitch_kd * sensors.torso_pitch_rate_rad_s * _DEG
-        out[idx[f"{swing}_hip"]] += self.swing_world * (phi - self.pitch_ref_deg) + self.place_kd * d \
+        out[idx[_LEGS[1 - stance][1]]] += self.swing_world * (phi - self.pitch_ref_deg) + self.place_kd * d \
             + self.place_kv * v
         return out
 

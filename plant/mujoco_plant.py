@@ -78,6 +78,8 @@ class MujocoPlant(Plant):
         self.disturbances = disturbances
         m.opt.gravity[:] = disturbances.gravity()
         self.data = mujoco.MjData(m)
+        d = self.data      # MjData's arrays stay where they are for its lifetime: views taken once
+        self._views = (d.qpos, d.qvel, d.xmat, d.site_xpos)
         model_servos = self.variant.servo_joints
         unknown = [c.name for c in calibrations if c.name not in model_servos]
         if unknown:
@@ -194,13 +196,14 @@ class MujocoPlant(Plant):
                 if other is not None:
                     left, right = left or other == lf, right or other == rf
         contacts = np.array((left, right))
-        r = d.xmat[self._torso]  # row-major 3x3
-        hip = d.site_xpos[self._hip_site]
+        qpos, qvel, xmat, site_xpos = self._views
+        r = xmat[self._torso]  # row-major 3x3
+        hip = site_xpos[self._hip_site]
         return PlantState(
             time_s=self.time_s,
             joint_names=self.servo_names,
-            joint_angles_rad=d.qpos[self._qadr].copy(),
-            joint_velocities_rad_s=d.qvel[self._dadr].copy(),
+            joint_angles_rad=qpos[self._qadr],           # index arrays: new arrays, the caller's to keep
+            joint_velocities_rad_s=qvel[self._dadr],
             foot_contacts=contacts,
             torso_height_m=float(hip[2]),
             torso_pitch_rad=math.atan2(r[2], r[8]),

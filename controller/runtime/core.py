@@ -92,12 +92,17 @@ class ServoMapper:
             self._src[k], self._gain[k], self._offset_deg[k] = j, m.gain, m.offset_deg
         self._driven = self._src >= 0
         self._src_idx = np.where(self._driven, self._src, 0)
+        self._all_driven = bool(self._driven.all())
+        self._one_to_one = self._all_driven and list(self._src) == list(range(len(joint_names)))   # servo k = joint k
         self._cal = Calibrations(servos)
         self.enabled = (True,) * n
 
     def angles_deg(self, joint_angles_rad: np.ndarray) -> np.ndarray:
-        deg = np.degrees(np.asarray(joint_angles_rad, dtype=np.float64))[self._src_idx]
-        return np.where(self._driven, self._gain * deg + self._offset_deg, 0.0)
+        deg = np.degrees(np.asarray(joint_angles_rad, dtype=np.float64))
+        if not self._one_to_one:
+            deg = deg[self._src_idx]
+        servo_deg = self._gain * deg + self._offset_deg
+        return servo_deg if self._all_driven else np.where(self._driven, servo_deg, 0.0)
 
     def pulses_us(self, servo_angles_deg: np.ndarray) -> np.ndarray:
         return self._cal.pulse_us(servo_angles_deg, round_us=True)

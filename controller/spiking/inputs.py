@@ -39,6 +39,11 @@ class SensoryInputs:
             if not (math.isfinite(hold) and 0 < hold <= 1.0):
                 raise ValueError(f"{where}.hold_s {hold!r}: must be in (0, 1] s")
             self.paths.append((sig, self.neurons.index(neuron), cur, max(1, int(round(hold / tick_s)))))
+        # what each pathway adds, without its zero terms: the arrays start at +0.0 and a sum of them is never
+        # -0.0, so adding 0 x current leaves every value as it is
+        self._plan = [(sig.partition("_")[0] if sig.startswith(("touchdown", "contact")) else
+                       "pitch" if sig == "pitch_rad" else "rate", sig.partition("_")[2], i, cur, hold)
+                      for sig, i, cur, hold in self.paths if cur != 0.0 or sig.startswith("pitch")]
         self._last = {"left": False, "right": False}
         self._since = {"left": 1 << 30, "right": 1 << 30}    # ticks since each foot's last touchdown
         self._zero = np.zeros(len(self.neurons))
@@ -61,19 +66,16 @@ class SensoryInputs:
             first[side] = 0 if (on[side] and not self._last[side]) else self._since[side] + 1
             self._since[side] = first[side] + n - 1
             self._last[side] = on[side]
-        ticks = np.arange(n)
-        for sig, i, cur, hold in self.paths:
-            if cur == 0.0 and not sig.startswith("pitch"):   # adds exact zeros (a pitch may be NaN: 0 x NaN is not)
-                continue
-            if sig.startswith("touchdown_"):
-                value = np.where(first[sig.split("_")[1]] + ticks < hold, 1.0, 0.0)
-            elif sig.startswith("contact_"):
-                value = 1.0 if on[sig.split("_")[1]] else 0.0
-            elif sig == "pitch_rad":
-                value = sensors.torso_pitch_rad
-            else:
-                value = sensors.torso_pitch_rate_rad_s
-            out[:, i] += cur * value
+        for kind, side, i, cur, hold in self._plan:
+            if kind == "touchdown":      # 1 in the ticks within hold of the touchdown, else 0: the rows it adds to
+                m = min(n, max(0, hold - first[side]))
+                if m:
+                    out[:m, i] += cur
+            elif kind == "contact":
+                if on[side]:
+                    out[:, i] += cur
+            else:                         # a pitch may be NaN: added even with a zero current (0 x NaN is not 0)
+                out[:, i] += cur * (sensors.torso_pitch_rad if kind == "pitch" else sensors.torso_pitch_rate_rad_s)
         return out
 
     def to_list(self) -> list[dict]:

@@ -77,8 +77,10 @@ class NativeServoArray:
         self._in = np.zeros(N_MAX)
         self._in_ptr = self._in.ctypes.data
         self._status_key = b""
+        self._names_key, self._names = None, ()
         self._enabled = np.ones(N_MAX, dtype=np.uint8)
         self._accepted = np.zeros(N_MAX, dtype=np.uint8)
+        self._enabled_ptr, self._accepted_ptr = self._enabled.ctypes.data, self._accepted.ctypes.data
         self.power_version = 0
         self._powered = np.ones(n, dtype=bool)
         err = ctypes.create_string_buffer(256)
@@ -129,8 +131,8 @@ class NativeServoArray:
             if e.shape != (self.n,):
                 raise ValueError(f"enabled: expected shape ({self.n},) for servos {list(self.names)}, got {e.shape}")
             self._enabled[:self.n] = e if e.dtype == bool else e.astype(float) != 0.0
-            en = self._enabled.ctypes.data
-        self.lib.servo_apply(self.ptr, self._vec(pulses_us, "pulses_us"), en, float(now_s), self._accepted.ctypes.data)
+            en = self._enabled_ptr
+        self.lib.servo_apply(self.ptr, self._vec(pulses_us, "pulses_us"), en, float(now_s), self._accepted_ptr)
         return self._accepted[:self.n].astype(bool)
 
     def step(self, dt_s: float, now_s: float, measured_rad) -> tuple[np.ndarray, np.ndarray]:
@@ -145,4 +147,7 @@ class NativeServoArray:
         self.lib.servo_force_safe(self.ptr, int(bool(limp)))
 
     def status_names(self) -> tuple[str, ...]:
-        return tuple(STATUS_NAMES[s] for s in self.status)
+        key = self.status.tobytes()
+        if key != self._names_key:        # read once per state snapshot; the status rarely changes
+            self._names_key, self._names = key, tuple(STATUS_NAMES[s] for s in self.status)
+        return self._names
