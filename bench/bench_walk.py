@@ -3,10 +3,12 @@ Ray cluster started here (`ray start --head` plus a second node), and the in-pro
 MuJoCo step rate of the same model (all measured in this run).
 
 Figures:
-  in-process        one candidate's closed loop (walk.closedloop.ClosedLoop: CPG source, reflexes, codec,
-                    servo model, MuJoCo) in simulated seconds per wall second, beside mujoco.mj_step alone on
-                    the same model and variant (ctrl held): the ratio says whether the controller dominates
-                    (target >= 0.5x);
+  in-process        one candidate's closed loop (walk.closedloop.ClosedLoop in lock step: CPG source, reflexes,
+                    commands and answers as their receivers assemble them, servo model, MuJoCo) in simulated
+                    seconds per wall second, beside mujoco.mj_step alone on the same model and variant (ctrl
+                    held), in turn for seven rounds (medians): the ratio says whether the controller dominates
+                    (target >= 0.5x); also the same loop with every frame encoded and decoded (frames=True);
+                    for one candidate of the batch (its reflexes and sensory inputs on) and for the base file;
   ray N workers     evaluations/s of one batch of --candidates walks of --seconds each (the second batch:
                     the first starts the workers and compiles their kernels), and the scaling efficiency
                     rate(2) / (2 rate(1));
@@ -49,30 +51,47 @@ def candidates(genome: WalkGenome, n: int, seed: int) -> np.ndarray:
     return np.clip(genome.start + 0.1 * span * rng.standard_normal((n, len(genome))), genome.lower, genome.upper)
 
 
-def in_process(genome, x, config, seconds: float) -> dict:
+def in_process(params, config, seconds: float, rounds: int = 7) -> dict:
+    """The closed loop (values handed over as received, the evaluator's lock step; and with every frame
+    encoded and decoded, as over a bus) against mj_step alone, in turn for `rounds` rounds: medians."""
     import mujoco
 
     from controller.spiking.source import from_params
     from plant.process import make_plant
     from walk.closedloop import ClosedLoop
 
-    params = genome.params(x)
-    ClosedLoop(config, cpg=from_params(params, config)).run(1.0)          # warm: kernels compiled
-    loop = ClosedLoop(config, cpg=from_params(params, config))
-    t0 = time.perf_counter()
-    walk = loop.run(seconds)
-    loop_wall = time.perf_counter() - t0
+    for frames in (False, True):
+        ClosedLoop(config, cpg=from_params(params, config), frames=frames).run(1.0)   # warm: kernels compiled
+    rates: dict[str, list[float]] = {"loop": [], "frames": [], "bare": []}
     plant = make_plant(config)
     m, d = plant.model, plant.data
-    n = int(round(walk.seconds / m.opt.timestep))
-    d.ctrl[:] = 0.0
-    t0 = time.perf_counter()
-    for _ in range(n):
-        mujoco.mj_step(m, d)
-    bare_wall = time.perf_counter() - t0
-    loop_rate, bare_rate = walk.seconds / loop_wall, walk.seconds / bare_wall
-    return {"sim_s": round(walk.seconds, 3), "closed_loop_sim_s_per_s": round(loop_rate, 2),
-            "bare_mj_step_sim_s_per_s": round(bare_rate, 2), "ratio": round(loop_rate / bare_rate, 3),
+    n = int(round(seconds / m.opt.timestep))
+
+    def walk_rate(frames: bool) -> float:
+        loop = ClosedLoop(config, cpg=from_params(params, config), frames=frames)
+        t0 = time.perf_counter()
+        walk = loop.run(seconds)
+        return walk.seconds / (time.perf_counter() - t0)
+
+    def bare_rate() -> float:
+        mujoco.mj_resetData(m, d)
+        d.ctrl[:] = 0.0
+        t0 = time.perf_counter()
+        for _ in range(n):
+            mujoco.mj_step(m, d)
+        return n * m.opt.timestep / (time.perf_counter() - t0)
+
+    for _ in range(rounds):        # the loop and the bare steps back to back: each round's ratio on one host speed
+        rates["loop"].append(walk_rate(False))
+        rates["bare"].append(bare_rate())
+        rates["frames"].append(walk_rate(True))
+    med = {k: float(np.median(v)) for k, v in rates.items()}
+    ratios = [a / b for a, b in zip(rates["loop"], rates["bare"])]
+    return {"sim_s": round(n * m.opt.timestep, 3), "rounds": rounds,
+            "closed_loop_sim_s_per_s": round(med["loop"], 2), "with_frames_sim_s_per_s": round(med["frames"], 2),
+            "bare_mj_step_sim_s_per_s": round(med["bare"], 2), "ratio": round(float(np.median(ratios)), 3),
+            "ratio_min": round(min(ratios), 3), "ratio_max": round(max(ratios), 3),
+            "with_frames_ratio": round(med["frames"] / med["bare"], 3),
             "physics_dt_s": m.opt.timestep, "mj_steps": n}
 
 
@@ -178,7 +197,8 @@ def main() -> int:
     genome = WalkGenome(load_params(args.params or bundled_params_path()))
     xs = candidates(genome, args.candidates, args.seed)
     out = {"candidates": args.candidates, "seconds": args.seconds, "root": args.root, "cpus": os.cpu_count(),
-           "in_process": in_process(genome, xs[0], config, max(args.seconds, 5.0))}
+           "in_process": in_process(genome.params(xs[0]), config, max(args.seconds, 5.0)),
+           "in_process_base": in_process(genome.base, config, max(args.seconds, 5.0))}
     one = ray_rate(genome, xs, config, args.seconds, workers=1)
     two = ray_rate(genome, xs, config, args.seconds, workers=2)
     out["ray"] = {"1": one, "2": two,
@@ -191,10 +211,13 @@ def main() -> int:
     if args.json:
         print(json.dumps(out))
         return 0
-    ip = out["in_process"]
-    print(f"in-process closed loop   {ip['closed_loop_sim_s_per_s']:>8.2f} sim s/s")
-    print(f"bare mj_step (same model){ip['bare_mj_step_sim_s_per_s']:>8.2f} sim s/s   ratio {ip['ratio']:.3f} "
-          f"(target >= 0.5)")
+    for key, what in (("in_process", "a candidate (reflexes, sensory inputs)"), ("in_process_base", "the base file")):
+        ip = out[key]
+        print(f"in-process closed loop, {what}: {ip['closed_loop_sim_s_per_s']:.2f} sim s/s (median of "
+              f"{ip['rounds']} rounds)")
+        print(f"  with frames (codec)      {ip['with_frames_sim_s_per_s']:>8.2f} sim s/s   ratio {ip['with_frames_ratio']:.3f}")
+        print(f"  bare mj_step (same model){ip['bare_mj_step_sim_s_per_s']:>8.2f} sim s/s   ratio {ip['ratio']:.3f} "
+              f"(rounds {ip['ratio_min']:.3f}..{ip['ratio_max']:.3f}; target >= 0.5)")
     for k in ("1", "2"):
         r = out["ray"][k]
         print(f"ray, {k} local worker(s)   {r['evaluations_per_s']:>8.3f} eval/s  ({r['sim_s_per_s']} sim s/s, "

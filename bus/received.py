@@ -71,7 +71,7 @@ def received_command(robot_id: int, pulses_us: Sequence[float], enabled: Sequenc
         pul = [int(round(p)) for p in pulses_us]
     except (ValueError, OverflowError, TypeError):
         pul = None
-    en = [bool(e) for e in enabled]
+    en = list(map(bool, enabled))
     plain = (pul is not None and _plain(robot_id, n) and len(en) == n and type(stamp_us) is int
              and 0 <= min(pul) and max(pul) <= _PULSE_MAX)
     if plain and limits is not None:
@@ -98,7 +98,7 @@ def received_feedback(robot_id: int, angles_rad: Sequence[float], contact_left: 
             or not -ANGLE_RAW_MAX <= min(raw) or not max(raw) <= ANGLE_RAW_MAX):
         return _assembled(encode_feedback(robot_id, angles_rad, contact_left, contact_right, seq, stamp),
                           FeedbackAssembler(n), Decoder(robot_id=robot_id))
-    return Feedback(robot_id, seq % SEQ_MOD, stamp % STAMP_MOD, tuple(r * ANGLE_SCALE for r in raw),
+    return Feedback(robot_id, seq % SEQ_MOD, stamp % STAMP_MOD, tuple([r * ANGLE_SCALE for r in raw]),
                     bool(contact_left), bool(contact_right))
 
 

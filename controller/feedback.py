@@ -116,6 +116,8 @@ class FeedbackSource:
     """An AngleSource: the inner source's angles, the reflexes on them, then the start-up ramp."""
 
     def __init__(self, source, reflexes: Reflexes, startup: Startup, tick_s: float):
+        import numpy as np
+
         self.inner = source
         self.joint_names = list(source.joint_names)
         self.reflexes, self.startup, self.tick_s = reflexes, startup, tick_s
@@ -124,6 +126,7 @@ class FeedbackSource:
                        for k in kind]
         self.ticks = 0
         self._sensors = self._delta = None   # the sensors the reflexes last read, and what they added
+        self._zero = np.zeros(len(self.joint_names))      # the reflexes' base (apply returns a new array)
         for _ in range(int(round(startup.preroll_s / tick_s))):
             source.step(None)
 
@@ -150,8 +153,7 @@ class FeedbackSource:
 
         if sensors is not None and self.reflexes.active:
             if sensors is not self._sensors:      # the reflexes read the sensors only: once per new feedback
-                zero = np.zeros(len(self.joint_names))
-                self._delta, self._sensors = self.reflexes.apply(zero, self.joint_names, sensors), sensors
+                self._delta, self._sensors = self.reflexes.apply(self._zero, self.joint_names, sensors), sensors
             deg += self._delta
         self.ticks += n
         ramp = self.startup.ramp_s

@@ -279,7 +279,7 @@ class PlantRole(BusRole):
         """The current state as the answer to seq carries it: joint angles (rad, inside +-179.9 deg),
         contacts, and BODY_STATE."""
         st = self.state
-        angles = np.minimum(np.maximum(st.joint_angles_rad, -_ANGLE_MAX_RAD), _ANGLE_MAX_RAD).tolist()   # = np.clip
+        angles = [min(max(a, -_ANGLE_MAX_RAD), _ANGLE_MAX_RAD) for a in st.joint_angles_rad.tolist()]   # NaN stays
         left, right = bool(st.foot_contacts[0]), bool(st.foot_contacts[1])
         body = BodyStateFrame(
             robot_id=self.robot_id,

@@ -188,13 +188,16 @@ class NetworkStepper:
         _ticks(n, self.substeps, k.n_steps, currents, core._a0, k.run_args(), self._rate, self._term_decay,
                self._term_tau, self._term_neuron, self._term_gain, self._term_joint, self._offset, out)
         k.n_steps += n * self.substeps
-        m = int(k.n_ev[0])
-        self._ev = (k.ev_i[:m].astype(np.int64), k.ev_t[:m].copy())
+        self._ev = None                  # read from the event log when asked for (spikes), before the next step
         return out
 
     @property
     def spikes(self) -> list[tuple[int, float]]:
         """[(neuron index, spike time s), ...] of the last tick."""
+        if self._ev is None:
+            k = self._core._k
+            m = int(k.n_ev[0])
+            self._ev = (k.ev_i[:m].astype(np.int64), k.ev_t[:m].copy())
         return [(int(i), float(t)) for i, t in zip(*self._ev)]
 
     def _step(self) -> np.ndarray:
