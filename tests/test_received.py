@@ -25,13 +25,9 @@ raw_pulses = st.one_of(st.floats(-10.0, 4200.0), st.integers(-5, 4100), st.just(
 
 
 def _via_frames(raws, assembler, decoder):
-    out = None
-    for raw in raws:
-        frame = decoder.decode(raw)
-        if frame is None:
-            return None
-        out = assembler.add(frame)
-    return out
+    """What a receiver ends with: every frame decoded (a rejected one: the vector never completes), then joined."""
+    decoded = [decoder.decode(raw) for raw in raws]
+    return None if None in decoded else [assembler.add(f) for f in decoded][-1]
 
 
 def _outcome(f):
