@@ -5,6 +5,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from bus.codec import decode, encode, encode_feedback
 from bus.frames import (
@@ -157,6 +159,41 @@ def test_servo_map_gain_offset_and_undriven_servo_held_at_centre():
     assert m.pulses_us(deg).tolist() == [1350.0, 1800.0, 1700.0, 1900.0, 1400.0]
     with pytest.raises(ValueError, match="'left_knee'.*'knee_x'"):
         ServoMapper(names, {**PARAMS.servo_map, "left_knee": ServoMap("knee_x")}, CFG.servos)
+
+
+_ANGLE = st.one_of(st.floats(-10.0, 10.0), st.floats(allow_nan=True, allow_infinity=True),
+                   st.sampled_from([0.0, -0.0, math.radians(0.05), math.radians(-0.05)]))
+
+
+@settings(max_examples=300, deadline=None)
+@given(rad=st.lists(_ANGLE, min_size=4, max_size=4), gain=st.one_of(st.floats(-3.0, 3.0), st.just(0.0)),
+       offset=st.one_of(st.floats(-20.0, 20.0), st.integers(-80, 80).map(lambda k: k / 4)),   # k/4: half-us pulses
+       centre=st.floats(0.0, 1.0), us_per_deg=st.one_of(st.floats(1.0, 20.0), st.just(2.0)), sign=st.sampled_from([-1, 1]),
+       lo=st.floats(500.0, 1400.0), span=st.floats(50.0, 1500.0), drop=st.sampled_from([None, "right_knee"]),
+       ankle=st.booleans())
+def test_the_compiled_command_is_the_mapper_and_pulses_bit_for_bit(rad, gain, offset, centre, us_per_deg, sign, lo,
+                                                                   span, drop, ankle):
+    """ServoMapper.command (the controller's per-command path) against angles_deg then pulses_us: identical
+    floats, NaN and infinities included, for gains, offsets, either sign, an undriven servo and a swapped map."""
+    names = ["left_hip", "left_knee", "right_hip", "right_knee"]
+    hi = min(lo + span, 2500.0)
+    cal = dict(centre_us=float(math.floor(lo + centre * (hi - lo - 1)) + 1), us_per_deg=us_per_deg, sign=sign, min_us=lo, max_us=hi)
+    servos = tuple(ServoCalibration(name=n, **cal) for n in names)
+    if ankle:
+        servos += (ServoCalibration(name="left_ankle", centre_us=1400, min_us=1000, max_us=2000),)
+    smap = {**PARAMS.servo_map, "left_hip": ServoMap("right_hip", gain=gain, offset_deg=offset),
+            "right_hip": ServoMap("left_hip")}
+    if drop:
+        del smap[drop]
+    m = ServoMapper(names, smap, servos)
+    a = np.array(rad)
+    deg, pulses = m.command(a)
+    with np.errstate(invalid="ignore", over="ignore"):
+        want_deg = m.angles_deg(a)
+        want_pulses = m.pulses_us(want_deg)
+    np.testing.assert_array_equal(deg, want_deg)
+    assert pulses.tobytes() == want_pulses.tobytes()
+    assert np.all((pulses >= m._cal.min_us) & (pulses <= m._cal.max_us))
 
 
 def test_resend_repeats_seq_and_pulses_with_a_new_stamp():

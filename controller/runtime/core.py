@@ -96,6 +96,9 @@ class ServoMapper:
         self._one_to_one = self._all_driven and list(self._src) == list(range(len(joint_names)))   # servo k = joint k
         self._cal = Calibrations(servos)
         self.enabled = (True,) * n
+        cal = self._cal
+        self._table = np.stack([self._src_idx.astype(np.float64), self._driven.astype(np.float64), self._gain,
+                                self._offset_deg, cal.centre_us, cal.scale_us_per_deg, cal.min_us, cal.max_us])
 
     def angles_deg(self, joint_angles_rad: np.ndarray) -> np.ndarray:
         deg = np.degrees(np.asarray(joint_angles_rad, dtype=np.float64))
@@ -106,6 +109,39 @@ class ServoMapper:
 
     def pulses_us(self, servo_angles_deg: np.ndarray) -> np.ndarray:
         return self._cal.pulse_us(servo_angles_deg, round_us=True)
+
+    def command(self, joint_angles_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(angles_deg(a), pulses_us(angles_deg(a))) in one compiled call: the same operations in the same
+        order, bit for bit (a command's few servos cost numpy's call overhead many times over otherwise)."""
+        rad = np.asarray(joint_angles_rad, dtype=np.float64)
+        n = self._table.shape[1]
+        deg, pulses = np.empty(n), np.empty(n)
+        _command(rad, self._table, deg, pulses)
+        return deg, pulses
+
+
+def _command_py(rad, table, deg, pulse):
+    """ServoMapper.angles_deg, then Calibrations.pulse_us rounded, servo by servo (table: ServoMapper._table)."""
+    for k in range(deg.size):
+        if table[1, k]:
+            deg[k] = table[2, k] * (rad[int(table[0, k])] * _DEG) + table[3, k]
+        else:
+            deg[k] = 0.0
+        p = table[4, k] + table[5, k] * deg[k]
+        if p != p:
+            p = table[4, k]                          # no command -> centre
+        p = np.rint(p)
+        p = p if p >= table[6, k] else table[6, k]
+        pulse[k] = p if p <= table[7, k] else table[7, k]
+
+
+_DEG = 180.0 / math.pi       # np.degrees' factor
+try:
+    import numba
+
+    _command = numba.njit(cache=True, nogil=True, error_model="numpy")(_command_py)
+except ImportError:  # pragma: no cover - numba is a declared dependency
+    _command = _command_py
 
 
 @dataclass
@@ -210,9 +246,7 @@ class ControllerCore:
     def _command(self, angles) -> int:
         c = self.counters
         self.seq += 1
-        deg = self.mapper.angles_deg(angles)
-        self.last_angles_deg = deg
-        self.last_pulses_us = self.mapper.pulses_us(deg)
+        self.last_angles_deg, self.last_pulses_us = self.mapper.command(angles)
         self._send_command(first=True)
         self.sensing.record_age(self.clock_ns())
         c.commands += 1
