@@ -49,12 +49,14 @@ class Reflexes:
             if not (math.isfinite(v) and low <= v <= high):
                 raise ValueError(f"reflex gain {name} = {v!r}: must be in [{low}, {high}]")
             setattr(self, name, v)
+        self._active = any(getattr(self, n) for n in ("pitch_kp", "pitch_kd", "swing_world", "place_kd", "place_kv"))
         self._names: tuple | None = None
         self._idx: dict[str, int] = {}
 
     @property
     def active(self) -> bool:
-        return any(getattr(self, n) for n in ("pitch_kp", "pitch_kd", "swing_world", "place_kd", "place_kv"))
+        """Any gain that adds to the angles (the gains are fixed at construction)."""
+        return self._active
 
     def apply(self, angles_deg, joint_names, sensors):
         """The CPG's joint angles (deg, joint_names order) with the reflexes added (a new array)."""

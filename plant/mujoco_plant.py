@@ -89,8 +89,8 @@ class MujocoPlant(Plant):
         self.servos, self.servo_code = make_servos(cals, servo_params, servo_code)
         self._act = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in self.servo_names])
         joints = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in self.servo_names]
-        self._qadr = m.jnt_qposadr[joints].copy()
-        self._dadr = m.jnt_dofadr[joints].copy()
+        self._qadr = m.jnt_qposadr[joints].astype(np.intp)   # intp: int32 indices cost a cast per lookup
+        self._dadr = m.jnt_dofadr[joints].astype(np.intp)
         self._bit = (1 << m.actuator_group[self._act]).astype(np.int64)
         # what the C step loop reads: the servos' qpos addresses, actuators and disable bits
         self._c_args = (np.ascontiguousarray(self._qadr, dtype=np.int32), np.ascontiguousarray(self._act, dtype=np.int32),
@@ -209,5 +209,5 @@ class MujocoPlant(Plant):
             torso_pitch_rad=math.atan2(r[2], r[8]),
             x_m=float(hip[0]) - self._x0_m,
             servo_status=self.servos.status_names(),
-            pulses_rejected=int(self.servos.rejected.sum()),
+            pulses_rejected=sum(self.servos.rejected.tolist()),
         )

@@ -218,7 +218,8 @@ class _Trace:
                 d = self.plant.data
                 self._views = (d.actuator_force, d.qvel)
             force, qvel = self._views
-            self.energy_j += float(np.abs(force * qvel[self.qvel_of]).sum()) * self.period_s
+            power = force * qvel[self.qvel_of]
+            self.energy_j += float(np.add.reduce(np.abs(power, out=power))) * self.period_s   # = .sum(), less call
 
     def sample(self, st) -> bool:
         """Record one period's end; True when the robot fell (or the physics diverged) now."""
