@@ -3,16 +3,19 @@ trajectory, bit for bit, as `redbot-hil run --mode lockstep` (three processes ov
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from common.config import load_config
 from plant.process import Trajectory
-from walk.closedloop import ClosedLoop
+from walk.closedloop import ClosedLoop, abs_power_sum
 
 pytestmark = pytest.mark.integration   # real processes
 ROOT = Path(__file__).resolve().parents[1]
@@ -57,3 +60,22 @@ def test_the_hil_lock_step_waits_for_the_body_state_the_reflexes_read(tmp_path):
     loop.plant_side.trajectory = mine = Trajectory()
     loop.run(seconds)
     assert np.array_equal(np.array(mine.qpos), hil["qpos"]) and np.array_equal(np.array(mine.qvel), hil["qvel"])
+
+
+_F = st.one_of(st.floats(-50.0, 50.0), st.floats(allow_nan=True, allow_infinity=True))
+
+
+@settings(max_examples=500, deadline=None)
+@given(pairs=st.lists(st.tuples(_F, _F), min_size=1, max_size=10), extra=st.lists(_F, max_size=4), data=st.data())
+def test_the_energys_power_sum_is_numpys(pairs, extra, data):
+    """The loop's energy term (plain floats for fewer than 8 actuators) is numpy's sum of |force * qvel[dofs]|
+    to the bit, for any dof order and extra dofs."""
+    force = np.array([f for f, _ in pairs])
+    order = data.draw(st.permutations(range(len(pairs) + len(extra))))
+    qvel = np.zeros(len(pairs) + len(extra))
+    qvel[list(order)] = [v for _, v in pairs] + list(extra)
+    dofs = list(order[:len(pairs)])
+    with np.errstate(invalid="ignore", over="ignore"):
+        want = float(np.abs(force * qvel[dofs]).sum())
+    got = abs_power_sum(force, qvel, dofs)
+    assert got == want or (math.isnan(got) and math.isnan(want))

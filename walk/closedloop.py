@@ -201,12 +201,27 @@ class ClosedLoop:
                 return
 
 
+def abs_power_sum(force, qvel, dofs: list[int]) -> float:
+    """sum |force * qvel[dofs]| (W) as numpy's float(np.abs(force * qvel[dofs]).sum()) gives it: for fewer than
+    8 actuators (every RedBot) numpy adds them one after the other from 0.0, so plain floats do the same in
+    a fraction of the calls."""
+    if len(dofs) >= 8:
+        with np.errstate(invalid="ignore", over="ignore"):
+            return float(np.abs(force * qvel[dofs]).sum())
+    v = qvel.tolist()
+    total = 0.0
+    for f, k in zip(force.tolist(), dofs):
+        total += abs(f * v[k])
+    return total
+
+
 class _Trace:
     """The walk's state once per command period, the fall rule (common.config.fallen) and the energy."""
 
     def __init__(self, n: int, fall, qvel_of, plant, period_s: float):
         self.xs, self.hs, self.ps, self.cs = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros((n, 2), bool)
-        self.k, self.fall, self.qvel_of, self.plant, self.period_s = 0, fall, qvel_of, plant, period_s
+        self.k, self.fall, self.plant, self.period_s = 0, fall, plant, period_s
+        self.qvel_of = None if qvel_of is None else [int(k) for k in qvel_of]
         self.fell_at: float | None = None
         self.diverged = False
         self.energy_j = 0.0
@@ -218,8 +233,7 @@ class _Trace:
                 d = self.plant.data
                 self._views = (d.actuator_force, d.qvel)
             force, qvel = self._views
-            power = force * qvel[self.qvel_of]
-            self.energy_j += float(np.add.reduce(np.abs(power, out=power))) * self.period_s   # = .sum(), less call
+            self.energy_j += abs_power_sum(force, qvel, self.qvel_of) * self.period_s
 
     def sample(self, st) -> bool:
         """Record one period's end; True when the robot fell (or the physics diverged) now."""
