@@ -109,6 +109,7 @@ class MujocoPlant(Plant):
             m.dof_damping[m.jnt_dofadr[pitch]] = disturbances.assist_damping
         self.pushes_applied: list[tuple[float, float]] = []   # (time_s, impulse N s) as applied
         self._feet = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in FOOT_GEOMS]
+        self._c_feet = self.servos.lib.native_foot_contacts if self.servo_code == "c" else None
         self.reset()
 
     @classmethod
@@ -186,7 +187,15 @@ class MujocoPlant(Plant):
         self.model.opt.disableactuator = 0 if powered.all() else int(self._bit[~powered].sum())
         self._power_version = self.servos.power_version
 
-    def state(self) -> PlantState:
+    def foot_contacts(self) -> tuple[bool, bool]:
+        """(left, right): the foot's geom touches the floor in the current contacts (in C with the C servos:
+        a Python object per contact costs more than the rest of the state)."""
+        if self._c_feet is not None:
+            feet = self._c_feet(self._c_data, self._floor, *self._feet)
+            return feet & 1 == 1, feet & 2 == 2
+        return self._foot_contacts_py()
+
+    def _foot_contacts_py(self) -> tuple[bool, bool]:
         d = self.data
         left = right = False
         if d.ncon:
@@ -195,19 +204,22 @@ class MujocoPlant(Plant):
                 other = g2 if g1 == floor else g1 if g2 == floor else None
                 if other is not None:
                     left, right = left or other == lf, right or other == rf
-        contacts = np.array((left, right))
+        return left, right
+
+    def state(self) -> PlantState:
+        contacts = np.array(self.foot_contacts())
         qpos, qvel, xmat, site_xpos = self._views
-        r = xmat[self._torso]  # row-major 3x3
-        hip = site_xpos[self._hip_site]
+        r = xmat[self._torso].tolist()  # row-major 3x3
+        hip_x, _, hip_z = site_xpos[self._hip_site].tolist()
         return PlantState(
             time_s=self.time_s,
             joint_names=self.servo_names,
             joint_angles_rad=qpos[self._qadr],           # index arrays: new arrays, the caller's to keep
             joint_velocities_rad_s=qvel[self._dadr],
             foot_contacts=contacts,
-            torso_height_m=float(hip[2]),
+            torso_height_m=hip_z,
             torso_pitch_rad=math.atan2(r[2], r[8]),
-            x_m=float(hip[0]) - self._x0_m,
+            x_m=hip_x - self._x0_m,
             servo_status=self.servos.status_names(),
             pulses_rejected=sum(self.servos.rejected.tolist()),
         )

@@ -63,6 +63,8 @@ def test_the_c_servo_plant_is_the_python_one_bit_for_bit(root, dt_s, ankles):
     assert statuses == {"active", "limp"} and b[-1][7] == 2      # timeouts, ESTOP and both rejections happened
     assert c.servos.timeouts.tolist() == py.servos.timeouts.tolist() and c.servos.timeouts.sum() > 0
     assert abs(py.state().x_m) > 0.05 or root == "boom"
+    feet = {tuple(row[6]) for row in b if isinstance(row, tuple)}       # the C contact scan saw what Python saw
+    assert root == "boom" or {(True, False), (False, True), (True, True)} <= feet, feet
 
 
 def test_with_pushes_the_steps_go_one_by_one_and_still_match():

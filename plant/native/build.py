@@ -120,7 +120,7 @@ def _bind(lib: ctypes.CDLL) -> ctypes.CDLL:
             ("servo_reset", [p, p], None), ("servo_next_frame_s", [p, d], d), ("servo_apply", [p, p, p, d, p], i),
             ("servo_step", [p, d, d, p], None), ("servo_force_safe", [p, i], None), ("servo_sizeof", [], i),
             ("servo_cal_accepts", [p, d], i), ("servo_cal_angle_rad", [p, d], d),
-            ("native_plant_steps", [p, p, p, ll, i, d, p, p, p], None)):
+            ("native_plant_steps", [p, p, p, ll, i, d, p, p, p], None), ("native_foot_contacts", [p, i, i, i], i)):
         f = getattr(lib, name)
         f.argtypes, f.restype = args, res
     return lib

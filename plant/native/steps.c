@@ -28,3 +28,17 @@ NATIVE_API void native_plant_steps(mjModel *m, mjData *d, ServoArray *s, long lo
         mj_step(m, d);
     }
 }
+
+/* The feet touching the floor in d's current contacts: bit 0 the left foot's geom, bit 1 the right's
+ * (MujocoPlant.state's rule, without a Python object per contact). */
+NATIVE_API int native_foot_contacts(const mjData *d, int floor, int left, int right) {
+    int feet = 0;
+    for (int c = 0; c < d->ncon; c++) {
+        int g1 = d->contact[c].geom[0], g2 = d->contact[c].geom[1];
+        int other = g1 == floor ? g2 : g2 == floor ? g1 : -1;
+        if (other < 0) continue;
+        if (other == left) feet |= 1;
+        if (other == right) feet |= 2;
+    }
+    return feet;
+}
