@@ -50,8 +50,9 @@ class Reflexes:
                 raise ValueError(f"reflex gain {name} = {v!r}: must be in [{low}, {high}]")
             setattr(self, name, v)
         self._active = any(getattr(self, n) for n in ("pitch_kp", "pitch_kd", "swing_world", "place_kd", "place_kv"))
-        self._names: tuple | None = None
+        self._names = self._servo_names = None     # the joint and servo lists last seen, and their indices
         self._idx: dict[str, int] = {}
+        self._at: list = []
 
     @property
     def active(self) -> bool:
@@ -68,13 +69,16 @@ class Reflexes:
             self._names, self._idx = names, {n: i for i, n in enumerate(names)}
         idx = self._idx
         phi = sensors.torso_pitch_rad * _DEG
-        q = dict(zip(sensors.servo_names, sensors.joint_angles_rad))
+        if sensors.servo_names is not self._servo_names:      # each leg's joints among the (tuple of) servos
+            at = {n: i for i, n in enumerate(sensors.servo_names)}
+            self._servo_names, self._at = sensors.servo_names, [(at.get(h), at.get(k)) for _, h, k in _LEGS]
+        angles = sensors.joint_angles_rad
         legs = []
-        for side, hip, knee in _LEGS:
-            if hip not in idx or hip not in q:
+        for (side, hip, _), (h, k) in zip(_LEGS, self._at):
+            if hip not in idx or h is None:
                 return out
-            thigh = q[hip] - sensors.torso_pitch_rad                 # thigh from the vertical (+ forward)
-            shank = thigh - q.get(knee, 0.0)
+            thigh = angles[h] - sensors.torso_pitch_rad                 # thigh from the vertical (+ forward)
+            shank = thigh - (0.0 if k is None else angles[k])
             legs.append((side, thigh, -(THIGH_M * math.sin(thigh) + SHANK_M * math.sin(shank))))
         if sensors.contact_left != sensors.contact_right:
             stance = 0 if sensors.contact_left else 1

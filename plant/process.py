@@ -279,8 +279,9 @@ class PlantRole(BusRole):
         """The current state as the answer to seq carries it: joint angles (rad, inside +-179.9 deg),
         contacts, and BODY_STATE."""
         st = self.state
-        angles = [min(max(a, -_ANGLE_MAX_RAD), _ANGLE_MAX_RAD) for a in st.joint_angles_rad.tolist()]   # NaN stays
-        left, right = bool(st.foot_contacts[0]), bool(st.foot_contacts[1])
+        lo, hi = -_ANGLE_MAX_RAD, _ANGLE_MAX_RAD     # min(max(a, lo), hi), NaN staying, without two calls each
+        angles = [lo if a < lo else hi if a > hi else a for a in st.joint_angles_rad.tolist()]
+        left, right = st.foot_contacts.tolist()
         body = BodyStateFrame(
             robot_id=self.robot_id,
             height_mm=int(min(max(round(st.torso_height_m * 1000.0), 0), 4095)),
