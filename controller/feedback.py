@@ -133,8 +133,13 @@ class FeedbackSource:
         self.ticks = 0
         self._sensors = self._delta = None   # the sensors the reflexes last read, and what they added
         self._zero = np.zeros(len(self.joint_names))      # the reflexes' base (apply returns a new array)
-        for _ in range(int(round(startup.preroll_s / tick_s))):
-            source.step(None)
+        preroll = int(round(startup.preroll_s / tick_s))
+        many = getattr(source, "step_many", None)
+        if many is not None and preroll > 1:      # n step(None) calls, in one call (a walk candidate's set-up)
+            many(preroll, None)
+        else:
+            for _ in range(preroll):
+                source.step(None)
 
     def step(self, sensors=None):
         import numpy as np

@@ -71,6 +71,27 @@ def test_the_feedback_layer_steps_many_as_one_by_one():
     assert a.ticks == b.ticks
 
 
+class _OneByOne:
+    """A source without step_many: FeedbackSource's preroll goes tick by tick."""
+
+    def __init__(self, inner):
+        self.inner, self.joint_names = inner, inner.joint_names
+
+    def step(self, sensors=None):
+        return self.inner.step(sensors)
+
+
+def test_the_preroll_in_one_call_is_the_preroll_tick_by_tick():
+    params = _with_pathways(load_params(FREE))
+    startup = Startup(preroll_s=0.5)
+    a = FeedbackSource(_OneByOne(NetworkStepper(params)), Reflexes(), startup, 1e-3)
+    b = FeedbackSource(NetworkStepper(params), Reflexes(), startup, 1e-3)
+    assert a.inner.inner.t_s == b.inner.t_s == pytest.approx(0.5)
+    assert np.array_equal(a.inner.inner._core._k.Z, b.inner._core._k.Z)
+    for k in range(100):
+        assert np.array_equal(a.step(_sensors(k)), b.step(_sensors(k))), k
+
+
 def test_the_sensor_tracker_ticks_many_only_when_the_sensors_cannot_change():
     from bus.frames import Feedback
 
