@@ -184,7 +184,7 @@ def _node_ip() -> str:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--candidates", type=int, default=8)
+    ap.add_argument("--candidates", type=int, default=32, help="batch for the Ray figures (a short batch is all overhead)")
     ap.add_argument("--seconds", type=float, default=5.0, help="walk per candidate (s)")
     ap.add_argument("--root", choices=("boom", "planar"), default="boom")
     ap.add_argument("--params", help="base network (default: the bundled gait)")
