@@ -251,7 +251,8 @@ class PlantRole(BusRole):
         if self.estop:
             self.counters.estop_dropped += 1
         else:
-            self.plant.apply_pulses(np.array(cmd.pulse_us, dtype=float), np.array(cmd.enabled, dtype=bool), now_s=t)
+            enabled = None if all(cmd.enabled) else np.array(cmd.enabled, dtype=bool)    # None: every servo
+            self.plant.apply_pulses(np.array(cmd.pulse_us, dtype=float), enabled, now_s=t)
             self.counters.applied += 1
         if self.mode == "realtime":
             was = self.watchdog.state
