@@ -75,12 +75,13 @@ class NativeServoArray:
         self.rejected = np.ctypeslib.as_array(self.c.rejected)[:n]
         self.timeouts = np.ctypeslib.as_array(self.c.timeouts)[:n]
         self._in = np.zeros(N_MAX)
-        self._in_ptr = self._in.ctypes.data
+        self._in_ptr, self._in_n = self._in.ctypes.data, self._in[:n]
         self._status_key = b""
         self._names_key, self._names = None, ()
         self._enabled = np.ones(N_MAX, dtype=np.uint8)
         self._accepted = np.zeros(N_MAX, dtype=np.uint8)
         self._enabled_ptr, self._accepted_ptr = self._enabled.ctypes.data, self._accepted.ctypes.data
+        self._enabled_n, self._accepted_n = self._enabled[:n], self._accepted[:n]
         self.power_version = 0
         self._powered = np.ones(n, dtype=bool)
         err = ctypes.create_string_buffer(256)
@@ -102,7 +103,7 @@ class NativeServoArray:
         a = np.asarray(x, dtype=float)
         if a.shape != (self.n,):
             raise ValueError(f"{name}: expected shape ({self.n},) for servos {list(self.names)}, got {a.shape}")
-        self._in[:self.n] = a
+        self._in_n[:] = a
         return self._in_ptr
 
     def _power_changed(self) -> np.ndarray:
@@ -130,10 +131,10 @@ class NativeServoArray:
             e = np.asarray(enabled)
             if e.shape != (self.n,):
                 raise ValueError(f"enabled: expected shape ({self.n},) for servos {list(self.names)}, got {e.shape}")
-            self._enabled[:self.n] = e if e.dtype == bool else e.astype(float) != 0.0
+            self._enabled_n[:] = e if e.dtype == bool else e.astype(float) != 0.0
             en = self._enabled_ptr
         self.lib.servo_apply(self.ptr, self._vec(pulses_us, "pulses_us"), en, float(now_s), self._accepted_ptr)
-        return self._accepted[:self.n].astype(bool)
+        return self._accepted_n.astype(bool)
 
     def step(self, dt_s: float, now_s: float, measured_rad) -> tuple[np.ndarray, np.ndarray]:
         self.lib.servo_step(self.ptr, float(dt_s), float(now_s), self._vec(measured_rad, "measured_rad"))
